@@ -1,0 +1,64 @@
+//! The dynamics calls allocate nothing: a counting global allocator, armed per thread around the
+//! calls under test.
+
+use aanexo_core::dynamics::{
+    controller_terms, coriolis_matrix, forward_dynamics, gravity, mass_matrix, rnea,
+};
+use aanexo_core::{Data, Model, PAPER_MODEL_TOML};
+use std::alloc::{GlobalAlloc, Layout, System};
+use std::cell::Cell;
+use std::sync::atomic::{AtomicUsize, Ordering};
+
+struct Counting;
+static ALLOCS: AtomicUsize = AtomicUsize::new(0);
+thread_local!(static ARMED: Cell<bool> = const { Cell::new(false) });
+
+unsafe impl GlobalAlloc for Counting {
+    unsafe fn alloc(&self, layout: Layout) -> *mut u8 {
+        if ARMED.with(|a| a.get()) {
+            ALLOCS.fetch_add(1, Ordering::SeqCst);
+        }
+        System.alloc(layout)
+    }
+    unsafe fn dealloc(&self, ptr: *mut u8, layout: Layout) {
+        System.dealloc(ptr, layout)
+    }
+    unsafe fn realloc(&self, ptr: *mut u8, layout: Layout, new: usize) -> *mut u8 {
+        if ARMED.with(|a| a.get()) {
+            ALLOCS.fetch_add(1, Ordering::SeqCst);
+        }
+        System.realloc(ptr, layout, new)
+    }
+}
+
+#[global_allocator]
+static GLOBAL: Counting = Counting;
+
+fn count<F: FnMut()>(mut f: F) -> usize {
+    let before = ALLOCS.load(Ordering::SeqCst);
+    ARMED.with(|a| a.set(true));
+    f();
+    ARMED.with(|a| a.set(false));
+    ALLOCS.load(Ordering::SeqCst) - before
+}
+
+#[test]
+fn dynamics_calls_allocate_nothing() {
+    let model = Model::from_toml_str(PAPER_MODEL_TOML).unwrap();
+    let mut data = Data::new(&model);
+    let (q, qd, qdd) = ([0.3, -0.5, 0.8, 1.1], [0.4, -0.2, 0.7, -1.3], [1.0, 0.5, -0.8, 2.0]);
+    let f_tip = [0.1, 0.2, 0.3, 1.0, 2.0, 3.0];
+    // The counter itself must see an allocation, or the test proves nothing.
+    assert_eq!(count(|| drop(std::hint::black_box(vec![1u8; 16]))), 1);
+    let n = count(|| {
+        for _ in 0..100 {
+            rnea(&model, &mut data, &q, &qd, &qdd, Some(&f_tip));
+            gravity(&model, &mut data, &q, None);
+            mass_matrix(&model, &mut data, &q);
+            coriolis_matrix(&model, &mut data, &q, &qd);
+            forward_dynamics(&model, &mut data, &q, &qd, &qdd, None);
+            controller_terms(&model, &mut data, &q, &qd);
+        }
+    });
+    assert_eq!(n, 0, "the dynamics calls allocated {n} times");
+}
