@@ -17,7 +17,16 @@ fn bench(c: &mut Criterion) {
     let tau = [0.5, -1.0, 2.0, 0.3];
     let mut g = c.benchmark_group("paper_model");
     g.bench_function("rnea", |b| {
-        b.iter(|| rnea(&model, &mut data, black_box(&q), black_box(&qd), black_box(&qdd), None)[0])
+        b.iter(|| {
+            rnea(
+                &model,
+                &mut data,
+                black_box(&q),
+                black_box(&qd),
+                black_box(&qdd),
+                None,
+            )[0]
+        })
     });
     g.bench_function("mass_matrix", |b| {
         b.iter(|| mass_matrix(&model, &mut data, black_box(&q))[0])
@@ -30,7 +39,14 @@ fn bench(c: &mut Criterion) {
     });
     g.bench_function("forward_dynamics", |b| {
         b.iter(|| {
-            forward_dynamics(&model, &mut data, black_box(&q), black_box(&qd), black_box(&tau), None)[0]
+            forward_dynamics(
+                &model,
+                &mut data,
+                black_box(&q),
+                black_box(&qd),
+                black_box(&tau),
+                None,
+            )[0]
         })
     });
     g.bench_function("controller_terms", |b| {

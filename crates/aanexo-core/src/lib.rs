@@ -5,10 +5,13 @@
 //! reusable [`Data`] workspace: build a `Data` once per model, then every algorithm call reuses its
 //! buffers and allocates nothing.
 
+// Index loops over joints read like the equations they implement.
+#![allow(clippy::needless_range_loop)]
+
 pub mod dynamics;
 pub mod model;
-pub mod spatial;
 mod model_toml;
+pub mod spatial;
 mod urdf;
 
 pub use dynamics::Data;

@@ -27,9 +27,7 @@
 //! link's frame) and `axis = [x, y, z]`, and `[model] tool = { xyz, rpy }` places the end effector
 //! in the last link's frame. The inertia is always about the centre of mass.
 
-use crate::spatial::{
-    dot3, matrix_to_rpy, rot_x, rot_z, BodyInertia, Pose, M3, M6, V3, IDENTITY3,
-};
+use crate::spatial::{dot3, matrix_to_rpy, rot_x, rot_z, BodyInertia, Pose, IDENTITY3, M3, M6, V3};
 use std::fmt;
 
 /// A model that cannot be built: the message names the link and field.
@@ -154,7 +152,10 @@ impl Model {
                 return err(format!("links[{i}].name: duplicate link name '{}'", l.name));
             }
             if links[..i].iter().any(|o| o.joint == l.joint) {
-                return err(format!("links[{i}].joint: duplicate joint name '{}'", l.joint));
+                return err(format!(
+                    "links[{i}].joint: duplicate joint name '{}'",
+                    l.joint
+                ));
             }
         }
         if let Some((xyz, rpy)) = tool_origin {
@@ -219,7 +220,9 @@ impl Model {
     /// SPEC §4 is the paper's model over 1.2).
     pub fn scaled_inertia(&self, factor: f64) -> Result<Model, ModelError> {
         if !(factor.is_finite() && factor > 0.0) {
-            return err(format!("scale factor must be a positive number, got {factor}"));
+            return err(format!(
+                "scale factor must be a positive number, got {factor}"
+            ));
         }
         let links = self
             .links
@@ -368,7 +371,9 @@ fn validate_link(
             finite("origin.rpy", &rpy)?;
             finite("axis", &axis)?;
             if dot3(axis, axis).sqrt() < 1e-9 {
-                return err(format!("{at}.axis: must be a non-zero vector, got {axis:?}"));
+                return err(format!(
+                    "{at}.axis: must be a non-zero vector, got {axis:?}"
+                ));
             }
         }
         (_, c) => {
@@ -511,7 +516,12 @@ mod tests {
 
     #[test]
     fn axis_alignment_maps_z_to_axis() {
-        for k in [[1.0, 0.0, 0.0], [0.0, 0.6, 0.8], [0.0, 0.0, -1.0], [0.3, -0.4, 0.866]] {
+        for k in [
+            [1.0, 0.0, 0.0],
+            [0.0, 0.6, 0.8],
+            [0.0, 0.0, -1.0],
+            [0.3, -0.4, 0.866],
+        ] {
             let k = normalized(k);
             let r = rotation_z_to(k);
             let z = mat_vec(&r, [0.0, 0.0, 1.0]);

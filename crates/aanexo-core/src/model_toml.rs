@@ -87,7 +87,10 @@ fn as_number(v: &Value, path: &str) -> Result<f64, ModelError> {
     match v {
         Value::Float(f) => Ok(*f),
         Value::Integer(i) => Ok(*i as f64),
-        other => err(format!("{path}: expected a number, got {}", other.type_str())),
+        other => err(format!(
+            "{path}: expected a number, got {}",
+            other.type_str()
+        )),
     }
 }
 
@@ -202,7 +205,12 @@ impl Model {
         let _ = writeln!(s, "convention = \"{}\"", self.convention.as_str());
         let _ = writeln!(s, "gravity = {}", fmt_vec(&self.gravity));
         if let Some((xyz, rpy)) = self.tool_origin {
-            let _ = writeln!(s, "tool = {{ xyz = {}, rpy = {} }}", fmt_vec(&xyz), fmt_vec(&rpy));
+            let _ = writeln!(
+                s,
+                "tool = {{ xyz = {}, rpy = {} }}",
+                fmt_vec(&xyz),
+                fmt_vec(&rpy)
+            );
         }
         for l in &self.links {
             let _ = writeln!(s, "\n[[links]]");
@@ -348,16 +356,28 @@ mod tests {
         assert!(e.contains("links[3] (forearm): unknown key 'mas'"), "{e}");
         let e = paper_with("mass = 0.425", "").unwrap_err().0;
         assert_eq!(e, "links[3] (forearm).mass: missing field");
-        let e = paper_with("mass = 0.425", "mass = \"heavy\"").unwrap_err().0;
+        let e = paper_with("mass = 0.425", "mass = \"heavy\"")
+            .unwrap_err()
+            .0;
         assert_eq!(e, "links[3] (forearm).mass: expected a number, got string");
         let e = paper_with("mass = 0.425", "mass = nan").unwrap_err().0;
         assert!(e.contains("(forearm).mass: must be > 0 kg, got NaN"), "{e}");
         let e = paper_with("ixx = 0.008", "ixx = -0.008").unwrap_err().0;
-        assert!(e.contains("(forearm).inertia: must be positive-definite"), "{e}");
-        let e = paper_with("convention = \"dh\"", "convention = \"mdh\"").unwrap_err().0;
+        assert!(
+            e.contains("(forearm).inertia: must be positive-definite"),
+            "{e}"
+        );
+        let e = paper_with("convention = \"dh\"", "convention = \"mdh\"")
+            .unwrap_err()
+            .0;
         assert!(e.starts_with("model.convention"), "{e}");
-        let e = paper_with("com = [0.0, 0.0, 0.0]", "com = [0.0, 0.0]").unwrap_err().0;
-        assert!(e.contains("(shoulder_link_1).com: expected 3 numbers, got 2"), "{e}");
+        let e = paper_with("com = [0.0, 0.0, 0.0]", "com = [0.0, 0.0]")
+            .unwrap_err()
+            .0;
+        assert!(
+            e.contains("(shoulder_link_1).com: expected 3 numbers, got 2"),
+            "{e}"
+        );
         let e = Model::from_toml_str("[model\nname=").unwrap_err().0;
         assert!(e.starts_with("invalid TOML"), "{e}");
     }
@@ -377,7 +397,10 @@ mod tests {
     fn paper_inertias_warn_about_triangle_inequality() {
         let m = Model::from_toml_str(PAPER_MODEL_TOML).unwrap();
         let w = m.warnings();
-        assert!(w.iter().any(|s| s.contains("(shoulder_link_1).inertia")), "{w:?}");
+        assert!(
+            w.iter().any(|s| s.contains("(shoulder_link_1).inertia")),
+            "{w:?}"
+        );
         assert!(w.iter().any(|s| s.contains("(forearm).inertia")), "{w:?}");
         assert!(!w.iter().any(|s| s.contains("(shoulder_link_2)")), "{w:?}");
     }

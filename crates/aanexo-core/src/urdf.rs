@@ -21,7 +21,11 @@ impl Model {
     pub fn to_urdf_string(&self) -> String {
         let mut s = String::new();
         let _ = writeln!(s, "<?xml version=\"1.0\"?>");
-        let _ = writeln!(s, "<!-- written by aanexo from model '{}' -->", xml_escape(&self.name));
+        let _ = writeln!(
+            s,
+            "<!-- written by aanexo from model '{}' -->",
+            xml_escape(&self.name)
+        );
         let _ = writeln!(s, "<robot name=\"{}\">", xml_escape(&self.name));
         let _ = writeln!(s, "  <link name=\"base\"/>");
         let mut parent = "base".to_string();
@@ -30,7 +34,11 @@ impl Model {
             let lim = &l.limits;
             let continuous = lim.lower.is_infinite() && lim.upper.is_infinite();
             let kind = if continuous { "continuous" } else { "revolute" };
-            let _ = writeln!(s, "  <joint name=\"{}\" type=\"{kind}\">", xml_escape(&l.joint));
+            let _ = writeln!(
+                s,
+                "  <joint name=\"{}\" type=\"{kind}\">",
+                xml_escape(&l.joint)
+            );
             let _ = writeln!(s, "    <parent link=\"{}\"/>", xml_escape(&parent));
             let _ = writeln!(s, "    <child link=\"{}\"/>", xml_escape(&l.name));
             let _ = writeln!(
@@ -61,7 +69,11 @@ impl Model {
             let i3 = &u.inertia;
             let _ = writeln!(s, "  <link name=\"{}\">", xml_escape(&l.name));
             let _ = writeln!(s, "    <inertial>");
-            let _ = writeln!(s, "      <origin xyz=\"{}\" rpy=\"0 0 0\"/>", vec_attr(&u.com));
+            let _ = writeln!(
+                s,
+                "      <origin xyz=\"{}\" rpy=\"0 0 0\"/>",
+                vec_attr(&u.com)
+            );
             let _ = writeln!(s, "      <mass value=\"{}\"/>", num(l.mass));
             let _ = writeln!(
                 s,
@@ -81,7 +93,12 @@ impl Model {
         let _ = writeln!(s, "  <joint name=\"tool_joint\" type=\"fixed\">");
         let _ = writeln!(s, "    <parent link=\"{}\"/>", xml_escape(&parent));
         let _ = writeln!(s, "    <child link=\"tool\"/>");
-        let _ = writeln!(s, "    <origin xyz=\"{}\" rpy=\"{}\"/>", vec_attr(&xyz), vec_attr(&rpy));
+        let _ = writeln!(
+            s,
+            "    <origin xyz=\"{}\" rpy=\"{}\"/>",
+            vec_attr(&xyz),
+            vec_attr(&rpy)
+        );
         let _ = writeln!(s, "  </joint>");
         let _ = writeln!(s, "  <link name=\"tool\"/>");
         let _ = writeln!(s, "</robot>");
@@ -134,7 +151,10 @@ impl Model {
                 return err(format!(
                     "{} root links ({}): expected one connected chain",
                     many.len(),
-                    many.iter().map(|s| s.as_str()).collect::<Vec<_>>().join(", ")
+                    many.iter()
+                        .map(|s| s.as_str())
+                        .collect::<Vec<_>>()
+                        .join(", ")
                 ))
             }
         };
@@ -148,17 +168,18 @@ impl Model {
         let mut current = root;
         loop {
             let children: Vec<&UJoint> = joints.iter().filter(|j| j.parent == current).collect();
-            let j = match children.as_slice() {
-                [] => break,
-                [j] => *j,
-                many => {
-                    return err(format!(
+            let j =
+                match children.as_slice() {
+                    [] => break,
+                    [j] => *j,
+                    many => {
+                        return err(format!(
                         "link '{current}' has {} child joints ({}): aanexo handles serial chains",
                         many.len(),
                         many.iter().map(|j| j.name.as_str()).collect::<Vec<_>>().join(", ")
                     ))
-                }
-            };
+                    }
+                };
             let child_inertia = find_link(&j.child).and_then(|(_, b)| *b);
             match j.kind.as_str() {
                 "fixed" => {
@@ -295,7 +316,8 @@ fn parse_v3(s: &str, what: &str) -> Result<V3, ModelError> {
 }
 
 fn child<'a>(el: &roxmltree::Node<'a, 'a>, tag: &str) -> Option<roxmltree::Node<'a, 'a>> {
-    el.children().find(|n| n.is_element() && n.tag_name().name() == tag)
+    el.children()
+        .find(|n| n.is_element() && n.tag_name().name() == tag)
 }
 
 fn read_origin(el: &roxmltree::Node, what: &str) -> Result<(V3, V3), ModelError> {
@@ -415,12 +437,18 @@ mod tests {
         let urdf = m.to_urdf_string();
         let bad = urdf.replacen("type=\"revolute\"", "type=\"prismatic\"", 1);
         let e = Model::from_urdf_str(&bad).unwrap_err().0;
-        assert!(e.contains("joint 'shoulder_1': type 'prismatic' is not supported"), "{e}");
+        assert!(
+            e.contains("joint 'shoulder_1': type 'prismatic' is not supported"),
+            "{e}"
+        );
         let e = Model::from_urdf_str("<robot><link").unwrap_err().0;
         assert!(e.starts_with("not valid XML"), "{e}");
         let bad = urdf.replacen("<mass value=\"0.425\"/>", "<mass value=\"heavy\"/>", 1);
         let e = Model::from_urdf_str(&bad).unwrap_err().0;
-        assert!(e.contains("link 'forearm' <mass value>: expected a number"), "{e}");
+        assert!(
+            e.contains("link 'forearm' <mass value>: expected a number"),
+            "{e}"
+        );
         let bad = urdf.replacen("<mass value=\"0.425\"/>", "<mass value=\"-1\"/>", 1);
         let e = Model::from_urdf_str(&bad).unwrap_err().0;
         assert!(e.contains("(forearm).mass: must be > 0"), "{e}");

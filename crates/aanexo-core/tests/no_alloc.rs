@@ -46,7 +46,11 @@ fn count<F: FnMut()>(mut f: F) -> usize {
 fn dynamics_calls_allocate_nothing() {
     let model = Model::from_toml_str(PAPER_MODEL_TOML).unwrap();
     let mut data = Data::new(&model);
-    let (q, qd, qdd) = ([0.3, -0.5, 0.8, 1.1], [0.4, -0.2, 0.7, -1.3], [1.0, 0.5, -0.8, 2.0]);
+    let (q, qd, qdd) = (
+        [0.3, -0.5, 0.8, 1.1],
+        [0.4, -0.2, 0.7, -1.3],
+        [1.0, 0.5, -0.8, 2.0],
+    );
     let f_tip = [0.1, 0.2, 0.3, 1.0, 2.0, 3.0];
     // The counter itself must see an allocation, or the test proves nothing.
     assert_eq!(count(|| drop(std::hint::black_box(vec![1u8; 16]))), 1);

@@ -38,7 +38,14 @@ fn inertia_rate(i6: &M6, v: &V6) -> M6 {
         let aw = cross(a, w);
         let bv = cross(b, l);
         let bw = cross(b, w);
-        x[r] = [aw[0] + bv[0], aw[1] + bv[1], aw[2] + bv[2], bw[0], bw[1], bw[2]];
+        x[r] = [
+            aw[0] + bv[0],
+            aw[1] + bv[1],
+            aw[2] + bv[2],
+            bw[0],
+            bw[1],
+            bw[2],
+        ];
     }
     let mut out = [[0.0; 6]; 6];
     for r in 0..6 {

@@ -66,12 +66,7 @@ pub fn rnea<'a>(
 }
 
 /// `h(q) = g(q) + J(q)ᵀ F_tip`: RNEA with `q̇ = q̈ = 0`, written to and returned from `data.tau`.
-pub fn gravity<'a>(
-    model: &Model,
-    data: &'a mut Data,
-    q: &[f64],
-    f_tip: Option<&V6>,
-) -> &'a [f64] {
+pub fn gravity<'a>(model: &Model, data: &'a mut Data, q: &[f64], f_tip: Option<&V6>) -> &'a [f64] {
     const ZERO: [f64; crate::model::MAX_DOF] = [0.0; crate::model::MAX_DOF];
     let zero = &ZERO[..model.dof()];
     rnea(model, data, q, zero, zero, f_tip)

@@ -27,7 +27,15 @@ fn paper() -> Model {
 pub(crate) fn seven_dof() -> Model {
     let mut s = String::from("[model]\nname = \"seven\"\nconvention = \"urdf\"\n");
     s.push_str("tool = { xyz = [0.05, 0.0, 0.1], rpy = [0.0, 0.3, 0.0] }\n");
-    let axes = ["[0, 0, 1]", "[0, 1, 0]", "[0, 0, -1]", "[1, 0, 0]", "[0, 0.6, 0.8]", "[0, 1, 0]", "[0, 0, 1]"];
+    let axes = [
+        "[0, 0, 1]",
+        "[0, 1, 0]",
+        "[0, 0, -1]",
+        "[1, 0, 0]",
+        "[0, 0.6, 0.8]",
+        "[0, 1, 0]",
+        "[0, 0, 1]",
+    ];
     for (i, ax) in axes.iter().enumerate() {
         let k = i as f64;
         s.push_str(&format!(
@@ -66,7 +74,11 @@ fn check_model(model: &Model, seed: u64) {
             for j in 0..n {
                 s += m[i * n + j] * qdd[j] + c[i * n + j] * qd[j];
             }
-            assert!((s - tau[i]).abs() < 1e-10, "rnea row {i}: {s} vs {}", tau[i]);
+            assert!(
+                (s - tau[i]).abs() < 1e-10,
+                "rnea row {i}: {s} vs {}",
+                tau[i]
+            );
         }
         // g from the composite pass equals RNEA at rest.
         let g2 = gravity(model, &mut data, &q, None).to_vec();
@@ -94,7 +106,11 @@ fn check_model(model: &Model, seed: u64) {
                     cij += 0.5 * (dm[k][i * n + j] + dm[j][i * n + k] - dm[i][j * n + k]) * qd[k];
                     mdot += dm[k][i * n + j] * qd[k];
                 }
-                assert!((cij - c[i * n + j]).abs() < 1e-7, "C[{i}][{j}] {} vs {cij}", c[i * n + j]);
+                assert!(
+                    (cij - c[i * n + j]).abs() < 1e-7,
+                    "C[{i}][{j}] {} vs {cij}",
+                    c[i * n + j]
+                );
                 // (Ṁ − 2C) skew: N_ij + N_ji = 0.
                 let mut mdot_ji = 0.0;
                 for k in 0..n {
@@ -130,13 +146,22 @@ fn paper_model_hangs_down_at_zero() {
     let mut data = Data::new(&model);
     let q = [0.0; 4];
     let g = gravity(&model, &mut data, &q, None).to_vec();
-    assert!(g.iter().all(|t| t.abs() < 1e-12), "no gravity torque hanging straight: {g:?}");
+    assert!(
+        g.iter().all(|t| t.abs() < 1e-12),
+        "no gravity torque hanging straight: {g:?}"
+    );
     let tip = tool_pose(&model, &q).p;
     // Shoulder at z = −0.275 ... the hand 0.413 + 0.297 below it.
     assert!(tip[0].abs() < 1e-12 && tip[1].abs() < 1e-12, "{tip:?}");
     assert!((tip[2] - (-0.275 - 0.413 - 0.297)).abs() < 1e-12, "{tip:?}");
     // Elbow at 90°: the forearm is horizontal, gravity torque m4 g a4 = 0.425 · 9.81 · 0.297.
-    let g = gravity(&model, &mut data, &[0.0, 0.0, 0.0, std::f64::consts::FRAC_PI_2], None).to_vec();
+    let g = gravity(
+        &model,
+        &mut data,
+        &[0.0, 0.0, 0.0, std::f64::consts::FRAC_PI_2],
+        None,
+    )
+    .to_vec();
     assert!((g[3].abs() - 0.425 * 9.81 * 0.297).abs() < 1e-12, "{g:?}");
 }
 
@@ -144,7 +169,8 @@ fn paper_model_hangs_down_at_zero() {
 fn general_axis_matches_rotated_frames() {
     // A joint about x stated with axis = [1, 0, 0] equals the same joint stated about z with its
     // frame rotated so that z points along the old x.
-    let base = "[model]\nname = \"a\"\nconvention = \"urdf\"\n\n[[links]]\nname = \"l\"\njoint = \"j\"\n";
+    let base =
+        "[model]\nname = \"a\"\nconvention = \"urdf\"\n\n[[links]]\nname = \"l\"\njoint = \"j\"\n";
     let tail = "mass = 1.5\ncom = [0.0, 0.1, 0.2]\n\
                 inertia = { ixx = 0.02, iyy = 0.03, izz = 0.04, ixy = 0.0, ixz = 0.0, iyz = 0.0 }\n\
                 limits = { velocity = 5.0, effort = 50.0 }\n";

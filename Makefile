@@ -1,0 +1,52 @@
+# aanexo: `make run` (the main job) and `make test` (everything) work on a fresh machine:
+# they create .venv if missing, install what they need from this project's own files, and build
+# the Rust extension in release mode.
+
+PYTHON ?= python3
+VENV   := .venv
+PY     := $(VENV)/bin/python
+BIN    := $(VENV)/bin
+STAMP  := $(VENV)/.aanexo-deps
+OUT    ?= results
+
+.PHONY: run test build rust-test lint py-test bench fmt clean
+
+$(STAMP): pyproject.toml
+	test -x $(PY) || $(PYTHON) -m venv $(VENV)
+	$(PY) -m pip install --quiet --upgrade pip
+	$(PY) -m pip install --quiet "maturin>=1.5,<2"
+	touch $@
+
+# Build the extension (release) into the venv, with the dev extras (test oracles, linters).
+build: $(STAMP)
+	VIRTUAL_ENV=$(abspath $(VENV)) $(BIN)/maturin develop --release --quiet --extras dev
+
+run: build
+	$(BIN)/aanexo model show paper
+	$(BIN)/aanexo model export-urdf paper -o $(OUT)/paper.urdf
+
+rust-test:
+	cargo test -p aanexo-core --release
+
+lint: build
+	cargo fmt --all -- --check
+	cargo clippy --workspace --all-targets --release -- -D warnings
+	$(BIN)/ruff check .
+	$(BIN)/ruff format --check .
+
+py-test: build
+	$(BIN)/pytest -q
+
+test: rust-test lint py-test
+
+bench: build
+	cargo bench -p aanexo-core --bench dynamics
+	$(PY) benchmarks/dynamics_vs_pinocchio.py
+
+fmt: $(STAMP)
+	cargo fmt --all
+	$(BIN)/ruff format .
+	$(BIN)/ruff check --fix .
+
+clean:
+	rm -rf target $(VENV) $(OUT) python/aanexo/*.so

@@ -1,0 +1,16 @@
+"""aanexo — assist-as-needed control of rehabilitation exoskeletons.
+
+The system of Delgado, Gonzalez & Yihun (*Machines* 2023, 11, 671) as real software: RNEA
+dynamics with an Echeandia–Wensing Coriolis matrix, a sliding-mode controller, sEMG muscle
+effort and a Mamdani fuzzy system, on a Rust core.
+
+>>> import aanexo
+>>> model = aanexo.Model.paper()
+>>> model.dof
+4
+"""
+
+from aanexo._core import __version__
+from aanexo.model import Model, ModelError, load_model
+
+__all__ = ["Model", "ModelError", "load_model", "__version__"]

@@ -1,0 +1,137 @@
+"""Robot models: loading, saving and the dynamics calls.
+
+A :class:`Model` is a serial chain of revolute joints. It loads from aanexo's TOML format (DH rows
+or URDF-style joint origins, see ``docs/model.md``) or from URDF, and saves to both. The dynamics
+run in the Rust core; every method takes and returns numpy arrays.
+"""
+
+from __future__ import annotations
+
+import os
+from importlib import resources
+from pathlib import Path
+
+import numpy as np
+
+from aanexo import _core
+
+ModelError = _core.ModelError
+"""Raised for a model that cannot be used; the message names the file and field."""
+
+BUNDLED = ("paper",)
+
+
+def _read(path: str | os.PathLike) -> str:
+    p = Path(path)
+    try:
+        return p.read_text(encoding="utf-8")
+    except FileNotFoundError:
+        raise ModelError(f"{p}: no such file") from None
+    except IsADirectoryError:
+        raise ModelError(f"{p}: is a directory, expected a model file") from None
+    except UnicodeDecodeError:
+        raise ModelError(f"{p}: not a text file") from None
+    except OSError as e:
+        raise ModelError(f"{p}: cannot read ({e.strerror})") from None
+
+
+class Model(_core.Model):
+    """A serial revolute chain and its rigid-body dynamics.
+
+    Build one with :meth:`paper`, :meth:`from_toml` or :meth:`from_urdf`. The dynamics methods
+    (``rnea``, ``gravity``, ``mass_matrix``, ``coriolis_matrix``, ``forward_dynamics``,
+    ``controller_terms``) take joint vectors of shape ``(dof,)`` and an optional end-effector
+    wrench ``f_tip = (m, f)`` of shape ``(6,)`` in the end-effector frame (the wrench the robot
+    applies to the environment, so ``h = g + Jᵀ f_tip``).
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> m = Model.paper()
+    >>> tau = m.rnea(np.zeros(4), np.zeros(4), np.zeros(4))
+    >>> bool(np.allclose(tau, 0.0))  # hanging straight down: no gravity torque
+    True
+    """
+
+    __slots__ = ()
+
+    @classmethod
+    def paper(cls) -> Model:
+        """The exoskeleton of the paper: Tables 1–2 read as SPEC §1 (``data/paper.toml``)."""
+        return cls.bundled("paper")
+
+    @classmethod
+    def bundled(cls, name: str) -> Model:
+        """A model shipped with aanexo, by name (one of :data:`BUNDLED`)."""
+        if name not in BUNDLED:
+            raise ModelError(f"unknown bundled model '{name}' (known: {', '.join(BUNDLED)})")
+        text = resources.files("aanexo.data").joinpath(f"{name}.toml").read_text("utf-8")
+        return cls(text, "toml")
+
+    @classmethod
+    def from_toml(cls, path: str | os.PathLike) -> Model:
+        """Load an aanexo TOML model file."""
+        return cls._from_text(_read(path), "toml", path)
+
+    @classmethod
+    def from_urdf(cls, path: str | os.PathLike) -> Model:
+        """Load a serial revolute chain from URDF (fixed joints are folded in)."""
+        return cls._from_text(_read(path), "urdf", path)
+
+    @classmethod
+    def _from_text(cls, text: str, fmt: str, path: str | os.PathLike) -> Model:
+        try:
+            return cls(text, fmt)
+        except ModelError as e:
+            raise ModelError(f"{path}: {e}") from None
+
+    def to_toml(self, path: str | os.PathLike) -> None:
+        """Write the model as TOML, in the convention it was stated in (reads back identical)."""
+        Path(path).write_text(self.to_toml_string(), encoding="utf-8")
+
+    def to_urdf(self, path: str | os.PathLike) -> None:
+        """Write the model as URDF (loads in Pinocchio, MuJoCo and ROS tools)."""
+        Path(path).write_text(self.to_urdf_string(), encoding="utf-8")
+
+    @property
+    def effort_limits(self) -> np.ndarray:
+        """Per-joint torque limit, N·m."""
+        return self.limits[:, 3].copy()
+
+    def summary(self) -> str:
+        """A human-readable description: links, masses, inertias, limits and warnings."""
+        lines = [
+            f"model {self.name!r}: {self.dof} revolute joints, stated as {self.convention}",
+            f"gravity {np.array2string(self.gravity_vector, precision=3)} m/s²,"
+            f" total mass {self.masses.sum():.3f} kg",
+            "",
+            f"{'joint':<12} {'link':<16} {'mass kg':>8} {'lower':>8} {'upper':>8}"
+            f" {'vel rad/s':>9} {'effort N·m':>10}",
+        ]
+        for joint, link, mass, lim in zip(
+            self.joint_names, self.link_names, self.masses, self.limits, strict=True
+        ):
+            lines.append(
+                f"{joint:<12} {link:<16} {mass:8.3f} {lim[0]:8.3f} {lim[1]:8.3f}"
+                f" {lim[2]:9.2f} {lim[3]:10.2f}"
+            )
+        tip = self.tool_pose(np.zeros(self.dof))[:3, 3]
+        lines += ["", f"end effector at q = 0: {np.array2string(tip, precision=4)} m"]
+        warnings = self.validate()
+        lines += [f"warning: {w}" for w in warnings] if warnings else ["no warnings"]
+        return "\n".join(lines)
+
+
+def load_model(spec: str | os.PathLike) -> Model:
+    """A model from a bundled name (``"paper"``), a ``.toml`` path or a ``.urdf`` path."""
+    s = str(spec)
+    if s in BUNDLED:
+        return Model.bundled(s)
+    suffix = Path(s).suffix.lower()
+    if suffix == ".toml":
+        return Model.from_toml(s)
+    if suffix == ".urdf":
+        return Model.from_urdf(s)
+    raise ModelError(
+        f"{s}: expected a .toml or .urdf model file or a bundled name ({', '.join(BUNDLED)})"
+    )
