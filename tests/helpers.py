@@ -2,9 +2,10 @@
 
 from __future__ import annotations
 
-import aanexo
 import numpy as np
 import pinocchio as pin
+
+import aanexo
 
 SEVEN_DOF_TOML = """
 [model]

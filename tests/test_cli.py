@@ -5,8 +5,9 @@ from __future__ import annotations
 import subprocess
 import sys
 
-import aanexo
 import pytest
+
+import aanexo
 from aanexo.cli import main
 
 

@@ -2,11 +2,12 @@
 
 from __future__ import annotations
 
-import aanexo
 import numpy as np
 import pinocchio as pin
 import pytest
 from helpers import full, pin_fext, pinocchio_of, seven_dof
+
+import aanexo
 
 N_STATES = 120
 TOL = 1e-10

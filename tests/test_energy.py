@@ -2,11 +2,12 @@
 
 from __future__ import annotations
 
-import aanexo
 import numpy as np
 import pinocchio as pin
 from helpers import pinocchio_of
 from scipy.integrate import solve_ivp
+
+import aanexo
 
 
 def test_unforced_motion_conserves_energy():

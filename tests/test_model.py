@@ -2,12 +2,13 @@
 
 from __future__ import annotations
 
-import aanexo
 import numpy as np
 import pinocchio as pin
 import pytest
-from aanexo import Model, ModelError, load_model
 from helpers import full, seven_dof
+
+import aanexo
+from aanexo import Model, ModelError, load_model
 
 
 @pytest.fixture

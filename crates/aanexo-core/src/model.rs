@@ -27,7 +27,9 @@
 //! link's frame) and `axis = [x, y, z]`, and `[model] tool = { xyz, rpy }` places the end effector
 //! in the last link's frame. The inertia is always about the centre of mass.
 
-use crate::spatial::{dot3, matrix_to_rpy, rot_x, rot_z, BodyInertia, Pose, IDENTITY3, M3, M6, V3};
+use crate::spatial::{
+    dot3, matrix_to_rpy, rot_x, rot_z, BodyInertia, Inertia, Pose, IDENTITY3, M3, V3,
+};
 use std::fmt;
 
 /// A model that cannot be built: the message names the link and field.
@@ -114,7 +116,8 @@ pub struct Model {
     pub(crate) joint_origin: Vec<Pose>,
     pub(crate) joint_sign: Vec<f64>,
     pub(crate) body: Vec<BodyInertia>,
-    pub(crate) spatial_inertia: Vec<M6>,
+    /// Link inertia about the link frame's origin (RNEA's `G_i`).
+    pub(crate) spatial_inertia: Vec<Inertia>,
     pub(crate) tool: Pose,
     warnings: Vec<String>,
 }
@@ -164,7 +167,7 @@ impl Model {
             }
         }
         let (joint_origin, joint_sign, body, tool) = compile(&links, tool_origin);
-        let spatial_inertia = body.iter().map(|b| b.spatial()).collect();
+        let spatial_inertia = body.iter().map(|b| b.about_origin()).collect();
         Ok(Model {
             name: name.into(),
             convention,

@@ -255,28 +255,6 @@ pub fn mul6(m: &M6, v: &V6) -> V6 {
     r
 }
 
-/// `mᵀ v`.
-#[inline(always)]
-pub fn mul6_t(m: &M6, v: &V6) -> V6 {
-    let mut r = [0.0; 6];
-    for (k, row) in m.iter().enumerate() {
-        let vk = v[k];
-        for j in 0..6 {
-            r[j] += row[j] * vk;
-        }
-    }
-    r
-}
-
-#[inline(always)]
-pub fn add6_assign(a: &mut M6, b: &M6) {
-    for i in 0..6 {
-        for j in 0..6 {
-            a[i][j] += b[i][j];
-        }
-    }
-}
-
 /// A rigid body's inertia in compact form: mass, centre of mass `c` and the rotational inertia
 /// `I_c` about the centre of mass, both in the frame the body is expressed in.
 #[derive(Clone, Copy, Debug, PartialEq)]
@@ -297,23 +275,56 @@ impl BodyInertia {
         }
     }
 
-    /// The 6×6 spatial inertia about the frame origin, `G = [[I_c − m[c]², m[c]], [m[c]ᵀ, m·1]]`,
-    /// so that `(L, p) = G (ω, v)`. With `c = 0` it is the paper's `diag(I_b, m·1)`.
-    pub fn spatial(&self) -> M6 {
+    /// The spatial inertia about the frame origin, `G = [[I_c − m[c]², m[c]], [m[c]ᵀ, m·1]]`, so
+    /// that `(L, p) = G (ω, v)`. With `c = 0` it is the paper's `diag(I_b, m·1)`.
+    #[inline(always)]
+    pub fn about_origin(&self) -> Inertia {
+        let pa = parallel_axis(self.mass, self.com);
+        let mut i = self.inertia_com;
+        for k in 0..3 {
+            for l in 0..3 {
+                i[k][l] += pa[k][l];
+            }
+        }
+        Inertia {
+            m: self.mass,
+            h: scale3(self.mass, self.com),
+            i,
+        }
+    }
+
+    /// The time derivative of [`BodyInertia::about_origin`] when the body moves with twist `t`
+    /// (in the same frame, whose origin is fixed): mass 0, `ḣ = m ċ` with `ċ = v + ω × c`, and
+    /// `d/dt Ī = [ω] I_c − I_c [ω] + m (2 (c·ċ) 1 − ċ cᵀ − c ċᵀ)`. As a matrix this is
+    /// `İ = (V ×*) G − G (V ×)`.
+    #[inline(always)]
+    pub fn rate_about_origin(&self, t: &V6) -> Inertia {
+        let (w, v) = ([t[0], t[1], t[2]], [t[3], t[4], t[5]]);
         let m = self.mass;
         let c = self.com;
-        let sc = skew(c);
-        let mut g = [[0.0; 6]; 6];
-        let sc2 = mat_mul(&sc, &sc);
-        for i in 0..3 {
-            for j in 0..3 {
-                g[i][j] = self.inertia_com[i][j] - m * sc2[i][j];
-                g[i][j + 3] = m * sc[i][j];
-                g[i + 3][j] = m * sc[j][i];
+        let cdot = add3(v, cross(w, c));
+        // W = [ω] I_c column by column; [ω] I_c − I_c [ω] = W + Wᵀ as I_c is symmetric.
+        let ic = &self.inertia_com;
+        let mut wm = [[0.0; 3]; 3];
+        for col in 0..3 {
+            let x = cross(w, [ic[0][col], ic[1][col], ic[2][col]]);
+            for row in 0..3 {
+                wm[row][col] = x[row];
             }
-            g[i + 3][i + 3] = m;
         }
-        g
+        let ccd = dot3(c, cdot);
+        let mut i = [[0.0; 3]; 3];
+        for k in 0..3 {
+            for l in 0..3 {
+                i[k][l] = wm[k][l] + wm[l][k] - m * (cdot[k] * c[l] + c[k] * cdot[l]);
+            }
+            i[k][k] += 2.0 * m * ccd;
+        }
+        Inertia {
+            m: 0.0,
+            h: scale3(m, cdot),
+            i,
+        }
     }
 
     /// The sum of two bodies expressed in the same frame (parallel-axis theorem).
@@ -357,12 +368,126 @@ impl BodyInertia {
     }
 }
 
+/// A spatial inertia about a frame's origin in compact form: mass `m`, first moment `h = m c`
+/// and the rotational inertia about the origin `Ī = I_c − m[c]²`. As a 6×6 matrix it is
+/// `[[Ī, [h]], [[h]ᵀ, m·1]]`; sums of inertias (composite bodies) and their time derivatives stay
+/// in this form, and products with twists cost a third of the dense 6×6 product.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Inertia {
+    pub m: f64,
+    pub h: V3,
+    pub i: M3,
+}
+
+impl Inertia {
+    pub const ZERO: Inertia = Inertia {
+        m: 0.0,
+        h: [0.0; 3],
+        i: [[0.0; 3]; 3],
+    };
+
+    #[inline(always)]
+    pub fn add_assign(&mut self, o: &Inertia) {
+        self.m += o.m;
+        for k in 0..3 {
+            self.h[k] += o.h[k];
+            for l in 0..3 {
+                self.i[k][l] += o.i[k][l];
+            }
+        }
+    }
+
+    /// `G V = (Ī ω + h × v, m v − h × ω)`: the momentum of a twist, or the force of an acceleration.
+    #[inline(always)]
+    pub fn mul(&self, t: &V6) -> V6 {
+        let (w, v) = ([t[0], t[1], t[2]], [t[3], t[4], t[5]]);
+        let a = add3(mat_vec(&self.i, w), cross(self.h, v));
+        let hw = cross(self.h, w);
+        [
+            a[0],
+            a[1],
+            a[2],
+            self.m * v[0] - hw[0],
+            self.m * v[1] - hw[1],
+            self.m * v[2] - hw[2],
+        ]
+    }
+
+    /// The dense 6×6 matrix (for tests and exports).
+    pub fn to_matrix(&self) -> M6 {
+        let sh = skew(self.h);
+        let mut g = [[0.0; 6]; 6];
+        for r in 0..3 {
+            for c in 0..3 {
+                g[r][c] = self.i[r][c];
+                g[r][c + 3] = sh[r][c];
+                g[r + 3][c] = sh[c][r];
+            }
+            g[r + 3][r + 3] = self.m;
+        }
+        g
+    }
+}
+
+/// `m ((c·c) 1 − c cᵀ)`, i.e. `−m [c]²`: the parallel-axis term.
+#[inline(always)]
+fn parallel_axis(m: f64, c: V3) -> M3 {
+    let cc = dot3(c, c);
+    let mut r = [[0.0; 3]; 3];
+    for k in 0..3 {
+        for l in 0..3 {
+            r[k][l] = -m * c[k] * c[l];
+        }
+        r[k][k] += m * cc;
+    }
+    r
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
 
     fn close(a: &[f64], b: &[f64], tol: f64) -> bool {
         a.iter().zip(b).all(|(x, y)| (x - y).abs() <= tol)
+    }
+
+    #[test]
+    fn inertia_rate_matches_dense_formula() {
+        // İ = (V×*) G − G (V×), with (V×*) = −(V×)ᵀ, against the compact derivative.
+        let b = BodyInertia {
+            mass: 1.7,
+            com: [0.1, -0.2, 0.3],
+            inertia_com: [
+                [0.05, 0.002, -0.01],
+                [0.002, 0.04, 0.003],
+                [-0.01, 0.003, 0.03],
+            ],
+        };
+        let t = [0.3, -0.7, 0.5, 0.2, 0.4, -0.9];
+        let g = b.about_origin().to_matrix();
+        let mut crm = [[0.0; 6]; 6];
+        for j in 0..6 {
+            let mut e = [0.0; 6];
+            e[j] = 1.0;
+            let col = ad(&t, &e);
+            for i in 0..6 {
+                crm[i][j] = col[i];
+            }
+        }
+        let rate = b.rate_about_origin(&t).to_matrix();
+        for i in 0..6 {
+            for j in 0..6 {
+                let mut dense = 0.0;
+                for k in 0..6 {
+                    dense += -crm[k][i] * g[k][j] - g[i][k] * crm[k][j];
+                }
+                assert!(
+                    (dense - rate[i][j]).abs() < 1e-14,
+                    "({i},{j}) {dense} vs {}",
+                    rate[i][j]
+                );
+            }
+        }
     }
 
     #[test]
@@ -411,10 +536,15 @@ mod tests {
             com: [0.0, 0.0, 0.5],
             inertia_com: [[0.0; 3]; 3],
         };
-        let g = b.spatial();
+        let g = b.about_origin();
         // Rotation about x through the origin: I_xx = m d² = 0.5; momentum p = m ω × c.
-        assert!((g[0][0] - 0.5).abs() < 1e-15);
-        let mom = mul6(&g, &[1.0, 0.0, 0.0, 0.0, 0.0, 0.0]);
+        assert!((g.i[0][0] - 0.5).abs() < 1e-15);
+        let mom = g.mul(&[1.0, 0.0, 0.0, 0.0, 0.0, 0.0]);
+        assert!(close(
+            &mom,
+            &mul6(&g.to_matrix(), &[1.0, 0.0, 0.0, 0.0, 0.0, 0.0]),
+            1e-15
+        ));
         assert!(close(&mom[3..], &[0.0, -1.0, 0.0], 1e-15));
         let both = b.combine(&b);
         assert!((both.mass - 4.0).abs() < 1e-15 && close(&both.com, &[0.0, 0.0, 0.5], 1e-15));

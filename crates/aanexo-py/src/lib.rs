@@ -4,7 +4,7 @@
 use aanexo_core::dynamics as dyn_;
 use aanexo_core::{Data, Model};
 use numpy::ndarray::Array2;
-use numpy::{IntoPyArray, PyArray1, PyArray2, PyReadonlyArray1, PyUntypedArrayMethods};
+use numpy::{IntoPyArray, PyArray1, PyArray2, PyArrayMethods, PyUntypedArrayMethods};
 use pyo3::create_exception;
 use pyo3::exceptions::{PyTypeError, PyValueError};
 use pyo3::prelude::*;
@@ -33,17 +33,20 @@ impl Arg {
 
 fn vector(obj: &Bound<'_, PyAny>, name: &str, n: usize) -> PyResult<Arg> {
     let mut buf = [0.0; MAX_DOF];
-    if let Ok(arr) = obj.extract::<PyReadonlyArray1<f64>>() {
+    if let Ok(arr) = obj.cast::<PyArray1<f64>>() {
         let len = arr.len();
         if len != n {
             return Err(PyValueError::new_err(format!(
                 "{name}: expected shape ({n},), got ({len},)"
             )));
         }
-        match arr.as_slice() {
+        // SAFETY: the GIL is held and the values are copied out at once, before any Python code
+        // can run and mutate the array; strided arrays take the element-wise path.
+        match unsafe { arr.as_slice() } {
             Ok(s) => buf[..n].copy_from_slice(s),
             Err(_) => {
-                for (b, v) in buf.iter_mut().zip(arr.as_array().iter()) {
+                let view = unsafe { arr.as_array() };
+                for (b, v) in buf.iter_mut().zip(view.iter()) {
                     *b = *v;
                 }
             }
@@ -101,9 +104,12 @@ fn wrench(obj: Option<&Bound<'_, PyAny>>) -> PyResult<Option<[f64; 6]>> {
 }
 
 fn square<'py>(py: Python<'py>, n: usize, m: &[f64]) -> Bound<'py, PyArray2<f64>> {
-    Array2::from_shape_vec((n, n), m.to_vec())
-        .expect("n × n")
-        .into_pyarray(py)
+    // SAFETY: a new C-contiguous array, filled completely before it is handed to Python.
+    unsafe {
+        let arr = PyArray2::<f64>::new(py, [n, n], false);
+        arr.as_slice_mut().expect("contiguous").copy_from_slice(m);
+        arr
+    }
 }
 
 /// The rigid-body model of a serial revolute chain and its dynamics (aanexo-core).

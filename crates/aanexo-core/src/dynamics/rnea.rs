@@ -7,7 +7,7 @@
 
 use super::{check_len, Data};
 use crate::model::Model;
-use crate::spatial::{ad, ad_t, mul6, V6};
+use crate::spatial::{ad, ad_t, V6};
 
 /// Inverse dynamics `τ = M q̈ + C q̇ + g + Jᵀ F_tip`, written to and returned from `data.tau`.
 pub fn rnea<'a>(
@@ -52,8 +52,8 @@ pub fn rnea<'a>(
     for i in (0..n).rev() {
         let gi = &model.spatial_inertia[i];
         let (v, a) = (&data.twist[i], &data.accel[i]);
-        let ga = mul6(gi, a);
-        let gv = mul6(gi, v);
+        let ga = gi.mul(a);
+        let gv = gi.mul(v);
         let cor = ad_t(v, &gv);
         let mut f = [0.0; 6];
         for k in 0..6 {
