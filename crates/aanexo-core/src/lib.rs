@@ -9,6 +9,7 @@
 #![allow(clippy::needless_range_loop)]
 
 pub mod dynamics;
+pub mod fuzzy;
 pub mod model;
 mod model_toml;
 pub mod spatial;

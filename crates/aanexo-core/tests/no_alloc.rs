@@ -4,29 +4,32 @@
 use aanexo_core::dynamics::{
     controller_terms, coriolis_matrix, forward_dynamics, gravity, mass_matrix, rnea,
 };
+use aanexo_core::fuzzy::{FuzzySystem, PAPER_FIS};
 use aanexo_core::{Data, Model, PAPER_MODEL_TOML};
 use std::alloc::{GlobalAlloc, Layout, System};
 use std::cell::Cell;
-use std::sync::atomic::{AtomicUsize, Ordering};
 
 struct Counting;
-static ALLOCS: AtomicUsize = AtomicUsize::new(0);
+// Both per thread: the test harness runs tests on parallel threads.
 thread_local!(static ARMED: Cell<bool> = const { Cell::new(false) });
+thread_local!(static ALLOCS: Cell<usize> = const { Cell::new(0) });
+
+fn bump() {
+    if ARMED.with(|a| a.get()) {
+        ALLOCS.with(|n| n.set(n.get() + 1));
+    }
+}
 
 unsafe impl GlobalAlloc for Counting {
     unsafe fn alloc(&self, layout: Layout) -> *mut u8 {
-        if ARMED.with(|a| a.get()) {
-            ALLOCS.fetch_add(1, Ordering::SeqCst);
-        }
+        bump();
         System.alloc(layout)
     }
     unsafe fn dealloc(&self, ptr: *mut u8, layout: Layout) {
         System.dealloc(ptr, layout)
     }
     unsafe fn realloc(&self, ptr: *mut u8, layout: Layout, new: usize) -> *mut u8 {
-        if ARMED.with(|a| a.get()) {
-            ALLOCS.fetch_add(1, Ordering::SeqCst);
-        }
+        bump();
         System.realloc(ptr, layout, new)
     }
 }
@@ -35,11 +38,11 @@ unsafe impl GlobalAlloc for Counting {
 static GLOBAL: Counting = Counting;
 
 fn count<F: FnMut()>(mut f: F) -> usize {
-    let before = ALLOCS.load(Ordering::SeqCst);
+    let before = ALLOCS.with(|n| n.get());
     ARMED.with(|a| a.set(true));
     f();
     ARMED.with(|a| a.set(false));
-    ALLOCS.load(Ordering::SeqCst) - before
+    ALLOCS.with(|n| n.get()) - before
 }
 
 #[test]
@@ -65,4 +68,18 @@ fn dynamics_calls_allocate_nothing() {
         }
     });
     assert_eq!(n, 0, "the dynamics calls allocated {n} times");
+}
+
+#[test]
+fn fuzzy_evaluation_allocates_nothing() {
+    let fis = FuzzySystem::from_fis_str(PAPER_FIS).unwrap();
+    let mut ws = fis.workspace();
+    let mut out = [0.0];
+    let n = count(|| {
+        for k in 0..1000 {
+            let e = -0.1 + 0.0002 * k as f64;
+            fis.evaluate(&[e, (k % 101) as f64], &mut out, &mut ws);
+        }
+    });
+    assert_eq!(n, 0, "fuzzy evaluation allocated {n} times");
 }
