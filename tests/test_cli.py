@@ -75,4 +75,65 @@ def test_unwritable_output_is_one_line_with_status_2(tmp_path):
     target.mkdir()
     r = run("model", "export-urdf", "-o", str(target))
     assert r.returncode == 2 and len(r.stderr.strip().splitlines()) == 1
-    assert "cannot write" in r.stderr
+    assert "is a directory, expected a file name" in r.stderr
+
+
+def test_fis_show_and_eval(capsys):
+    assert main(["fis", "show", "paper"]) == 0
+    out = capsys.readouterr().out
+    assert "3. if error is M and effort is High then lambda is Low (weight 1)" in out
+    assert main(["fis", "eval", "paper", "0", "90"]) == 0
+    assert capsys.readouterr().out.strip() == "lambda = 1.692745456"
+    assert main(["fis", "eval", "paper", "4", "50"]) == 0
+    cap = capsys.readouterr()
+    assert "input 'error' = 4 is outside its range" in cap.err
+
+
+def test_fis_eval_csv(tmp_path, capsys):
+    src = tmp_path / "in.csv"
+    src.write_text("effort,error,note\n90,0,a\n50,0.01,b\n10,-0.2,c\n")
+    out = tmp_path / "out" / "lam.csv"
+    assert main(["fis", "eval", "paper", "--csv", str(src), "-o", str(out)]) == 0
+    lines = out.read_text().splitlines()
+    assert lines[0] == "error,effort,lambda,flags"
+    fis = aanexo.FuzzySystem.paper()
+    row = lines[3].split(",")
+    assert float(row[2]) == fis.evaluate([-0.2, 10])[0] and row[3] == "0"
+
+
+@pytest.mark.parametrize(
+    ("args", "fragment"),
+    [
+        (["fis", "eval", "paper", "1"], "expected 2 values (error, effort), got 1"),
+        (["fis", "show", "none.fis"], "none.fis: no such file"),
+        (["fis", "eval", "paper", "--csv", "none.csv", "-o", "x.csv"], "none.csv: no such file"),
+        (["fis", "eval", "paper", "--csv", "in.csv"], "--csv needs -o/--output"),
+        (["fis", "surface", "paper", "-o", "s.png", "--inputs", "0", "0"], "two different inputs"),
+    ],
+)
+def test_fis_user_errors(args, fragment, tmp_path, monkeypatch):
+    monkeypatch.chdir(tmp_path)
+    r = run(*args)
+    assert r.returncode == 2 and r.stdout == ""
+    lines = r.stderr.strip().splitlines()
+    assert len(lines) == 1 and fragment in lines[0], r.stderr
+
+
+def test_fis_eval_csv_bad_cells(tmp_path):
+    src = tmp_path / "in.csv"
+    src.write_text("error,effort\n0,50\n0.1,lots\n")
+    r = run("fis", "eval", "paper", "--csv", str(src), "-o", str(tmp_path / "o.csv"))
+    assert r.returncode == 2
+    assert r.stderr.strip().endswith("row 3, column 'effort': 'lots' is not a number")
+    src.write_text("error\n0\n")
+    r = run("fis", "eval", "paper", "--csv", str(src), "-o", str(tmp_path / "o.csv"))
+    assert r.returncode == 2 and "no column 'effort' (columns: error)" in r.stderr
+
+
+def test_fis_surface_writes_png(tmp_path):
+    out = tmp_path / "surface.png"
+    assert (
+        main(["fis", "surface", "paper", "-o", str(out), "--points", "31", "--xlim", "-0.1", "0.1"])
+        == 0
+    )
+    assert out.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n" and out.stat().st_size > 20_000

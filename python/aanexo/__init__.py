@@ -11,6 +11,15 @@ effort and a Mamdani fuzzy system, on a Rust core.
 """
 
 from aanexo._core import __version__
+from aanexo.fuzzy import FisError, FuzzySystem, load_fis
 from aanexo.model import Model, ModelError, load_model
 
-__all__ = ["Model", "ModelError", "load_model", "__version__"]
+__all__ = [
+    "FisError",
+    "FuzzySystem",
+    "Model",
+    "ModelError",
+    "load_fis",
+    "load_model",
+    "__version__",
+]

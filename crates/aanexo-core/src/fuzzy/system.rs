@@ -339,8 +339,11 @@ impl FuzzySystem {
         let mut ws = self.workspace();
         let mut out = vec![0.0; self.n_outputs()];
         let flags = self.evaluate(x, &mut out, &mut ws);
-        if flags & (NO_RULE_FIRED | INVALID_INPUT) != 0 {
+        if flags & INVALID_INPUT != 0 || ws.firing.iter().all(|&w| w == 0.0) {
             ws.agg.fill(0.0);
+        } else {
+            // The workspace holds the last output's set: aggregate output `o` again.
+            self.mamdani_output(o, &mut ws);
         }
         Some((self.samples[o].clone(), ws.agg.clone()))
     }

@@ -1,0 +1,88 @@
+"""Figures people would rather look at than read: membership functions (the paper's Figure 4)
+and the fuzzy control surface (Figure 5). matplotlib, drawn off-screen."""
+
+from __future__ import annotations
+
+import os
+
+import matplotlib
+
+matplotlib.use("Agg")
+import matplotlib.pyplot as plt  # noqa: E402
+import numpy as np  # noqa: E402
+
+from aanexo.fuzzy import FuzzySystem  # noqa: E402
+
+
+def _mf_panel(ax, fis: FuzzySystem, k: int, output: bool, xlim=None) -> None:
+    var = (fis.outputs if output else fis.inputs)[k]
+    lo, hi = xlim or var.range
+    x = np.linspace(lo, hi, 1001)
+    for m, mf in enumerate(var.mfs):
+        if mf.type in ("constant", "linear"):
+            continue
+        ax.plot(x, fis.membership(k, m, x, output=output), label=mf.name)
+    ax.set_xlim(lo, hi)
+    ax.set_ylim(-0.05, 1.05)
+    ax.set_xlabel(f"{'output' if output else 'input'} '{var.name}'")
+    ax.set_ylabel("membership")
+    ax.grid(alpha=0.3)
+    ax.legend(fontsize=8, loc="best")
+
+
+def plot_membership(fis: FuzzySystem, path: str | os.PathLike | None = None, xlims=None):
+    """Every variable's membership functions, one panel each (Figure 4). ``xlims`` maps a
+    variable's position (inputs first, then outputs) to a zoomed range."""
+    panels = [(k, False) for k in range(fis.n_inputs)]
+    if fis.kind == "mamdani":
+        panels += [(k, True) for k in range(fis.n_outputs)]
+    fig, axes = plt.subplots(1, len(panels), figsize=(4.2 * len(panels), 3.4), squeeze=False)
+    for n, (ax, (k, out)) in enumerate(zip(axes[0], panels, strict=True)):
+        _mf_panel(ax, fis, k, out, (xlims or {}).get(n))
+    fig.suptitle(f"membership functions of '{fis.name}'")
+    fig.tight_layout()
+    if path is not None:
+        fig.savefig(path, dpi=120)
+        plt.close(fig)
+    return fig
+
+
+def plot_surface(
+    fis: FuzzySystem,
+    path: str | os.PathLike | None = None,
+    *,
+    i: int = 0,
+    j: int = 1,
+    output: int = 0,
+    n: int = 101,
+    xlim=None,
+    ylim=None,
+    with_membership: bool = True,
+):
+    """The control surface over inputs ``i``, ``j`` (Figure 5), with the membership functions
+    (Figure 4) beneath it unless ``with_membership=False``."""
+    X, Y, Z = fis.surface(i, j, n, output=output, xlim=xlim, ylim=ylim)
+    ins, out = fis.inputs, fis.outputs[output]
+    panels = []
+    if with_membership:
+        panels = [(i, False, xlim), (j, False, ylim)]
+        if fis.kind == "mamdani":
+            panels.append((output, True, None))
+    fig = plt.figure(figsize=(4.2 * max(len(panels), 2), 9.0 if panels else 5.5))
+    grid = fig.add_gridspec(
+        2 if panels else 1, max(len(panels), 1), height_ratios=[1.6, 1][: 2 if panels else 1]
+    )
+    ax = fig.add_subplot(grid[0, :], projection="3d")
+    ax.plot_surface(X, Y, Z, cmap="viridis", linewidth=0, antialiased=True)
+    ax.set_xlabel(ins[i].name)
+    ax.set_ylabel(ins[j].name)
+    ax.set_zlabel(out.name)
+    ax.set_title(f"control surface of '{fis.name}': {out.name}({ins[i].name}, {ins[j].name})")
+    ax.view_init(elev=28, azim=-130)
+    for c, (k, is_out, lim) in enumerate(panels):
+        _mf_panel(fig.add_subplot(grid[1, c]), fis, k, is_out, lim)
+    fig.tight_layout()
+    if path is not None:
+        fig.savefig(path, dpi=120)
+        plt.close(fig)
+    return fig
