@@ -13,6 +13,7 @@ from pathlib import Path
 import numpy as np
 
 from aanexo import __version__
+from aanexo.emg.recording import RecordingError
 from aanexo.fuzzy import FisError, flag_messages, load_fis
 from aanexo.model import BUNDLED, ModelError, load_model
 from aanexo.tables import TableError, read_csv_columns, write_csv
@@ -121,6 +122,80 @@ def _fis_surface(args: argparse.Namespace) -> int:
     return 0
 
 
+def _emg_source(spec: str, channel, fs, duration: float, seed: int):
+    from aanexo.emg import load, synthetic
+
+    if spec.startswith("synthetic:"):
+        try:
+            subject = int(spec.split(":", 1)[1])
+        except ValueError:
+            raise UsageError(f"{spec}: expected synthetic:N with N = 1..4") from None
+        try:
+            return synthetic(subject, duration, fs=fs or 2000.0, seed=seed)
+        except ValueError as e:
+            raise UsageError(f"{spec}: {e}") from None
+    return load(spec, channel=channel, fs=fs)
+
+
+def _emg_effort(args: argparse.Namespace) -> int:
+    from aanexo.emg import MuscleEffort, describe_quality
+
+    rec = _emg_source(args.source, args.channel, args.fs, args.duration, args.seed)
+    if rec.samples.shape[1] > 1:
+        print(f"{len(rec.channels)} channels; using '{rec.channels[0]}' (choose with --channel)")
+    name, unit = rec.channels[0], rec.units[0]
+    try:
+        est = MuscleEffort(
+            rec.fs,
+            band=tuple(args.band),
+            window_s=args.window_s,
+            calibration_s=args.calibration_s,
+            rails=args.rails,
+        )
+    except ValueError as e:
+        raise UsageError(str(e)) from None
+    trace = est.process(rec.samples[:, 0], rec.timestamps, zero_phase=args.zero_phase)
+    out = _output_path(args.output)
+    write_csv(
+        out,
+        {
+            "t": rec.t,
+            "raw": trace.raw,
+            "filtered": trace.filtered,
+            "rms": trace.rms,
+            "beta": trace.beta,
+            "alpha": trace.alpha,
+            "calibrating": trace.calibrating.astype(int),
+            "quality": trace.quality,
+        },
+    )
+    usable = trace.usable
+    a = trace.alpha[usable]
+    summary = (
+        f"mean effort {100 * a.mean():.1f} % (usable samples)" if a.size else "no usable samples"
+    )
+    print(
+        f"wrote {out}: '{name}', {rec.duration:.1f} s at {rec.fs:g} Hz; {summary}; "
+        f"final beta {trace.beta[-1]:.4g} {unit}".rstrip()
+    )
+    bad = trace.quality != 0
+    if bad.any():
+        words = np.bitwise_or.reduce(trace.quality[bad])
+        print(
+            f"aanexo: warning: {100 * bad.mean():.1f} % of samples flagged: "
+            f"{'; '.join(describe_quality(words))}",
+            file=sys.stderr,
+        )
+    if args.plot:
+        from aanexo.plots import plot_effort
+
+        plot_effort(
+            trace, _output_path(args.plot), title=f"{name}: adaptive muscle effort", unit=unit
+        )
+        print(f"wrote {args.plot}")
+    return 0
+
+
 def build_parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(
         prog="aanexo",
@@ -193,6 +268,64 @@ def build_parser() -> argparse.ArgumentParser:
         help="range of input J (default: its full range)",
     )
     surf.set_defaults(func=_fis_surface)
+
+    emg = sub.add_parser("emg", help="muscle effort from sEMG recordings")
+    esub = emg.add_subparsers(dest="action", metavar="ACTION", required=True)
+    eff = esub.add_parser(
+        "effort",
+        help="effort alpha from a recording or a synthetic subject (Figure 3)",
+        description="Band-pass, RMS, adaptive maximum and effort alpha for one channel. SOURCE is "
+        "a recording (.csv, .edf, .bdf, .c3d) or synthetic:N for subject N = 1..4.",
+    )
+    eff.add_argument("source", metavar="SOURCE", help="FILE or synthetic:N")
+    eff.add_argument("-o", "--output", required=True, metavar="OUT.csv", help="CSV to write")
+    eff.add_argument("--channel", metavar="C", help="channel index, name or part of it")
+    eff.add_argument(
+        "--fs",
+        type=float,
+        metavar="HZ",
+        help="sampling rate (needed for a CSV without a time column)",
+    )
+    eff.add_argument("--plot", metavar="FILE.png", help="also draw the paper's Figure 3")
+    eff.add_argument(
+        "--band",
+        nargs=2,
+        type=float,
+        default=(20.0, 150.0),
+        metavar=("LO", "HI"),
+        help="band-pass, Hz (default: 20 150)",
+    )
+    eff.add_argument(
+        "--window-s", type=float, default=0.2, metavar="S", help="RMS window, s (default: 0.2)"
+    )
+    eff.add_argument(
+        "--calibration-s",
+        type=float,
+        default=10.0,
+        metavar="S",
+        help="calibration, s (default: 10)",
+    )
+    eff.add_argument(
+        "--rails",
+        nargs=2,
+        type=float,
+        metavar=("LO", "HI"),
+        help="ADC rails, in the signal's units: samples there are flagged",
+    )
+    eff.add_argument(
+        "--zero-phase",
+        action="store_true",
+        help="offline: remove the mean and filter forwards and backwards",
+    )
+    eff.add_argument(
+        "--duration",
+        type=float,
+        default=90.0,
+        metavar="S",
+        help="length of a synthetic recording, s (default: 90)",
+    )
+    eff.add_argument("--seed", type=int, default=0, help="seed of a synthetic recording")
+    eff.set_defaults(func=_emg_effort)
     return p
 
 
@@ -201,7 +334,7 @@ def main(argv: list[str] | None = None) -> int:
     args = parser.parse_args(argv)  # argparse itself exits 2 on a bad command line
     try:
         return args.func(args)
-    except (ModelError, FisError, TableError, UsageError) as e:
+    except (ModelError, FisError, TableError, RecordingError, UsageError) as e:
         print(f"aanexo: error: {e}", file=sys.stderr)
         return 2
     except KeyboardInterrupt:

@@ -86,3 +86,56 @@ def plot_surface(
         fig.savefig(path, dpi=120)
         plt.close(fig)
     return fig
+
+
+def _shade(ax, t, mask, color, label):
+    """Shade the stretches where ``mask`` holds."""
+    if not mask.any():
+        return
+    edges = np.flatnonzero(np.diff(np.concatenate([[0], mask.astype(int), [0]])))
+    for k, (a, b) in enumerate(zip(edges[::2], edges[1::2], strict=True)):
+        ax.axvspan(
+            t[a],
+            t[min(b, len(t) - 1)],
+            color=color,
+            alpha=0.15,
+            lw=0,
+            label=label if k == 0 else None,
+        )
+
+
+def plot_effort(trace, path: str | os.PathLike | None = None, *, title: str = "", unit: str = ""):
+    """The paper's Figure 3: raw and filtered sEMG, the RMS with the adaptive threshold β, and
+    the effort α; the calibration and any flagged stretches shaded."""
+    t = trace.t
+    raw, filt, rms, beta, alpha = (
+        np.asarray(a) if a.ndim == 1 else a[:, 0]
+        for a in (trace.raw, trace.filtered, trace.rms, trace.beta, trace.alpha)
+    )
+    cal = trace.calibrating if trace.calibrating.ndim == 1 else trace.calibrating[:, 0]
+    bad = (trace.quality if trace.quality.ndim == 1 else trace.quality[:, 0]) != 0
+    fig, axes = plt.subplots(4, 1, figsize=(11, 9), sharex=True)
+    u = f" ({unit})" if unit else ""
+    axes[0].plot(t, raw, lw=0.4, color="0.35")
+    axes[0].set_ylabel(f"raw sEMG{u}")
+    axes[1].plot(t, filt, lw=0.4, color="tab:blue")
+    axes[1].set_ylabel(f"band-passed{u}")
+    axes[2].plot(t, rms, lw=0.9, color="tab:blue", label="RMS γ")
+    axes[2].plot(t, beta, lw=1.4, color="tab:red", label="adaptive maximum β")
+    axes[2].set_ylabel(f"RMS{u}")
+    axes[2].legend(loc="upper right", fontsize=8)
+    axes[3].plot(t, 100 * alpha, lw=0.9, color="tab:green")
+    axes[3].set_ylabel("effort α (%)")
+    axes[3].set_ylim(-2, 102)
+    axes[3].set_xlabel("time (s)")
+    for ax in axes:
+        _shade(ax, t, cal, "tab:orange", "calibration")
+        _shade(ax, t, bad & ~cal, "tab:red", "flagged")
+        ax.grid(alpha=0.3)
+    axes[3].legend(loc="upper right", fontsize=8)
+    fig.suptitle(title or "instance-based adaptive muscle effort from sEMG")
+    fig.tight_layout()
+    if path is not None:
+        fig.savefig(path, dpi=120)
+        plt.close(fig)
+    return fig

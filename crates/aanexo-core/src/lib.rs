@@ -8,7 +8,9 @@
 // Index loops over joints read like the equations they implement.
 #![allow(clippy::needless_range_loop)]
 
+pub mod control;
 pub mod dynamics;
+pub mod emg;
 pub mod fuzzy;
 pub mod model;
 mod model_toml;

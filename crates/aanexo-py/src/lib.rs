@@ -1,7 +1,9 @@
 //! PyO3 bindings of aanexo-core, as the module `aanexo._core`. No logic lives here: arguments are
 //! checked and converted, the core is called, and numpy arrays are returned.
 
+use aanexo_core::control::Trajectory;
 use aanexo_core::dynamics as dyn_;
+use aanexo_core::emg::{EffortConfig, EffortEstimator, EffortSample, MuscleEffort, QualityMonitor};
 use aanexo_core::fuzzy::{FuzzySystem, Variable, Workspace};
 use aanexo_core::{Data, Model};
 use numpy::ndarray::Array2;
@@ -372,6 +374,13 @@ impl PyModel {
     }
 }
 
+/// Three (m, n) arrays returned together.
+type Triple<'py> = (
+    Bound<'py, PyArray2<f64>>,
+    Bound<'py, PyArray2<f64>>,
+    Bound<'py, PyArray2<f64>>,
+);
+
 /// Two arrays returned together.
 type Pair<'py, A, B> = (Bound<'py, A>, Bound<'py, B>);
 
@@ -568,8 +577,245 @@ impl PyFis {
     }
 }
 
+fn f64_slice<'a>(x: &'a Bound<'_, PyArray1<f64>>, name: &str) -> PyResult<&'a [f64]> {
+    // SAFETY: read while the GIL is held and before any Python code runs.
+    unsafe { x.as_slice() }
+        .map_err(|_| PyValueError::new_err(format!("{name}: must be contiguous")))
+}
+
+/// The causal sEMG effort pipeline of one channel (aanexo-core `emg::MuscleEffort`).
+#[pyclass(module = "aanexo._core", name = "EffortPipeline")]
+struct PyEffort {
+    inner: MuscleEffort,
+}
+
+type EffortArrays<'py> = (
+    Bound<'py, PyArray1<f64>>,
+    Bound<'py, PyArray1<f64>>,
+    Bound<'py, PyArray1<f64>>,
+    Bound<'py, PyArray1<f64>>,
+    Bound<'py, PyArray1<bool>>,
+    Bound<'py, PyArray1<u32>>,
+);
+
+fn sos_rows(sos: Vec<Vec<f64>>) -> PyResult<Vec<[f64; 6]>> {
+    sos.into_iter()
+        .map(|r| {
+            <[f64; 6]>::try_from(r.as_slice())
+                .map_err(|_| PyValueError::new_err("sos: each section needs 6 coefficients"))
+        })
+        .collect()
+}
+
+/// Run `step` over the samples, writing the pipeline's arrays.
+fn collect_effort<'py>(
+    py: Python<'py>,
+    n: usize,
+    mut step: impl FnMut(usize) -> EffortSample,
+) -> EffortArrays<'py> {
+    // SAFETY: new C-contiguous arrays, every element written below before Python sees them.
+    unsafe {
+        let new = || PyArray1::<f64>::new(py, [n], false);
+        let (f, r, b, a) = (new(), new(), new(), new());
+        let c = PyArray1::<bool>::new(py, [n], false);
+        let q = PyArray1::<u32>::new(py, [n], false);
+        {
+            let (fs, rs) = (f.as_slice_mut().unwrap(), r.as_slice_mut().unwrap());
+            let (bs, als) = (b.as_slice_mut().unwrap(), a.as_slice_mut().unwrap());
+            let (cs, qs) = (c.as_slice_mut().unwrap(), q.as_slice_mut().unwrap());
+            for k in 0..n {
+                let s = step(k);
+                fs[k] = s.filtered;
+                rs[k] = s.rms;
+                bs[k] = s.beta;
+                als[k] = s.alpha;
+                cs[k] = s.calibrating;
+                qs[k] = s.quality;
+            }
+        }
+        (f, r, b, a, c, q)
+    }
+}
+
+#[pymethods]
+impl PyEffort {
+    #[new]
+    #[allow(clippy::too_many_arguments)]
+    #[pyo3(signature = (fs, sos, window, calibration, rails, flat_samples, flat_tol, gap_factor, holdoff))]
+    fn new(
+        fs: f64,
+        sos: Vec<Vec<f64>>,
+        window: usize,
+        calibration: usize,
+        rails: Option<(f64, f64)>,
+        flat_samples: usize,
+        flat_tol: f64,
+        gap_factor: f64,
+        holdoff: usize,
+    ) -> PyResult<Self> {
+        let cfg = EffortConfig {
+            fs,
+            window,
+            calibration,
+            rails,
+            flat_samples,
+            flat_tol,
+            gap_factor,
+            holdoff,
+        };
+        cfg.validate().map_err(PyValueError::new_err)?;
+        let inner = MuscleEffort::new(cfg, &sos_rows(sos)?).map_err(PyValueError::new_err)?;
+        Ok(PyEffort { inner })
+    }
+
+    fn reset(&mut self) {
+        self.inner.reset();
+    }
+
+    /// Push raw samples (and optional timestamps): (filtered, rms, beta, alpha, calibrating,
+    /// quality) for each.
+    #[pyo3(signature = (x, t = None))]
+    fn push<'py>(
+        &mut self,
+        py: Python<'py>,
+        x: &Bound<'py, PyArray1<f64>>,
+        t: Option<&Bound<'py, PyArray1<f64>>>,
+    ) -> PyResult<EffortArrays<'py>> {
+        let xs = f64_slice(x, "samples")?;
+        let ts = match t {
+            Some(t) => Some(f64_slice(t, "timestamps")?),
+            None => None,
+        };
+        if let Some(ts) = ts {
+            if ts.len() != xs.len() {
+                return Err(PyValueError::new_err(format!(
+                    "timestamps: expected {} values, got {}",
+                    xs.len(),
+                    ts.len()
+                )));
+            }
+        }
+        let inner = &mut self.inner;
+        Ok(collect_effort(py, xs.len(), |k| {
+            inner.push(xs[k], ts.map(|t| t[k]))
+        }))
+    }
+
+    /// The checks alone, from a fresh state: (values to filter, quality bits).
+    #[pyo3(signature = (x, t = None))]
+    fn check<'py>(
+        &self,
+        py: Python<'py>,
+        x: &Bound<'py, PyArray1<f64>>,
+        t: Option<&Bound<'py, PyArray1<f64>>>,
+    ) -> PyResult<Pair<'py, PyArray1<f64>, PyArray1<u32>>> {
+        let xs = f64_slice(x, "samples")?;
+        let ts = match t {
+            Some(t) => Some(f64_slice(t, "timestamps")?),
+            None => None,
+        };
+        let mut mon = QualityMonitor::new(self.inner.config());
+        let (mut c, mut q) = (Vec::with_capacity(xs.len()), Vec::with_capacity(xs.len()));
+        for k in 0..xs.len() {
+            let (v, f) = mon.step(xs[k], ts.map(|t| t[k]));
+            c.push(v);
+            q.push(f);
+        }
+        Ok((c.into_pyarray(py), q.into_pyarray(py)))
+    }
+
+    /// RMS, β and α from an already filtered signal and its raw quality bits, from a fresh state.
+    fn estimate<'py>(
+        &self,
+        py: Python<'py>,
+        filtered: &Bound<'py, PyArray1<f64>>,
+        quality: Vec<u32>,
+    ) -> PyResult<EffortArrays<'py>> {
+        let xs = f64_slice(filtered, "filtered")?;
+        if quality.len() != xs.len() {
+            return Err(PyValueError::new_err("quality: one value per sample"));
+        }
+        let mut est = EffortEstimator::new(self.inner.config());
+        Ok(collect_effort(py, xs.len(), |k| {
+            est.step(xs[k], quality[k])
+        }))
+    }
+}
+
+/// A trapezoidal-velocity trajectory through joint-space waypoints (aanexo-core).
+#[pyclass(module = "aanexo._core", name = "Trajectory", subclass)]
+struct PyTrajectory {
+    inner: Trajectory,
+}
+
+#[pymethods]
+impl PyTrajectory {
+    #[new]
+    #[pyo3(signature = (waypoints, v_max, a_max, dwell = 0.0, repeats = 1))]
+    fn new(
+        waypoints: Vec<Vec<f64>>,
+        v_max: Vec<f64>,
+        a_max: Vec<f64>,
+        dwell: f64,
+        repeats: usize,
+    ) -> PyResult<Self> {
+        let inner = Trajectory::new(&waypoints, &v_max, &a_max, dwell, repeats)
+            .map_err(PyValueError::new_err)?;
+        Ok(PyTrajectory { inner })
+    }
+
+    #[getter]
+    fn dof(&self) -> usize {
+        self.inner.dof()
+    }
+
+    /// When the last move (and its dwell) ends, s.
+    #[getter]
+    fn duration(&self) -> f64 {
+        self.inner.duration()
+    }
+
+    /// (q, qd, qdd) at the times `t`, each of shape (len(t), dof).
+    fn _sample<'py>(
+        &self,
+        py: Python<'py>,
+        t: &Bound<'py, PyArray1<f64>>,
+    ) -> PyResult<Triple<'py>> {
+        let ts = f64_slice(t, "t")?;
+        let n = self.inner.dof();
+        let m = ts.len();
+        let (mut q, mut qd, mut qdd) = (vec![0.0; m * n], vec![0.0; m * n], vec![0.0; m * n]);
+        for (k, &tk) in ts.iter().enumerate() {
+            let r = k * n..(k + 1) * n;
+            self.inner
+                .sample(tk, &mut q[r.clone()], &mut qd[r.clone()], &mut qdd[r]);
+        }
+        let mk = |v: Vec<f64>| {
+            Array2::from_shape_vec((m, n), v)
+                .expect("m × n")
+                .into_pyarray(py)
+        };
+        Ok((mk(q), mk(qd), mk(qdd)))
+    }
+}
+
 #[pymodule]
 fn _core(m: &Bound<'_, PyModule>) -> PyResult<()> {
+    m.add_class::<PyEffort>()?;
+    m.add_class::<PyTrajectory>()?;
+    {
+        use aanexo_core::emg::effort as q;
+        for (name, bit) in [
+            ("EMG_NONFINITE", q::NONFINITE),
+            ("EMG_FLAT", q::FLAT),
+            ("EMG_CLIPPED", q::CLIPPED),
+            ("EMG_GAP", q::GAP),
+            ("EMG_SETTLING", q::SETTLING),
+            ("EMG_NO_REFERENCE", q::NO_REFERENCE),
+        ] {
+            m.add(name, bit)?;
+        }
+    }
     m.add_class::<PyModel>()?;
     m.add_class::<PyFis>()?;
     m.add("ModelError", m.py().get_type::<ModelError>())?;

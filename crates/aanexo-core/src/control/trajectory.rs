@@ -1,0 +1,247 @@
+//! Trapezoidal-velocity trajectories through joint-space waypoints (the paper's Section 5.1,
+//! refs. [31, 45]).
+//!
+//! Each move from one waypoint to the next accelerates at `a_max`, cruises at up to `v_max` and
+//! decelerates, joint by joint; the joints of one move are synchronised to the slowest, the others
+//! cruising slower with the same acceleration. Moves can be separated by a dwell, and the whole
+//! waypoint sequence repeated. Before the start and after the end the trajectory holds its
+//! position.
+
+/// One joint's trapezoidal (or triangular) velocity profile over a move of duration `t`.
+#[derive(Clone, Copy, Debug, PartialEq)]
+struct Profile {
+    q0: f64,
+    d: f64,
+    v: f64,
+    a: f64,
+    ta: f64,
+    t: f64,
+}
+
+impl Profile {
+    /// Minimum-time profile for a signed distance `d`.
+    fn min_time(d: f64, vmax: f64, amax: f64) -> f64 {
+        let d = d.abs();
+        if d == 0.0 {
+            0.0
+        } else if d >= vmax * vmax / amax {
+            d / vmax + vmax / amax
+        } else {
+            2.0 * (d / amax).sqrt()
+        }
+    }
+
+    /// The profile covering `d` in exactly `t ≥ min_time` with acceleration `amax`.
+    fn with_duration(q0: f64, d: f64, t: f64, amax: f64) -> Profile {
+        if d == 0.0 || t == 0.0 {
+            return Profile {
+                q0,
+                d,
+                v: 0.0,
+                a: 0.0,
+                ta: 0.0,
+                t,
+            };
+        }
+        let dist = d.abs();
+        // Cruise speed v with v² − a t v + a d = 0 (smaller root); clamp rounding.
+        let disc = (amax * amax * t * t - 4.0 * amax * dist).max(0.0);
+        let v = (amax * t - disc.sqrt()) / 2.0;
+        let ta = v / amax;
+        Profile {
+            q0,
+            d,
+            v: v * d.signum(),
+            a: amax * d.signum(),
+            ta,
+            t,
+        }
+    }
+
+    /// Position, velocity, acceleration at `s ∈ [0, t]` into the move.
+    fn at(&self, s: f64) -> (f64, f64, f64) {
+        let (ta, t) = (self.ta, self.t);
+        if self.d == 0.0 || s <= 0.0 {
+            return (self.q0, 0.0, 0.0);
+        }
+        if s >= t {
+            return (self.q0 + self.d, 0.0, 0.0);
+        }
+        if s < ta {
+            (self.q0 + 0.5 * self.a * s * s, self.a * s, self.a)
+        } else if s <= t - ta {
+            (
+                self.q0 + 0.5 * self.a * ta * ta + self.v * (s - ta),
+                self.v,
+                0.0,
+            )
+        } else {
+            let r = t - s;
+            (self.q0 + self.d - 0.5 * self.a * r * r, self.a * r, -self.a)
+        }
+    }
+}
+
+/// A joint-space trajectory through waypoints.
+#[derive(Clone, Debug)]
+pub struct Trajectory {
+    n: usize,
+    /// Per move: its start time and one profile per joint.
+    moves: Vec<(f64, Vec<Profile>)>,
+    end: f64,
+    first: Vec<f64>,
+}
+
+impl Trajectory {
+    /// Through `waypoints` (each of `n` joint positions), starting at `t = 0` from the first, with
+    /// per-joint `v_max` and `a_max`, a `dwell` after each move and the sequence run `repeats`
+    /// times (a repeat starts from the last waypoint, so a closed sequence such as
+    /// `[0, 120°, 0]` cycles).
+    pub fn new(
+        waypoints: &[Vec<f64>],
+        v_max: &[f64],
+        a_max: &[f64],
+        dwell: f64,
+        repeats: usize,
+    ) -> Result<Trajectory, String> {
+        let Some(first) = waypoints.first() else {
+            return Err("waypoints: need at least one".into());
+        };
+        let n = first.len();
+        if n == 0 {
+            return Err("waypoints: need at least one joint".into());
+        }
+        for (k, w) in waypoints.iter().enumerate() {
+            if w.len() != n {
+                return Err(format!(
+                    "waypoints[{k}]: expected {n} joints, got {}",
+                    w.len()
+                ));
+            }
+            if w.iter().any(|v| !v.is_finite()) {
+                return Err(format!("waypoints[{k}]: must be finite"));
+            }
+        }
+        for (name, v) in [("v_max", v_max), ("a_max", a_max)] {
+            if v.len() != n {
+                return Err(format!("{name}: expected {n} values, got {}", v.len()));
+            }
+            if v.iter().any(|x| !(x.is_finite() && *x > 0.0)) {
+                return Err(format!("{name}: must be positive, got {v:?}"));
+            }
+        }
+        if !(dwell.is_finite() && dwell >= 0.0) {
+            return Err(format!("dwell: must be >= 0 s, got {dwell}"));
+        }
+        if repeats == 0 {
+            return Err("repeats: must be at least 1".into());
+        }
+        let mut moves = Vec::new();
+        let mut t = 0.0;
+        let mut from = first.clone();
+        for _ in 0..repeats {
+            for w in &waypoints[1..] {
+                let dur = (0..n)
+                    .map(|j| Profile::min_time(w[j] - from[j], v_max[j], a_max[j]))
+                    .fold(0.0, f64::max);
+                if dur > 0.0 {
+                    let prof = (0..n)
+                        .map(|j| Profile::with_duration(from[j], w[j] - from[j], dur, a_max[j]))
+                        .collect();
+                    moves.push((t, prof));
+                    t += dur + dwell;
+                }
+                from = w.clone();
+            }
+        }
+        Ok(Trajectory {
+            n,
+            moves,
+            end: t,
+            first: first.clone(),
+        })
+    }
+
+    pub fn dof(&self) -> usize {
+        self.n
+    }
+
+    /// When the last move (and its dwell) ends, s.
+    pub fn duration(&self) -> f64 {
+        self.end
+    }
+
+    /// Desired position, velocity and acceleration at time `t`, written into the slices.
+    pub fn sample(&self, t: f64, q: &mut [f64], qd: &mut [f64], qdd: &mut [f64]) {
+        // The move in effect: the last one started at or before t.
+        let k = self.moves.partition_point(|(t0, _)| *t0 <= t);
+        if k == 0 {
+            q.copy_from_slice(&self.first);
+            qd.fill(0.0);
+            qdd.fill(0.0);
+            return;
+        }
+        let (t0, prof) = &self.moves[k - 1];
+        for j in 0..self.n {
+            let (a, b, c) = prof[j].at(t - t0);
+            q[j] = a;
+            qd[j] = b;
+            qdd[j] = c;
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use std::f64::consts::PI;
+
+    fn paper() -> Trajectory {
+        let z = |q4: f64| vec![0.0, 0.0, 0.0, q4];
+        let w = [z(0.0), z(2.0 * PI / 3.0), z(0.0)];
+        Trajectory::new(&w, &[0.24; 4], &[1.0; 4], 0.0, 5).unwrap()
+    }
+
+    #[test]
+    fn paper_trajectory_respects_limits_and_reaches_targets() {
+        let tr = paper();
+        let move_t = 2.0 * PI / 3.0 / 0.24 + 0.24;
+        assert!(
+            (tr.duration() - 10.0 * move_t).abs() < 1e-9,
+            "{}",
+            tr.duration()
+        );
+        let (mut q, mut qd, mut qdd) = ([0.0; 4], [0.0; 4], [0.0; 4]);
+        let mut prev = (0.0, 0.0);
+        let dt = 1e-3;
+        for k in 0..=95_000 {
+            let t = k as f64 * dt;
+            tr.sample(t, &mut q, &mut qd, &mut qdd);
+            assert!(qd[3].abs() <= 0.24 + 1e-12 && qdd[3].abs() <= 1.0 + 1e-12);
+            assert!(q[..3].iter().all(|v| *v == 0.0));
+            if k > 0 {
+                // Continuous position and velocity.
+                assert!((q[3] - prev.0).abs() <= 0.24 * dt + 1e-12);
+                assert!((qd[3] - prev.1).abs() <= 1.0 * dt + 1e-12);
+            }
+            prev = (q[3], qd[3]);
+        }
+        tr.sample(move_t, &mut q, &mut qd, &mut qdd);
+        assert!((q[3] - 2.0 * PI / 3.0).abs() < 1e-12 && qd[3] == 0.0);
+        tr.sample(1e6, &mut q, &mut qd, &mut qdd);
+        assert!(q[3].abs() < 1e-12 && qd[3] == 0.0);
+    }
+
+    #[test]
+    fn short_moves_are_triangular_and_joints_synchronise() {
+        let w = [vec![0.0, 0.0], vec![0.01, 1.0]];
+        let tr = Trajectory::new(&w, &[1.0, 1.0], &[1.0, 2.0], 0.5, 1).unwrap();
+        let t1 = Profile::min_time(1.0, 1.0, 2.0);
+        assert!((tr.duration() - (t1 + 0.5)).abs() < 1e-12);
+        let (mut q, mut qd, mut qdd) = ([0.0; 2], [0.0; 2], [0.0; 2]);
+        tr.sample(t1, &mut q, &mut qd, &mut qdd);
+        assert!((q[0] - 0.01).abs() < 1e-12 && (q[1] - 1.0).abs() < 1e-12);
+        assert!(Trajectory::new(&w, &[1.0], &[1.0, 1.0], 0.0, 1).is_err());
+        assert!(Trajectory::new(&w, &[1.0, -1.0], &[1.0, 1.0], 0.0, 1).is_err());
+    }
+}

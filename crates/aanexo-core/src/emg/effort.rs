@@ -1,0 +1,371 @@
+//! Muscle effort from one sEMG channel, sample by sample (the paper's Section 4.1, SPEC §5):
+//! signal checks ▸ start-level removal ▸ band-pass ▸ sliding RMS `γ` ▸ adaptive maximum `β` ▸
+//! `α = γ / β`.
+//!
+//! `β` is the largest RMS seen so far: during the calibration (the first 10 s, while the robot
+//! runs its pre-programmed trajectory with full assistance) and afterwards, whenever a larger RMS
+//! appears. Only a clean, full window may raise it. Every sample carries quality bits; a sample
+//! with any bit set must not be used to lower assistance, and no flagged stretch raises `β`.
+
+use super::filter::SosFilter;
+use super::rms::SlidingRms;
+
+/// Quality bit: the raw sample is NaN or infinite (the last valid value is used in its place).
+pub const NONFINITE: u32 = 1;
+/// Quality bit: the raw signal has not changed for `flat_samples` (electrode off, stuck ADC).
+pub const FLAT: u32 = 2;
+/// Quality bit: the raw sample is at or beyond the ADC rails.
+pub const CLIPPED: u32 = 4;
+/// Quality bit: the timestamps jump by more than `gap_factor / fs`, or go backwards.
+pub const GAP: u32 = 8;
+/// Quality bit: a fault ended less than `holdoff` samples ago; the filter and the RMS window
+/// still hold it.
+pub const SETTLING: u32 = 16;
+/// Quality bit: no clean full-window RMS yet, so there is no maximum to divide by.
+pub const NO_REFERENCE: u32 = 32;
+
+/// The settings of the pipeline, in samples where they count samples.
+#[derive(Clone, Debug, PartialEq)]
+pub struct EffortConfig {
+    pub fs: f64,
+    /// RMS window, samples (the paper's T; 200 ms by default).
+    pub window: usize,
+    /// Calibration length, samples (10 s by default).
+    pub calibration: usize,
+    /// ADC rails `(low, high)`; samples at or beyond them are flagged [`CLIPPED`].
+    pub rails: Option<(f64, f64)>,
+    /// Unchanged samples (within `flat_tol`) before the signal counts as [`FLAT`].
+    pub flat_samples: usize,
+    pub flat_tol: f64,
+    /// A timestamp step above `gap_factor / fs` is a [`GAP`].
+    pub gap_factor: f64,
+    /// Samples after a fault that stay flagged [`SETTLING`].
+    pub holdoff: usize,
+}
+
+impl EffortConfig {
+    /// Defaults of SPEC §5 for a sampling rate: 200 ms window, 10 s calibration, flat after
+    /// 50 ms, gaps above 1.5 sample periods, hold-off = window + 50 ms.
+    pub fn new(fs: f64) -> EffortConfig {
+        let window = (0.2 * fs).round().max(1.0) as usize;
+        EffortConfig {
+            fs,
+            window,
+            calibration: (10.0 * fs).round() as usize,
+            rails: None,
+            flat_samples: (0.05 * fs).round().max(2.0) as usize,
+            flat_tol: 0.0,
+            gap_factor: 1.5,
+            holdoff: window + (0.05 * fs).round() as usize,
+        }
+    }
+
+    pub fn validate(&self) -> Result<(), String> {
+        if !(self.fs.is_finite() && self.fs > 0.0) {
+            return Err(format!(
+                "fs: must be a positive rate in Hz, got {}",
+                self.fs
+            ));
+        }
+        if self.window == 0 {
+            return Err("window: must be at least one sample".into());
+        }
+        if let Some((lo, hi)) = self.rails {
+            if lo.is_nan() || hi.is_nan() || lo >= hi {
+                return Err(format!("rails: need low < high, got ({lo}, {hi})"));
+            }
+        }
+        if self.flat_samples < 2 {
+            return Err("flat_samples: must be at least 2".into());
+        }
+        if self.flat_tol.is_nan()
+            || self.flat_tol < 0.0
+            || self.gap_factor.is_nan()
+            || self.gap_factor <= 1.0
+        {
+            return Err("flat_tol must be >= 0 and gap_factor > 1".into());
+        }
+        Ok(())
+    }
+}
+
+/// Per-sample checks of the raw signal; returns the value to filter and the quality bits.
+#[derive(Clone, Debug)]
+pub struct QualityMonitor {
+    cfg: EffortConfig,
+    last_valid: Option<f64>,
+    last_raw: f64,
+    flat_run: usize,
+    last_t: Option<f64>,
+}
+
+impl QualityMonitor {
+    pub fn new(cfg: &EffortConfig) -> QualityMonitor {
+        QualityMonitor {
+            cfg: cfg.clone(),
+            last_valid: None,
+            last_raw: f64::NAN,
+            flat_run: 0,
+            last_t: None,
+        }
+    }
+
+    #[inline]
+    pub fn step(&mut self, x: f64, t: Option<f64>) -> (f64, u32) {
+        let mut q = 0;
+        if let Some(t) = t {
+            if let Some(prev) = self.last_t {
+                let dt = t - prev;
+                if !(dt > 0.0 && dt <= self.cfg.gap_factor / self.cfg.fs) {
+                    q |= GAP;
+                }
+            }
+            self.last_t = Some(t);
+        }
+        let clean = if x.is_finite() {
+            if let Some((lo, hi)) = self.cfg.rails {
+                if x <= lo || x >= hi {
+                    q |= CLIPPED;
+                }
+            }
+            if (x - self.last_raw).abs() <= self.cfg.flat_tol {
+                self.flat_run += 1;
+            } else {
+                self.flat_run = 0;
+            }
+            if self.flat_run + 1 >= self.cfg.flat_samples {
+                q |= FLAT;
+            }
+            self.last_raw = x;
+            self.last_valid = Some(x);
+            x
+        } else {
+            q |= NONFINITE;
+            self.flat_run = 0;
+            self.last_raw = f64::NAN;
+            self.last_valid.unwrap_or(0.0)
+        };
+        (clean, q)
+    }
+}
+
+/// One sample of the pipeline's output.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct EffortSample {
+    pub filtered: f64,
+    /// `γ`, the RMS over the window.
+    pub rms: f64,
+    /// `β`, the adaptive maximum.
+    pub beta: f64,
+    /// `α = γ / β` in [0, 1].
+    pub alpha: f64,
+    pub calibrating: bool,
+    pub quality: u32,
+}
+
+/// RMS, adaptive maximum and effort from the filtered signal and the raw quality bits.
+#[derive(Clone, Debug)]
+pub struct EffortEstimator {
+    cfg: EffortConfig,
+    rms: SlidingRms,
+    beta: f64,
+    n: usize,
+    since_fault: usize,
+}
+
+impl EffortEstimator {
+    pub fn new(cfg: &EffortConfig) -> EffortEstimator {
+        EffortEstimator {
+            cfg: cfg.clone(),
+            rms: SlidingRms::new(cfg.window),
+            beta: 0.0,
+            n: 0,
+            since_fault: usize::MAX,
+        }
+    }
+
+    #[inline]
+    pub fn step(&mut self, filtered: f64, raw_quality: u32) -> EffortSample {
+        let gamma = self.rms.step(filtered);
+        self.n += 1;
+        let mut q = raw_quality;
+        if q != 0 {
+            self.since_fault = 0;
+        } else {
+            self.since_fault = self.since_fault.saturating_add(1);
+            if self.since_fault <= self.cfg.holdoff {
+                q |= SETTLING;
+            }
+        }
+        if q == 0 && self.n >= self.cfg.window && gamma > self.beta {
+            self.beta = gamma;
+        }
+        let alpha = if self.beta > 0.0 {
+            (gamma / self.beta).min(1.0)
+        } else {
+            q |= NO_REFERENCE;
+            0.0
+        };
+        EffortSample {
+            filtered,
+            rms: gamma,
+            beta: self.beta,
+            alpha,
+            calibrating: self.n <= self.cfg.calibration,
+            quality: q,
+        }
+    }
+}
+
+/// The whole causal pipeline for one channel.
+#[derive(Clone, Debug)]
+pub struct MuscleEffort {
+    cfg: EffortConfig,
+    monitor: QualityMonitor,
+    filter: SosFilter,
+    estimator: EffortEstimator,
+    start_level: Option<f64>,
+}
+
+impl MuscleEffort {
+    pub fn new(cfg: EffortConfig, sos: &[[f64; 6]]) -> Result<MuscleEffort, String> {
+        cfg.validate()?;
+        Ok(MuscleEffort {
+            monitor: QualityMonitor::new(&cfg),
+            filter: SosFilter::new(sos)?,
+            estimator: EffortEstimator::new(&cfg),
+            start_level: None,
+            cfg,
+        })
+    }
+
+    pub fn config(&self) -> &EffortConfig {
+        &self.cfg
+    }
+
+    /// Back to the state before the first sample (β forgotten too).
+    pub fn reset(&mut self) {
+        self.monitor = QualityMonitor::new(&self.cfg);
+        self.filter.reset();
+        self.estimator = EffortEstimator::new(&self.cfg);
+        self.start_level = None;
+    }
+
+    /// One raw sample (and its timestamp, if the source has them).
+    ///
+    /// The first valid sample's level is subtracted before the band-pass: a band-pass has no
+    /// gain at DC, so this is the filter started in its steady state, and a DC offset at start-up
+    /// cannot ring through into `β`.
+    #[inline]
+    pub fn push(&mut self, x: f64, t: Option<f64>) -> EffortSample {
+        let (clean, q) = self.monitor.step(x, t);
+        if self.start_level.is_none() && q & NONFINITE == 0 {
+            self.start_level = Some(clean);
+        }
+        let f = self.filter.step(clean - self.start_level.unwrap_or(0.0));
+        self.estimator.step(f, q)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// A 2nd-order high-pass-ish section good enough to exercise the pipeline.
+    const SOS: [[f64; 6]; 1] = [[0.9, -1.8, 0.9, 1.0, -1.79, 0.81]];
+
+    fn cfg() -> EffortConfig {
+        let mut c = EffortConfig::new(1000.0);
+        c.calibration = 2000;
+        c
+    }
+
+    fn noise(k: usize) -> f64 {
+        // Deterministic zero-mean pseudo-noise.
+        let v = (k as u64)
+            .wrapping_mul(6364136223846793005)
+            .wrapping_add(1442695040888963407);
+        ((v >> 11) as f64 / (1u64 << 53) as f64) - 0.5
+    }
+
+    #[test]
+    fn beta_is_the_running_maximum_of_clean_full_windows() {
+        let mut p = MuscleEffort::new(cfg(), &SOS).unwrap();
+        let mut beta_prev = 0.0;
+        let mut seen_max: f64 = 0.0;
+        for k in 0..6000 {
+            // Loud during 1000..1500 (calibration), louder at 4000..4300 (after it).
+            let amp = match k {
+                1000..=1499 => 1.0,
+                4000..=4299 => 2.0,
+                _ => 0.2,
+            };
+            let s = p.push(amp * noise(k), None);
+            assert!(s.beta >= beta_prev, "β never falls");
+            assert!((0.0..=1.0).contains(&s.alpha));
+            if s.quality == 0 {
+                seen_max = seen_max.max(s.rms);
+                assert!((s.beta - seen_max).abs() < 1e-15);
+            }
+            assert_eq!(s.calibrating, k < 2000);
+            beta_prev = s.beta;
+        }
+        assert!(
+            beta_prev > 0.5,
+            "raised by the louder burst after calibration: {beta_prev}"
+        );
+    }
+
+    #[test]
+    fn faults_are_flagged_and_never_raise_beta() {
+        let mut c = cfg();
+        c.rails = Some((-5.0, 5.0));
+        let mut p = MuscleEffort::new(c.clone(), &SOS).unwrap();
+        let mut out = Vec::new();
+        for k in 0..5000 {
+            let x = match k {
+                2500 => f64::NAN,
+                3000..=3099 => 7.0, // clipped and flat
+                _ => 0.2 * noise(k),
+            };
+            out.push(p.push(
+                x,
+                Some(k as f64 / 1000.0 + if k >= 4000 { 0.5 } else { 0.0 }),
+            ));
+        }
+        assert!(out[2500].quality & NONFINITE != 0);
+        assert!(out[3000].quality & CLIPPED != 0);
+        assert!(out[3060].quality & FLAT != 0, "flat after 50 ms");
+        assert!(out[4000].quality & GAP != 0 && out[4001].quality & GAP == 0);
+        for k in [2501, 2700, 3100, 3300, 4001, 4200] {
+            assert!(out[k].quality & SETTLING != 0, "{k}");
+        }
+        assert_eq!(out[2999].quality, 0);
+        // The clipped burst is huge, but β stayed at the clean level.
+        let clean_beta = out[2499].beta;
+        assert!(
+            out[4999].beta < 2.0 * clean_beta,
+            "{} vs {clean_beta}",
+            out[4999].beta
+        );
+        assert!(out[3050].rms > 3.0 * clean_beta, "the burst is loud");
+    }
+
+    #[test]
+    fn dc_offset_at_start_does_not_ring_into_beta() {
+        let mut p = MuscleEffort::new(cfg(), &SOS).unwrap();
+        let mut q = MuscleEffort::new(cfg(), &SOS).unwrap();
+        for k in 0..3000 {
+            let a = p.push(1500.0 + 0.2 * noise(k), None);
+            let b = q.push(0.2 * noise(k), None);
+            assert!((a.filtered - b.filtered).abs() < 1e-9, "{k}");
+        }
+    }
+
+    #[test]
+    fn no_reference_until_a_clean_window() {
+        let mut p = MuscleEffort::new(cfg(), &SOS).unwrap();
+        let s = p.push(0.1, None);
+        assert!(s.quality & NO_REFERENCE != 0 && s.alpha == 0.0);
+    }
+}

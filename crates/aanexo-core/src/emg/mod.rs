@@ -1,0 +1,11 @@
+//! Muscle effort from surface EMG: the streaming band-pass, the sliding RMS, the adaptive maximum
+//! and the signal-quality checks (SPEC §5). The filter is designed in Python with scipy and run
+//! here as a cascade of second-order sections.
+
+pub mod effort;
+pub mod filter;
+pub mod rms;
+
+pub use effort::{EffortConfig, EffortEstimator, EffortSample, MuscleEffort, QualityMonitor};
+pub use filter::SosFilter;
+pub use rms::SlidingRms;

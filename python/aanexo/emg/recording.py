@@ -1,0 +1,282 @@
+"""sEMG recordings from files: CSV (plain, or Delsys Trigno exports), EDF/BDF, C3D analog data."""
+
+from __future__ import annotations
+
+import csv
+import os
+import re
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+
+class RecordingError(ValueError):
+    """A recording that cannot be loaded: the message names the file and what is wrong."""
+
+
+@dataclass
+class Recording:
+    """Samples of shape ``(n, channels)`` at ``fs`` Hz, with channel names and units."""
+
+    samples: np.ndarray
+    fs: float
+    channels: list[str]
+    units: list[str]
+    timestamps: np.ndarray | None = None
+    source: str = ""
+    notes: list[str] = field(default_factory=list)
+
+    @property
+    def n_samples(self) -> int:
+        return self.samples.shape[0]
+
+    @property
+    def duration(self) -> float:
+        return self.n_samples / self.fs
+
+    @property
+    def t(self) -> np.ndarray:
+        return (
+            self.timestamps if self.timestamps is not None else np.arange(self.n_samples) / self.fs
+        )
+
+    def channel_index(self, which: str | int) -> int:
+        """A channel by index, exact name, or a unique part of its name (case-insensitive)."""
+        if isinstance(which, int | np.integer):
+            if not 0 <= which < len(self.channels):
+                raise RecordingError(
+                    f"{self.source}: channel {which} out of range (0..{len(self.channels) - 1})"
+                )
+            return int(which)
+        s = str(which)
+        if s.isdigit() and s not in self.channels:
+            return self.channel_index(int(s))
+        if s in self.channels:
+            return self.channels.index(s)
+        hits = [k for k, c in enumerate(self.channels) if s.lower() in c.lower()]
+        if len(hits) == 1:
+            return hits[0]
+        what = "matches several channels" if hits else "is not a channel"
+        raise RecordingError(f"{self.source}: '{s}' {what} (channels: {', '.join(self.channels)})")
+
+    def select(self, which: str | int) -> Recording:
+        """The recording of one channel."""
+        k = self.channel_index(which)
+        return Recording(
+            self.samples[:, [k]],
+            self.fs,
+            [self.channels[k]],
+            [self.units[k]],
+            self.timestamps,
+            self.source,
+            list(self.notes),
+        )
+
+    def signal(self, which: str | int = 0) -> np.ndarray:
+        return self.samples[:, self.channel_index(which)]
+
+
+_TIME = re.compile(r"^(x\s*\[s\]|time|t|timestamp|time\s*[\[(]s[\])]|time_s|seconds)$", re.I)
+_UNIT = re.compile(r"[\[(]\s*(µV|uV|mV|V|g|%)\s*[\])]")
+
+
+def _unit_of(name: str) -> str:
+    m = _UNIT.search(name)
+    return m.group(1).replace("uV", "µV") if m else ""
+
+
+def _is_number(s: str) -> bool:
+    try:
+        float(s)
+    except ValueError:
+        return False
+    return True
+
+
+def _rate_from_time(t: np.ndarray, source: str, column: str) -> float:
+    if len(t) < 3:
+        raise RecordingError(f"{source}: column '{column}' has too few samples to tell the rate")
+    dt = np.diff(t)
+    step = float(np.median(dt))
+    if not step > 0:
+        raise RecordingError(f"{source}: column '{column}' does not increase")
+    if np.abs(dt - step).max() > 0.05 * step:
+        raise RecordingError(
+            f"{source}: inconsistent rate in column '{column}': time steps range from "
+            f"{dt.min():.6g} to {dt.max():.6g} s"
+        )
+    # The mean step over the whole column: exported times are rounded, a single step is not.
+    return (len(t) - 1) / float(t[-1] - t[0])
+
+
+def _check_rate(found: float, given: float | None, source: str) -> float:
+    if given is None:
+        return found
+    if abs(found - given) > 0.01 * given:
+        raise RecordingError(
+            f"{source}: the file's rate is {found:.6g} Hz but fs = {given:.6g} Hz was given"
+        )
+    return float(given)
+
+
+def _load_csv(p: Path, fs: float | None) -> Recording:
+    try:
+        with p.open(newline="", encoding="utf-8-sig") as fh:
+            rows = [r for r in csv.reader(fh)]
+    except UnicodeDecodeError:
+        raise RecordingError(f"{p}: not a text CSV file") from None
+    # The header is the last row before the first fully numeric row (Delsys exports put
+    # application, date and sensor lines above it).
+    start = None
+    for k in range(1, len(rows)):
+        cells = [c.strip() for c in rows[k]]
+        if cells and any(cells) and all(_is_number(c) for c in cells if c):
+            start = k
+            break
+    if start is None:
+        raise RecordingError(f"{p}: no numeric data rows under a header row")
+    header = [h.strip() for h in rows[start - 1]]
+    notes = [",".join(r).strip(", ") for r in rows[: start - 1] if any(c.strip() for c in r)]
+    data = rows[start:]
+    ncol = len(header)
+    table = np.full((len(data), ncol), np.nan)
+    last = np.full(ncol, -1)
+    for r, row in enumerate(data):
+        for c in range(min(ncol, len(row))):
+            cell = row[c].strip()
+            if cell == "":
+                continue
+            try:
+                table[r, c] = float(cell)
+            except ValueError:
+                raise RecordingError(
+                    f"{p}: row {start + r + 1}, column '{header[c]}': '{cell}' is not a number"
+                ) from None
+            last[c] = r
+    time_cols = [c for c, h in enumerate(header) if _TIME.match(h)]
+    chans = [c for c in range(ncol) if c not in time_cols and header[c] != "" and last[c] >= 0]
+    if not chans:
+        raise RecordingError(f"{p}: no signal columns (header: {', '.join(header)})")
+
+    def time_of(c: int) -> int | None:
+        before = [t for t in time_cols if t < c]
+        return before[-1] if before else (time_cols[0] if time_cols else None)
+
+    # Keep the channels sampled like the first: same length and the same times (Delsys exports
+    # repeat the time column before each sensor's column).
+    tcol = time_of(chans[0])
+    n = int(last[chans[0]]) + 1
+
+    def same_clock(c: int) -> bool:
+        tc = time_of(c)
+        if int(last[c]) + 1 != n:
+            return False
+        return tc == tcol or np.array_equal(table[:n, tc], table[:n, tcol], equal_nan=True)
+
+    chosen = [c for c in chans if same_clock(c)]
+    skipped = [header[c] for c in chans if c not in chosen]
+    if skipped:
+        notes.append(f"skipped channels at another rate or length: {', '.join(skipped)}")
+    samples = table[:n, chosen]
+    timestamps = None
+    if tcol is not None:
+        timestamps = table[:n, tcol]
+        rate = _check_rate(_rate_from_time(timestamps, str(p), header[tcol]), fs, str(p))
+    elif fs is not None:
+        rate = float(fs)
+    else:
+        raise RecordingError(f"{p}: no time column; give the sampling rate (fs= or --fs)")
+    return Recording(
+        samples,
+        rate,
+        [header[c] for c in chosen],
+        [_unit_of(header[c]) for c in chosen],
+        timestamps,
+        str(p),
+        notes,
+    )
+
+
+def _load_edf(p: Path, fs: float | None) -> Recording:
+    with p.open("rb") as fh:
+        head = fh.read(8)
+    is_bdf = head == b"\xffBIOSEMI"
+    if not (is_bdf or head == b"0       "):
+        raise RecordingError(f"{p}: not an EDF or BDF file (its header starts {head!r})")
+    import pyedflib
+
+    try:
+        f = pyedflib.EdfReader(str(p))
+    except OSError as e:
+        raise RecordingError(f"{p}: cannot read as EDF/BDF ({e})") from None
+    try:
+        labels = [s.strip() for s in f.getSignalLabels()]
+        rates = [float(f.getSampleFrequency(k)) for k in range(f.signals_in_file)]
+        units = [f.getPhysicalDimension(k).strip() for k in range(f.signals_in_file)]
+        chosen = [k for k in range(len(labels)) if rates[k] == rates[0]]
+        samples = np.column_stack([f.readSignal(k) for k in chosen])
+    finally:
+        f.close()
+    notes = []
+    if len(chosen) < len(labels):
+        others = [labels[k] for k in range(len(labels)) if k not in chosen]
+        notes.append(f"skipped channels at another rate: {', '.join(others)}")
+    rate = _check_rate(rates[0], fs, str(p))
+    return Recording(
+        samples, rate, [labels[k] for k in chosen], [units[k] for k in chosen], None, str(p), notes
+    )
+
+
+def _load_c3d(p: Path, fs: float | None) -> Recording:
+    with p.open("rb") as fh:
+        head = fh.read(2)
+    if len(head) < 2 or head[1] != 0x50:
+        raise RecordingError(f"{p}: not a C3D file (no C3D header)")
+    import ezc3d
+
+    try:
+        c = ezc3d.c3d(str(p))
+    except Exception as e:  # ezc3d raises plain exceptions for damaged files
+        raise RecordingError(f"{p}: cannot read as C3D ({e})") from None
+    analogs = np.asarray(c["data"]["analogs"])
+    if analogs.size == 0:
+        raise RecordingError(f"{p}: the C3D file has no analog channels")
+    samples = analogs[0].T.astype(float)
+    params = c["parameters"]["ANALOG"]
+    labels = [str(s).strip() for s in params["LABELS"]["value"]]
+    units = [str(s).strip() for s in params.get("UNITS", {}).get("value", [""] * len(labels))]
+    units += [""] * (len(labels) - len(units))
+    rate = _check_rate(float(c["header"]["analogs"]["frame_rate"]), fs, str(p))
+    return Recording(samples, rate, labels, units[: len(labels)], None, str(p))
+
+
+LOADERS = {
+    ".csv": _load_csv,
+    ".txt": _load_csv,
+    ".edf": _load_edf,
+    ".bdf": _load_edf,
+    ".c3d": _load_c3d,
+}
+
+
+def load(
+    path: str | os.PathLike, channel: str | int | None = None, fs: float | None = None
+) -> Recording:
+    """Load an sEMG recording: CSV (a time column, or give ``fs``; one column per channel; Delsys
+    Trigno exports), EDF/BDF, or C3D analog channels. ``channel`` keeps one channel (index, name
+    or a unique part of it)."""
+    p = Path(path)
+    if not p.exists():
+        raise RecordingError(f"{p}: no such file")
+    if p.is_dir():
+        raise RecordingError(f"{p}: is a directory, expected a recording")
+    loader = LOADERS.get(p.suffix.lower())
+    if loader is None:
+        raise RecordingError(
+            f"{p}: unknown recording type '{p.suffix}' (expected one of: {', '.join(LOADERS)})"
+        )
+    if fs is not None and not (np.isfinite(fs) and fs > 0):
+        raise RecordingError(f"fs: must be a positive rate in Hz, got {fs}")
+    rec = loader(p, fs)
+    return rec.select(channel) if channel is not None else rec

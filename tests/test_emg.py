@@ -1,0 +1,377 @@
+"""The sEMG effort pipeline against scipy and direct computations, its rules on crafted signals,
+the quality checks on crafted faults, the loaders on files written here, the synthetic subjects."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from scipy import signal as sps
+
+from aanexo import emg
+from aanexo.cli import main
+from aanexo.emg import MuscleEffort, RecordingError
+
+FS = 2000.0
+
+
+def noise(n: int, seed: int = 0, amp: float = 0.1) -> np.ndarray:
+    return amp * np.random.default_rng(seed).standard_normal(n)
+
+
+def test_streaming_equals_batch_exactly():
+    x = noise(60_000) + 0.7  # with a DC offset
+    x[20_000:20_010] = np.nan
+    est = MuscleEffort(FS)
+    batch = est.process(x)
+    rng = np.random.default_rng(3)
+    cuts = np.sort(rng.choice(np.arange(1, len(x)), 40, replace=False))
+    parts = [est.push_trace(chunk) for chunk in np.split(x, cuts)]
+    for name in ("filtered", "rms", "beta", "alpha", "calibrating", "quality"):
+        streamed = np.concatenate([getattr(p, name) for p in parts])
+        np.testing.assert_allclose(streamed, getattr(batch, name), rtol=0, atol=1e-12)
+    # One sample at a time too.
+    est.reset()
+    one = np.array([est.push(x[k : k + 1])[0] for k in range(5000)])
+    np.testing.assert_allclose(one, batch.alpha[:5000], rtol=0, atol=1e-12)
+
+
+@pytest.mark.parametrize("fs", [1000.0, 2000.0, 2148.1481])
+def test_filter_equals_scipy(fs):
+    x = noise(int(8 * fs), seed=1) + 1.5
+    est = MuscleEffort(fs)
+    ref_sos = sps.butter(5, [20, 150], "bandpass", fs=fs, output="sos")
+    np.testing.assert_allclose(est.sos, ref_sos, rtol=0, atol=0)
+    causal = est.process(x).filtered
+    # The first level is removed: the filter starts in its steady state (no ringing from DC).
+    np.testing.assert_allclose(causal, sps.sosfilt(ref_sos, x - x[0]), rtol=0, atol=1e-12)
+    zero = est.process(x, zero_phase=True).filtered
+    np.testing.assert_allclose(zero, sps.sosfiltfilt(ref_sos, x - x.mean()), rtol=0, atol=1e-12)
+
+
+def test_rms_equals_direct_computation():
+    x = noise(30_000, seed=2) * np.linspace(0.2, 3, 30_000)
+    est = MuscleEffort(FS, window_s=0.2)
+    tr = est.process(x)
+    w = 400
+    sq = tr.filtered**2
+    direct = np.array([np.sqrt(sq[max(0, k - w + 1) : k + 1].mean()) for k in range(len(sq))])
+    np.testing.assert_allclose(tr.rms, direct, rtol=1e-12, atol=1e-15)
+
+
+def test_rms_does_not_drift_over_hours():
+    """Two hours at 2 kHz: the running sum is refreshed, so the RMS stays exact."""
+    est = MuscleEffort(FS)
+    x = noise(int(FS * 60), seed=9, amp=1.0)
+    for _ in range(120):  # 120 minutes, pushed a minute at a time
+        tr = est.push_trace(x)
+    sq = tr.filtered[-400:] ** 2
+    assert tr.rms[-1] == pytest.approx(np.sqrt(sq.mean()), rel=1e-12)
+
+
+def burst_signal():
+    """Quiet, a burst of 1 in the calibration, quiet, a burst of 2 at 15 s, quiet."""
+    n = int(30 * FS)
+    amp = np.full(n, 0.1)
+    amp[int(2 * FS) : int(3 * FS)] = 1.0
+    amp[int(15 * FS) : int(16 * FS)] = 2.0
+    return noise(n, seed=4, amp=1.0) * amp
+
+
+def test_calibration_and_beta_raising_rules():
+    x = burst_signal()
+    tr = MuscleEffort(FS).process(x)
+    assert tr.calibrating[: int(10 * FS)].all() and not tr.calibrating[int(10 * FS) :].any()
+    assert np.all(np.diff(tr.beta) >= 0), "β never falls"
+    clean = tr.quality == 0
+    # β is the running maximum of the clean full-window RMS.
+    full = np.arange(len(x)) >= 399
+    running = np.maximum.accumulate(np.where(clean & full, tr.rms, 0.0))
+    np.testing.assert_array_equal(tr.beta, running)
+    b_cal = tr.beta[int(10 * FS)]
+    assert b_cal == pytest.approx(tr.rms[int(2 * FS) : int(4 * FS)].max())
+    assert tr.beta[-1] > 1.8 * b_cal, "raised by the larger burst after calibration"
+    assert 0 <= tr.alpha.min() and tr.alpha.max() <= 1
+    # The loud burst reads as full effort, the quiet stretch between bursts as low effort.
+    assert tr.alpha[int(15.5 * FS)] > 0.9
+    assert tr.alpha[int(12 * FS)] < 0.2
+
+
+@pytest.mark.parametrize(
+    ("fault", "bit"),
+    [
+        ("nan", emg.NONFINITE),
+        ("inf", emg.NONFINITE),
+        ("flat", emg.FLAT),
+        ("clip", emg.CLIPPED),
+        ("gap", emg.GAP),
+    ],
+)
+def test_quality_flags_on_crafted_faults(fault, bit):
+    n = int(20 * FS)
+    x = noise(n, seed=5)
+    t = np.arange(n) / FS
+    a, b = int(14 * FS), int(14.5 * FS)
+    rails = None
+    if fault == "nan":
+        x[a:b] = np.nan
+    elif fault == "inf":
+        x[a:b] = np.inf
+    elif fault == "flat":
+        x[a:b] = 0.0123
+    elif fault == "clip":
+        rails = (-1.0, 1.0)
+        x[a:b] = 1.0  # at the rail: loud and clipped
+        x[a:b:2] = -1.0
+    elif fault == "gap":
+        t[a:] += 0.25
+        b = a + 1  # the fault is the one step
+    tr = MuscleEffort(FS, rails=rails).process(x, t)
+    hit = (tr.quality & bit) != 0
+    first = a + (int(0.05 * FS) - 1 if fault == "flat" else 0)
+    assert hit[first], "flagged where the fault is"
+    assert not hit[: a - 1].any(), "not flagged before it"
+    settle = int(0.25 * FS)
+    assert not tr.usable[first : b + settle - 1].any(), "nothing usable during and just after it"
+    assert tr.usable[b + settle + 10 :].all(), "usable again once settled"
+    # The fault never raises β (a clipped burst is far louder than the signal); later, clean
+    # noise may nudge it up a little, as any new maximum does.
+    assert tr.beta[b + settle - 1] == tr.beta[a - 1]
+    assert tr.beta[-1] < 1.2 * tr.beta[a - 1]
+    assert np.isfinite(tr.alpha).all() and np.isfinite(tr.filtered).all()
+
+
+def test_multichannel_matches_single_and_combines_safely():
+    x = np.column_stack([noise(30_000, 6), noise(30_000, 7, amp=0.3)])
+    x[25_000:25_100, 1] = np.nan
+    est = MuscleEffort(FS)
+    tr = est.process(x)
+    assert tr.alpha.shape == (30_000, 2) and tr.channels == 2
+    for k in range(2):
+        np.testing.assert_array_equal(tr.alpha[:, k], est.process(x[:, k]).alpha)
+    alpha, quality = tr.combined()
+    np.testing.assert_allclose(alpha, tr.alpha.mean(axis=1))
+    assert (quality[25_000:25_100] & emg.NONFINITE).all()
+    with pytest.raises(ValueError, match="the stream has 2 channels, got 1"):
+        est.push(x[:10]) is not None and est.push(x[:10, 0])
+
+
+def test_bad_arguments():
+    with pytest.raises(ValueError, match=r"band: need 0 < low < high < fs/2 = 100 Hz"):
+        MuscleEffort(200.0)
+    with pytest.raises(ValueError, match="fs: must be a positive rate"):
+        MuscleEffort(-1)
+    with pytest.raises(ValueError, match="rails: need low < high"):
+        MuscleEffort(FS, rails=(1.0, -1.0))
+    with pytest.raises(ValueError, match=r"timestamps: expected shape \(10,\)"):
+        MuscleEffort(FS).process(np.zeros(10), np.zeros(9))
+    with pytest.raises(ValueError, match="signal: expected shape"):
+        MuscleEffort(FS).process(np.zeros((2, 2, 2)))
+
+
+# --- loaders -------------------------------------------------------------------------------
+
+
+def test_csv_with_time_column(tmp_path):
+    x = noise(4000)
+    p = tmp_path / "rec.csv"
+    t = np.arange(4000) / FS
+    p.write_text(
+        "time,biceps [mV],triceps [mV]\n"
+        + "\n".join(
+            f"{a},{b},{c}" for a, b, c in zip(t.tolist(), x.tolist(), (-x).tolist(), strict=True)
+        )
+    )
+    rec = emg.load(p)
+    assert rec.fs == pytest.approx(FS) and rec.channels == ["biceps [mV]", "triceps [mV]"]
+    assert rec.units == ["mV", "mV"]
+    np.testing.assert_array_equal(rec.signal("biceps"), x)
+    assert emg.load(p, channel="tri").channels == ["triceps [mV]"]
+    with pytest.raises(RecordingError, match="the file's rate is 2000 Hz but fs = 1000 Hz"):
+        emg.load(p, fs=1000)
+    with pytest.raises(RecordingError, match="'deltoid' is not a channel"):
+        emg.load(p, channel="deltoid")
+
+
+def test_csv_without_time_needs_fs(tmp_path):
+    p = tmp_path / "raw.csv"
+    p.write_text("EMG1\n" + "\n".join(str(v) for v in noise(100).tolist()))
+    with pytest.raises(RecordingError, match="no time column; give the sampling rate"):
+        emg.load(p)
+    assert emg.load(p, fs=1500).fs == 1500
+    bad = tmp_path / "bad.csv"
+    bad.write_text("time,EMG\n0,1\n0.0005,2\n0.0010,x\n")
+    with pytest.raises(RecordingError, match="row 4, column 'EMG': 'x' is not a number"):
+        emg.load(bad)
+    jitter = tmp_path / "jitter.csv"
+    jitter.write_text("time,EMG\n" + "\n".join(f"{v},{k}" for k, v in enumerate([0, 1, 2, 4, 5])))
+    with pytest.raises(RecordingError, match="inconsistent rate in column 'time'"):
+        emg.load(jitter)
+
+
+def test_delsys_trigno_export(tmp_path):
+    """EMGworks-style: metadata lines, then interleaved X[s] columns per sensor, an accelerometer
+    at another rate whose column ends early."""
+    n, fs = 2000, 1925.925
+    t = np.arange(n) / fs
+    x1, x2 = noise(n, 1), noise(n, 2)
+    lines = ["Application: EMGworks Analysis", "Date/Time: 12/14/2026 09:00:00", ""]
+    lines.append(
+        "X[s],Trigno sensor 1: EMG 1 [V],X[s],Trigno sensor 2: EMG 2 [V],X[s],"
+        "Trigno sensor 1: ACC X [g]"
+    )
+    for k in range(n):
+        acc = f"{k / 148.148:.6f},{0.01 * k:.4f}" if k < 150 else ","
+        lines.append(f"{t[k]:.6f},{float(x1[k])},{t[k]:.6f},{float(x2[k])},{acc}")
+    p = tmp_path / "trigno.csv"
+    p.write_text("\n".join(lines) + "\n")
+    rec = emg.load(p)
+    assert rec.fs == pytest.approx(fs, rel=1e-4)
+    assert rec.channels == ["Trigno sensor 1: EMG 1 [V]", "Trigno sensor 2: EMG 2 [V]"]
+    assert rec.units == ["V", "V"] and any("ACC X" in note for note in rec.notes)
+    np.testing.assert_allclose(rec.signal("EMG 2"), x2)
+
+
+def test_edf_and_bdf(tmp_path):
+    import pyedflib
+
+    for ext, ftype in (("edf", pyedflib.FILETYPE_EDFPLUS), ("bdf", pyedflib.FILETYPE_BDFPLUS)):
+        p = tmp_path / f"rec.{ext}"
+        x = np.column_stack([noise(4000, 1), noise(4000, 2)])
+        w = pyedflib.EdfWriter(str(p), 2, file_type=ftype)
+        w.setSignalHeaders(
+            [
+                {
+                    "label": name,
+                    "dimension": "mV",
+                    "sample_frequency": 2000,
+                    "physical_max": 1.0,
+                    "physical_min": -1.0,
+                    "digital_max": 8388607 if ext == "bdf" else 32767,
+                    "digital_min": -8388608 if ext == "bdf" else -32768,
+                }
+                for name in ("biceps", "triceps")
+            ]
+        )
+        w.writeSamples([x[:, 0].copy(), x[:, 1].copy()])
+        w.close()
+        rec = emg.load(p, channel="biceps")
+        assert rec.fs == 2000 and rec.units == ["mV"] and rec.n_samples == 4000
+        resolution = 2.0 / (2**24 if ext == "bdf" else 2**16)
+        np.testing.assert_allclose(rec.signal(), x[:, 0], atol=resolution)
+    fake = tmp_path / "fake.edf"
+    fake.write_text("time,EMG\n0,1\n")
+    with pytest.raises(RecordingError, match="fake.edf: not an EDF or BDF file"):
+        emg.load(fake)
+
+
+def test_c3d_analogs(tmp_path):
+    import ezc3d
+
+    c = ezc3d.c3d()
+    c["parameters"]["POINT"]["RATE"]["value"] = [100]
+    c["parameters"]["POINT"]["LABELS"]["value"] = ("marker",)
+    c["data"]["points"] = np.zeros((4, 1, 50))
+    c["parameters"]["ANALOG"]["RATE"]["value"] = [2000]
+    c["parameters"]["ANALOG"]["LABELS"]["value"] = ("EMG_biceps", "EMG_triceps")
+    x = np.stack([noise(1000, 1), noise(1000, 2)])
+    c["data"]["analogs"] = x[None, :, :]
+    p = tmp_path / "trial.c3d"
+    c.write(str(p))
+    rec = emg.load(p, channel="biceps")
+    assert rec.fs == 2000 and rec.n_samples == 1000
+    np.testing.assert_allclose(rec.signal(), x[0], rtol=1e-6, atol=1e-7)
+    fake = tmp_path / "fake.c3d"
+    fake.write_bytes(b"not a c3d file at all")
+    with pytest.raises(RecordingError, match="fake.c3d: not a C3D file"):
+        emg.load(fake)
+
+
+def test_loader_errors(tmp_path):
+    with pytest.raises(RecordingError, match="no such file"):
+        emg.load(tmp_path / "none.csv")
+    (tmp_path / "rec.wav").write_bytes(b"RIFF")
+    with pytest.raises(RecordingError, match="unknown recording type '.wav'"):
+        emg.load(tmp_path / "rec.wav")
+
+
+# --- synthetic subjects ----------------------------------------------------------------------
+
+
+@pytest.fixture(scope="module")
+def subject_efforts():
+    out = {}
+    for s in (1, 2, 3, 4):
+        rec = emg.synthetic(s, 90.0, seed=0)
+        tr = MuscleEffort(rec.fs).process(rec.signal())
+        out[s] = tr.alpha[tr.usable]
+    return out
+
+
+def test_synthetic_profiles_have_the_papers_effort_levels(subject_efforts):
+    med = {s: float(np.median(a)) for s, a in subject_efforts.items()}
+    p95 = {s: float(np.percentile(a, 99.5)) for s, a in subject_efforts.items()}
+    # Subject 1: low to medium (the FIS's Low set ends at 40 %, Medium starts at 20 %).
+    assert 0.15 < med[1] < 0.35 and p95[1] < 0.5
+    # Subject 2: medium, with high peaks.
+    assert 0.35 < med[2] < 0.6 and p95[2] > 0.8
+    # Subjects 3 and 4: medium to high.
+    assert med[3] > 0.55 and med[4] > 0.55
+    assert med[1] < med[2] < min(med[3], med[4])
+
+
+def test_synthetic_is_deterministic_and_tied_to_the_trajectory():
+    from aanexo.trajectory import Trajectory
+
+    a = emg.synthetic(3, 20.0, seed=7)
+    b = emg.synthetic(3, 20.0, seed=7)
+    np.testing.assert_array_equal(a.samples, b.samples)
+    assert not np.array_equal(a.samples, emg.synthetic(3, 20.0, seed=8).samples)
+    assert a.fs == 2000 and a.units == ["mV"] and a.n_samples == 40_000
+    # A trajectory that never moves: no flexion phases, activation at the rest level.
+    still = Trajectory([[0.0, 0.0], [0.0, 0.0]], 1.0, 1.0)
+    rec = emg.synthetic(1, 30.0, trajectory=still)
+    tr = MuscleEffort(rec.fs).process(rec.signal())
+    assert np.median(tr.alpha[tr.usable]) < 0.2
+    with pytest.raises(ValueError, match="subject: expected one of"):
+        emg.synthetic(5, 10.0)
+
+
+# --- CLI -------------------------------------------------------------------------------------
+
+
+def test_cli_emg_effort(tmp_path, capsys):
+    out, png = tmp_path / "e.csv", tmp_path / "e.png"
+    assert (
+        main(
+            ["emg", "effort", "synthetic:1", "--duration", "20", "-o", str(out), "--plot", str(png)]
+        )
+        == 0
+    )
+    header = out.read_text().splitlines()[0]
+    assert header == "t,raw,filtered,rms,beta,alpha,calibrating,quality"
+    assert png.read_bytes()[:4] == b"\x89PNG"
+    assert "mean effort" in capsys.readouterr().out
+
+
+@pytest.mark.parametrize(
+    ("args", "fragment"),
+    [
+        (["synthetic:9"], "subject: expected one of [1, 2, 3, 4]"),
+        (["synthetic:x"], "expected synthetic:N"),
+        (["none.csv"], "none.csv: no such file"),
+        (["synthetic:1", "--band", "20", "1500"], "band: need 0 < low < high < fs/2"),
+    ],
+)
+def test_cli_emg_errors(args, fragment, tmp_path, monkeypatch):
+    import subprocess
+    import sys
+
+    monkeypatch.chdir(tmp_path)
+    r = subprocess.run(
+        [sys.executable, "-m", "aanexo", "emg", "effort", *args, "-o", "o.csv"],
+        capture_output=True,
+        text=True,
+    )
+    assert r.returncode == 2, r.stderr
+    lines = r.stderr.strip().splitlines()
+    assert len(lines) == 1 and fragment in lines[0]
