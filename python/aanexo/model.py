@@ -93,6 +93,13 @@ class Model(_core.Model):
         """Write the model as URDF (loads in Pinocchio, MuJoCo and ROS tools)."""
         Path(path).write_text(self.to_urdf_string(), encoding="utf-8")
 
+    def scaled_inertia(self, factor: float) -> Model:
+        """A copy with every mass and inertia divided by ``factor`` (SPEC §4's plant: 1.2)."""
+        if not (np.isfinite(factor) and factor > 0):
+            raise ValueError(f"factor: must be a positive number, got {factor}")
+        f = [1.0 / factor] * self.dof
+        return self.scaled(f, f)
+
     @property
     def effort_limits(self) -> np.ndarray:
         """Per-joint torque limit, N·m."""

@@ -14,6 +14,7 @@ pub mod emg;
 pub mod fuzzy;
 pub mod model;
 mod model_toml;
+pub mod sim;
 pub mod spatial;
 mod urdf;
 

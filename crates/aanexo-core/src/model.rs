@@ -219,23 +219,32 @@ impl Model {
         self.body[i]
     }
 
-    /// A copy with every link's mass and rotational inertia divided by `factor` (the plant of
-    /// SPEC §4 is the paper's model over 1.2).
-    pub fn scaled_inertia(&self, factor: f64) -> Result<Model, ModelError> {
-        if !(factor.is_finite() && factor > 0.0) {
+    /// A copy with link `i`'s mass multiplied by `mass[i]` and its rotational inertia by
+    /// `inertia[i]` (the uncertain plants of SPEC §4: all `1/1.2`, or random draws).
+    pub fn scaled(&self, mass: &[f64], inertia: &[f64]) -> Result<Model, ModelError> {
+        let n = self.dof();
+        if mass.len() != n || inertia.len() != n {
             return err(format!(
-                "scale factor must be a positive number, got {factor}"
+                "scale factors: expected {n} for masses and {n} for inertias"
             ));
+        }
+        if mass
+            .iter()
+            .chain(inertia)
+            .any(|f| !(f.is_finite() && *f > 0.0))
+        {
+            return err("scale factors: must be positive numbers");
         }
         let links = self
             .links
             .iter()
-            .map(|l| {
+            .enumerate()
+            .map(|(i, l)| {
                 let mut l = l.clone();
-                l.mass /= factor;
+                l.mass *= mass[i];
                 for row in l.inertia.iter_mut() {
                     for v in row.iter_mut() {
-                        *v /= factor;
+                        *v *= inertia[i];
                     }
                 }
                 l

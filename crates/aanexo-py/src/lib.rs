@@ -1,10 +1,11 @@
 //! PyO3 bindings of aanexo-core, as the module `aanexo._core`. No logic lives here: arguments are
 //! checked and converted, the core is called, and numpy arrays are returned.
 
-use aanexo_core::control::Trajectory;
+use aanexo_core::control::{AanConfig, AanController, SlidingMode, SmcParams, Trajectory};
 use aanexo_core::dynamics as dyn_;
 use aanexo_core::emg::{EffortConfig, EffortEstimator, EffortSample, MuscleEffort, QualityMonitor};
 use aanexo_core::fuzzy::{FuzzySystem, Variable, Workspace};
+use aanexo_core::sim::{ClosedLoop, Disturbance, HumanTorque, Plant};
 use aanexo_core::{Data, Model};
 use numpy::ndarray::Array2;
 use numpy::{IntoPyArray, PyArray1, PyArray2, PyArrayMethods, PyUntypedArrayMethods};
@@ -217,12 +218,17 @@ impl PyModel {
         self.model.to_urdf_string()
     }
 
-    /// A copy (of the same Python class) with every mass and inertia divided by `factor`.
-    fn scaled_inertia<'py>(slf: &Bound<'py, Self>, factor: f64) -> PyResult<Bound<'py, PyAny>> {
+    /// A copy (of the same Python class) with link masses multiplied by `mass` and rotational
+    /// inertias by `inertia` (one factor per link each).
+    fn scaled<'py>(
+        slf: &Bound<'py, Self>,
+        mass: Vec<f64>,
+        inertia: Vec<f64>,
+    ) -> PyResult<Bound<'py, PyAny>> {
         let text = slf
             .borrow()
             .model
-            .scaled_inertia(factor)
+            .scaled(&mass, &inertia)
             .map_err(|e| PyValueError::new_err(e.0))?
             .to_toml_string();
         slf.get_type().call1((text, "toml"))
@@ -799,8 +805,175 @@ impl PyTrajectory {
     }
 }
 
+/// The assist-as-needed controller of Figure 2 (aanexo-core `control::AanController`).
+#[pyclass(module = "aanexo._core", name = "Controller")]
+struct PyController {
+    inner: AanController,
+}
+
+#[pymethods]
+impl PyController {
+    /// `smc = (eta, theta, rho, disturbance_bound)`; `fis`/`effort` may be None.
+    #[new]
+    #[allow(clippy::too_many_arguments)]
+    #[pyo3(signature = (model, trajectory, smc, lambda_, aan_joint, aan_output, fis = None, effort = None))]
+    fn new(
+        model: PyRef<'_, PyModel>,
+        trajectory: PyRef<'_, PyTrajectory>,
+        smc: (Vec<f64>, Vec<f64>, f64, Vec<f64>),
+        lambda_: Vec<f64>,
+        aan_joint: usize,
+        aan_output: usize,
+        fis: Option<PyRef<'_, PyFis>>,
+        effort: Option<PyRef<'_, PyEffort>>,
+    ) -> PyResult<Self> {
+        let (eta, theta, rho, disturbance_bound) = smc;
+        let params = SmcParams {
+            eta,
+            theta,
+            rho,
+            disturbance_bound,
+        };
+        let law = SlidingMode::new(model.model.clone(), params).map_err(PyValueError::new_err)?;
+        let cfg = AanConfig {
+            lambda: lambda_,
+            joint: aan_joint,
+            output: aan_output,
+        };
+        let inner = AanController::new(
+            law,
+            trajectory.inner.clone(),
+            fis.map(|f| f.fis.clone()),
+            effort.map(|e| e.inner.clone()),
+            cfg,
+        )
+        .map_err(PyValueError::new_err)?;
+        Ok(PyController { inner })
+    }
+
+    /// One tick: (tau, lambda, assist bits) for the measured state and new sEMG samples.
+    fn tick<'py>(
+        &mut self,
+        py: Python<'py>,
+        t: f64,
+        q: &Bound<'py, PyAny>,
+        qd: &Bound<'py, PyAny>,
+        emg: Vec<f64>,
+    ) -> PyResult<(Bound<'py, PyArray1<f64>>, f64, u32)> {
+        let n = self.inner.dof();
+        let (q, qd) = (vector(q, "q", n)?, vector(qd, "qd", n)?);
+        let out = self.inner.tick(t, q.slice(), qd.slice(), &emg);
+        Ok((PyArray1::from_slice(py, &out.tau), out.lambda, out.assist))
+    }
+}
+
+/// A closed-loop simulation (aanexo-core `sim::ClosedLoop`), run in chunks of ticks.
+#[pyclass(module = "aanexo._core", name = "Simulation")]
+struct PySimulation {
+    inner: ClosedLoop,
+    n: usize,
+}
+
+#[pymethods]
+impl PySimulation {
+    /// `disturbances = [(joint, amplitude, period, phase)]`, `human = (joint, gain)` or None.
+    #[new]
+    #[allow(clippy::too_many_arguments)]
+    #[pyo3(signature = (controller, plant, disturbances, human, dt, substeps, duration, emg, emg_fs))]
+    fn new(
+        controller: PyRef<'_, PyController>,
+        plant: PyRef<'_, PyModel>,
+        disturbances: Vec<(usize, f64, f64, f64)>,
+        human: Option<(usize, f64)>,
+        dt: f64,
+        substeps: usize,
+        duration: f64,
+        emg: Vec<f64>,
+        emg_fs: f64,
+    ) -> PyResult<Self> {
+        let dist = disturbances
+            .into_iter()
+            .map(|(joint, amplitude, period, phase)| Disturbance {
+                joint,
+                amplitude,
+                period,
+                phase,
+            })
+            .collect();
+        let human = human.map(|(joint, gain)| HumanTorque { joint, gain });
+        let plant = Plant::new(plant.model.clone(), dist, human).map_err(PyValueError::new_err)?;
+        let n = plant.model().dof();
+        let inner = ClosedLoop::new(
+            controller.inner.clone(),
+            plant,
+            dt,
+            substeps,
+            duration,
+            emg,
+            emg_fs,
+        )
+        .map_err(PyValueError::new_err)?;
+        Ok(PySimulation { inner, n })
+    }
+
+    #[getter]
+    fn ticks(&self) -> usize {
+        self.inner.ticks()
+    }
+
+    #[getter]
+    fn done(&self) -> usize {
+        self.inner.done()
+    }
+
+    /// Run up to `ticks` more control ticks (the GIL released meanwhile); returns how many ran.
+    fn advance(&mut self, py: Python<'_>, ticks: usize) -> usize {
+        let inner = &mut self.inner;
+        py.detach(|| inner.advance(ticks))
+    }
+
+    /// The recorded arrays so far, by name.
+    fn log<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, pyo3::types::PyDict>> {
+        let l = &self.inner.log;
+        let m = l.t.len();
+        let d = pyo3::types::PyDict::new(py);
+        let mat = |v: &Vec<f64>| {
+            Array2::from_shape_vec((m, self.n), v.clone())
+                .expect("ticks × n")
+                .into_pyarray(py)
+        };
+        d.set_item("t", PyArray1::from_slice(py, &l.t))?;
+        d.set_item("q", mat(&l.q))?;
+        d.set_item("qd", mat(&l.qd))?;
+        d.set_item("q_d", mat(&l.q_des))?;
+        d.set_item("qd_d", mat(&l.qd_des))?;
+        d.set_item("tau", mat(&l.tau))?;
+        d.set_item("lam", PyArray1::from_slice(py, &l.lambda))?;
+        d.set_item("alpha", PyArray1::from_slice(py, &l.alpha))?;
+        d.set_item("emg_quality", PyArray1::from_slice(py, &l.emg_quality))?;
+        d.set_item("calibrating", PyArray1::from_slice(py, &l.calibrating))?;
+        d.set_item("assist", PyArray1::from_slice(py, &l.assist))?;
+        d.set_item("fis_flags", PyArray1::from_slice(py, &l.fis_flags))?;
+        d.set_item("emg_filtered", PyArray1::from_slice(py, &l.emg_filtered))?;
+        Ok(d)
+    }
+}
+
 #[pymodule]
 fn _core(m: &Bound<'_, PyModule>) -> PyResult<()> {
+    m.add_class::<PyController>()?;
+    m.add_class::<PySimulation>()?;
+    {
+        use aanexo_core::control::aan as a;
+        for (name, bit) in [
+            ("ASSIST_NO_EMG", a::ASSIST_NO_EMG),
+            ("ASSIST_CALIBRATING", a::ASSIST_CALIBRATING),
+            ("ASSIST_EMG_FAULT", a::ASSIST_EMG_FAULT),
+            ("ASSIST_FIS_FLAG", a::ASSIST_FIS_FLAG),
+        ] {
+            m.add(name, bit)?;
+        }
+    }
     m.add_class::<PyEffort>()?;
     m.add_class::<PyTrajectory>()?;
     {

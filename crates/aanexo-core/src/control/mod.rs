@@ -1,5 +1,10 @@
-//! Control: desired trajectories (and, with the closed loop, the sliding-mode law).
+//! Control: desired trajectories, the sliding-mode law, and the assist-as-needed controller that
+//! ties them to the sEMG effort and the fuzzy system (Figure 2).
 
+pub mod aan;
+pub mod smc;
 pub mod trajectory;
 
+pub use aan::{AanConfig, AanController, TickOutput};
+pub use smc::{SlidingMode, SmcParams};
 pub use trajectory::Trajectory;

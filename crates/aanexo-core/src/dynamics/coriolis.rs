@@ -22,22 +22,70 @@ use crate::spatial::{ad_t, dot6, Inertia, V6};
 pub fn coriolis_matrix<'a>(model: &Model, data: &'a mut Data, q: &[f64], qd: &[f64]) -> &'a [f64] {
     check_len(model, data, "q", q);
     check_len(model, data, "qd", qd);
-    composite_pass(model, data, q, Some(qd), false);
+    composite_pass(model, data, q, Some(qd), Outputs::CORIOLIS);
     &data.c
 }
 
-/// The shared backward recursion: `M` always, `C` if `qd` is given, `g` if `with_gravity`.
+/// What [`composite_pass`] computes besides `M`.
+#[derive(Clone, Copy, Debug)]
+pub(crate) struct Outputs<'a> {
+    /// `C(q, q̇)` into `data.c` (needs `q̇`).
+    pub coriolis: bool,
+    /// `g(q)` into `data.g`.
+    pub gravity: bool,
+    /// The bias `C q̇ + g + Jᵀ F_tip` into `data.tau`, by a base-frame RNEA at `q̈ = 0`.
+    pub bias: bool,
+    pub f_tip: Option<&'a V6>,
+}
+
+impl Outputs<'_> {
+    pub const MASS: Outputs<'static> = Outputs {
+        coriolis: false,
+        gravity: false,
+        bias: false,
+        f_tip: None,
+    };
+    pub const CORIOLIS: Outputs<'static> = Outputs {
+        coriolis: true,
+        ..Outputs::MASS
+    };
+    pub const TERMS: Outputs<'static> = Outputs {
+        coriolis: true,
+        gravity: true,
+        ..Outputs::MASS
+    };
+}
+
+/// The shared backward recursion: `M` always, and what `out` asks for. `C` and the bias need
+/// `qd`; without it the bias is `g + Jᵀ F_tip`.
 pub(crate) fn composite_pass(
     model: &Model,
     data: &mut Data,
     q: &[f64],
     qd: Option<&[f64]>,
-    with_gravity: bool,
+    out: Outputs,
 ) {
     let n = model.dof();
     world_pass(model, data, q, qd);
     let g = model.gravity;
     let a_g: V6 = [0.0, 0.0, 0.0, -g[0], -g[1], -g[2]];
+    if out.bias {
+        // Base-frame link accelerations at q̈ = 0: a_i = a_{i-1} + Ṡ_i q̇_i, a_0 = (0, −g).
+        let mut a = a_g;
+        for i in 0..n {
+            if let Some(qd) = qd {
+                for k in 0..6 {
+                    a[k] += data.sdot[i][k] * qd[i];
+                }
+            }
+            data.accel[i] = a;
+        }
+    }
+    // The wrench the chain carries at each joint (bias), starting with the tip's.
+    let mut force: V6 = match (out.bias, out.f_tip) {
+        (true, Some(f)) => data.world[n - 1].compose(&model.tool).wrench_to_parent(f),
+        _ => [0.0; 6],
+    };
     let mut ic = Inertia::ZERO;
     let mut idc = Inertia::ZERO;
     let mut hc: V6 = [0.0; 6];
@@ -47,7 +95,20 @@ pub(crate) fn composite_pass(
         ic.add_assign(&inertia);
         let sj = data.s[j];
         let f2 = ic.mul(&sj);
-        if qd.is_some() {
+        if out.bias {
+            // f_j = I_j a_j + v_j ×* (I_j v_j), with v ×* h = −ad_vᵀ h.
+            let fa = inertia.mul(&data.accel[j]);
+            let cor = if qd.is_some() {
+                ad_t(&data.v[j], &inertia.mul(&data.v[j]))
+            } else {
+                [0.0; 6]
+            };
+            for k in 0..6 {
+                force[k] += fa[k] - cor[k];
+            }
+            data.tau[j] = dot6(&sj, &force);
+        }
+        if out.coriolis && qd.is_some() {
             let vj = data.v[j];
             idc.add_assign(&body.rate_about_origin(&vj));
             let h = inertia.mul(&vj);
@@ -77,7 +138,7 @@ pub(crate) fn composite_pass(
             data.m[i * n + j] = mij;
             data.m[j * n + i] = mij;
         }
-        if with_gravity {
+        if out.gravity {
             data.g[j] = dot6(&sj, &ic.mul(&a_g));
         }
     }

@@ -1,8 +1,10 @@
 //! Forward dynamics `q̈ = M(q)⁻¹ (τ − C(q, q̇) q̇ − h(q))` by a Cholesky solve of the CRBA mass
-//! matrix, with the bias from RNEA at `q̈ = 0`.
+//! matrix, with the bias from a base-frame RNEA at `q̈ = 0`, both in one pass that shares the
+//! kinematics and the link inertias.
 
-use super::{check_len, mass::mass_matrix, rnea::rnea, Data};
-use crate::model::{Model, MAX_DOF};
+use super::coriolis::{composite_pass, Outputs};
+use super::{check_len, Data};
+use crate::model::Model;
 use crate::spatial::V6;
 
 /// Joint accelerations for torques `tau` (and an optional end-effector wrench), into `data.qdd`.
@@ -14,11 +16,16 @@ pub fn forward_dynamics<'a>(
     tau: &[f64],
     f_tip: Option<&V6>,
 ) -> &'a [f64] {
+    check_len(model, data, "q", q);
+    check_len(model, data, "qd", qd);
     check_len(model, data, "tau", tau);
     let n = model.dof();
-    let zero = [0.0; MAX_DOF];
-    rnea(model, data, q, qd, &zero[..n], f_tip);
-    mass_matrix(model, data, q);
+    let out = Outputs {
+        bias: true,
+        f_tip,
+        ..Outputs::MASS
+    };
+    composite_pass(model, data, q, Some(qd), out);
     for i in 0..n {
         data.qdd[i] = tau[i] - data.tau[i];
     }

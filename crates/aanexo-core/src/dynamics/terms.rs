@@ -1,6 +1,6 @@
 //! Everything a model-based controller needs at one tick, in one pass.
 
-use super::coriolis::composite_pass;
+use super::coriolis::{composite_pass, Outputs};
 use super::{check_len, Data};
 use crate::model::Model;
 
@@ -14,6 +14,6 @@ pub fn controller_terms<'a>(
 ) -> (&'a [f64], &'a [f64], &'a [f64]) {
     check_len(model, data, "q", q);
     check_len(model, data, "qd", qd);
-    composite_pass(model, data, q, Some(qd), true);
+    composite_pass(model, data, q, Some(qd), Outputs::TERMS);
     (&data.m, &data.c, &data.g)
 }

@@ -1,0 +1,209 @@
+//! The assist-as-needed controller of Figure 2, one tick at a time: trajectory ▸ sEMG effort ▸
+//! fuzzy `λ(e, α)` ▸ `Λ_jj = λ` ▸ sliding-mode law ▸ torque limits.
+//!
+//! The same controller drives the simulator and (later) the real-time runtime: it sees only the
+//! time, the measured joint state and the sEMG samples that arrived since the last tick.
+//!
+//! Safety: `Λ_jj` is the full-assistance value (the paper's 15) whenever the effort cannot be
+//! trusted — no sEMG at all, the calibration, any signal-quality flag, or any flag from the
+//! fuzzy system. A fault never leads to less assistance.
+
+use super::smc::SlidingMode;
+use super::trajectory::Trajectory;
+use crate::emg::{EffortSample, MuscleEffort};
+use crate::fuzzy::FuzzySystem;
+use crate::fuzzy::Workspace;
+
+/// Why a tick used full assistance (bits of [`TickOutput::assist`]).
+pub const ASSIST_NO_EMG: u32 = 1;
+pub const ASSIST_CALIBRATING: u32 = 2;
+pub const ASSIST_EMG_FAULT: u32 = 4;
+pub const ASSIST_FIS_FLAG: u32 = 8;
+
+/// How the fuzzy layer is attached.
+#[derive(Clone, Debug)]
+pub struct AanConfig {
+    /// `Λ` when the fuzzy layer is off or cannot be trusted (the paper: 15 on every joint).
+    pub lambda: Vec<f64>,
+    /// The joint whose `Λ` entry the fuzzy system sets (0-based; the paper: the elbow, 3).
+    pub joint: usize,
+    /// Which fuzzy output is `λ`, and the inputs: the fuzzy system takes `(e_joint, 100·α)`.
+    pub output: usize,
+}
+
+/// What one tick decided.
+#[derive(Clone, Debug, Default)]
+pub struct TickOutput {
+    /// The torque sent to the motors, after the limits.
+    pub tau: Vec<f64>,
+    pub q_des: Vec<f64>,
+    pub qd_des: Vec<f64>,
+    pub qdd_des: Vec<f64>,
+    /// `λ` used on the fuzzy joint.
+    pub lambda: f64,
+    /// The latest effort sample (α in [0, 1]; quality bits; calibrating).
+    pub effort: Option<EffortSample>,
+    /// The fuzzy system's flag word at this tick (0 if it was not evaluated).
+    pub fis_flags: u32,
+    /// Why full assistance was used (0 if the fuzzy `λ` was).
+    pub assist: u32,
+}
+
+/// The controller.
+#[derive(Clone, Debug)]
+pub struct AanController {
+    smc: SlidingMode,
+    trajectory: Trajectory,
+    fis: Option<(FuzzySystem, Workspace, Vec<f64>)>,
+    effort: Option<MuscleEffort>,
+    cfg: AanConfig,
+    limits: Vec<f64>,
+    lambda_now: Vec<f64>,
+    /// Filtered sEMG of the samples pushed in the last tick.
+    pub emg_filtered: Vec<f64>,
+    pub out: TickOutput,
+}
+
+impl AanController {
+    /// `fis = None` is the plain sliding-mode controller (Section 5.1); `effort = None` means no
+    /// sEMG, hence full assistance throughout.
+    pub fn new(
+        smc: SlidingMode,
+        trajectory: Trajectory,
+        fis: Option<FuzzySystem>,
+        effort: Option<MuscleEffort>,
+        cfg: AanConfig,
+    ) -> Result<AanController, String> {
+        let n = smc.model().dof();
+        if trajectory.dof() != n {
+            return Err(format!(
+                "trajectory: has {} joints, the model {n}",
+                trajectory.dof()
+            ));
+        }
+        if cfg.lambda.len() != n || cfg.lambda.iter().any(|l| !(l.is_finite() && *l > 0.0)) {
+            return Err(format!(
+                "controller.lambda: expected {n} positive values, got {:?}",
+                cfg.lambda
+            ));
+        }
+        if cfg.joint >= n {
+            return Err(format!("aan.joint: must be a joint of the model (1..{n})"));
+        }
+        let fis = match fis {
+            Some(f) => {
+                if f.n_inputs() != 2 || cfg.output >= f.n_outputs() {
+                    return Err(format!(
+                        "aan.fis: needs 2 inputs (error, effort %) and output {}, has {} and {}",
+                        cfg.output + 1,
+                        f.n_inputs(),
+                        f.n_outputs()
+                    ));
+                }
+                let ws = f.workspace();
+                let out = vec![0.0; f.n_outputs()];
+                Some((f, ws, out))
+            }
+            None => None,
+        };
+        let limits = smc.model().effort_limits();
+        Ok(AanController {
+            lambda_now: cfg.lambda.clone(),
+            out: TickOutput {
+                tau: vec![0.0; n],
+                q_des: vec![0.0; n],
+                qd_des: vec![0.0; n],
+                qdd_des: vec![0.0; n],
+                ..TickOutput::default()
+            },
+            smc,
+            trajectory,
+            fis,
+            effort,
+            cfg,
+            limits,
+            emg_filtered: Vec::new(),
+        })
+    }
+
+    pub fn dof(&self) -> usize {
+        self.limits.len()
+    }
+
+    pub fn has_fis(&self) -> bool {
+        self.fis.is_some()
+    }
+
+    pub fn trajectory(&self) -> &Trajectory {
+        &self.trajectory
+    }
+
+    /// The controller's sliding-mode law (its last surface and gain are there).
+    pub fn smc(&self) -> &SlidingMode {
+        &self.smc
+    }
+
+    /// One control tick at time `t` with the measured state and the sEMG samples received since
+    /// the last tick. Returns the decision; `emg_filtered` holds the filtered samples.
+    pub fn tick(&mut self, t: f64, q: &[f64], qd: &[f64], emg: &[f64]) -> &TickOutput {
+        let n = self.dof();
+        self.trajectory.sample(
+            t,
+            &mut self.out.q_des,
+            &mut self.out.qd_des,
+            &mut self.out.qdd_des,
+        );
+        self.emg_filtered.clear();
+        if let Some(est) = self.effort.as_mut() {
+            for &x in emg {
+                let s = est.push(x, None);
+                self.emg_filtered.push(s.filtered);
+                self.out.effort = Some(s);
+            }
+        }
+        let j = self.cfg.joint;
+        let full = self.cfg.lambda[j];
+        let mut assist = 0;
+        let mut fis_flags = 0;
+        let mut lam = full;
+        if let Some((fis, ws, y)) = self.fis.as_mut() {
+            match (&self.effort, self.out.effort) {
+                (None, _) | (_, None) => assist |= ASSIST_NO_EMG,
+                (Some(_), Some(s)) => {
+                    if s.calibrating {
+                        assist |= ASSIST_CALIBRATING;
+                    }
+                    if s.quality != 0 {
+                        assist |= ASSIST_EMG_FAULT;
+                    }
+                    if assist == 0 {
+                        let e = q[j] - self.out.q_des[j];
+                        fis_flags = fis.evaluate(&[e, 100.0 * s.alpha], y, ws);
+                        if fis_flags != 0 || !y[self.cfg.output].is_finite() {
+                            assist |= ASSIST_FIS_FLAG;
+                        } else {
+                            lam = y[self.cfg.output];
+                        }
+                    }
+                }
+            }
+        }
+        self.lambda_now[j] = lam;
+        let tau = self.smc.torque(
+            q,
+            qd,
+            &self.out.q_des,
+            &self.out.qd_des,
+            &self.out.qdd_des,
+            &self.lambda_now,
+        );
+        for i in 0..n {
+            let lim = self.limits[i];
+            self.out.tau[i] = tau[i].clamp(-lim, lim);
+        }
+        self.out.lambda = lam;
+        self.out.fis_flags = fis_flags;
+        self.out.assist = assist;
+        &self.out
+    }
+}

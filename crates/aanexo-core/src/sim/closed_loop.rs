@@ -1,0 +1,176 @@
+//! The closed loop of Figure 2, simulated: at every control tick the controller sees the plant's
+//! state and the sEMG samples recorded since the last tick, and its torque is held (zero-order
+//! hold) while the plant is integrated to the next tick with RK4 (`substeps` per tick).
+
+use super::integrate::Rk4;
+use super::plant::Plant;
+use crate::control::AanController;
+
+/// Everything recorded, one row per control tick (and one per sEMG sample for the sEMG).
+#[derive(Clone, Debug, Default)]
+pub struct Log {
+    pub t: Vec<f64>,
+    /// Row-major `ticks × n`.
+    pub q: Vec<f64>,
+    pub qd: Vec<f64>,
+    pub q_des: Vec<f64>,
+    pub qd_des: Vec<f64>,
+    pub tau: Vec<f64>,
+    pub lambda: Vec<f64>,
+    pub alpha: Vec<f64>,
+    pub emg_quality: Vec<u32>,
+    pub calibrating: Vec<bool>,
+    pub assist: Vec<u32>,
+    pub fis_flags: Vec<u32>,
+    pub emg_filtered: Vec<f64>,
+}
+
+#[derive(Clone, Debug)]
+pub struct ClosedLoop {
+    pub controller: AanController,
+    pub plant: Plant,
+    rk: Rk4,
+    q: Vec<f64>,
+    qd: Vec<f64>,
+    dt: f64,
+    substeps: usize,
+    tick: usize,
+    n_ticks: usize,
+    emg: Vec<f64>,
+    emg_fs: f64,
+    emg_pos: usize,
+    pub log: Log,
+}
+
+impl ClosedLoop {
+    /// Start at the trajectory's first point, at rest. `emg` is the sEMG to replay at `emg_fs`.
+    pub fn new(
+        controller: AanController,
+        plant: Plant,
+        dt: f64,
+        substeps: usize,
+        duration: f64,
+        emg: Vec<f64>,
+        emg_fs: f64,
+    ) -> Result<ClosedLoop, String> {
+        let n = controller.dof();
+        if plant.model().dof() != n {
+            return Err(format!(
+                "model: the plant has {} joints, the controller {n}",
+                plant.model().dof()
+            ));
+        }
+        if !(dt.is_finite() && dt > 0.0) || substeps == 0 {
+            return Err("the control period must be > 0 and substeps >= 1".into());
+        }
+        if !(duration.is_finite() && duration > 0.0) {
+            return Err(format!("duration: must be > 0 s, got {duration}"));
+        }
+        let rate_ok = emg_fs.is_finite() && emg_fs > 0.0;
+        if !emg.is_empty() && !rate_ok {
+            return Err("emg: the sampling rate must be > 0".into());
+        }
+        let n_ticks = (duration / dt).round() as usize;
+        let (mut q, mut qd, mut qdd) = (vec![0.0; n], vec![0.0; n], vec![0.0; n]);
+        controller
+            .trajectory()
+            .sample(0.0, &mut q, &mut qd, &mut qdd);
+        let log = Log {
+            t: Vec::with_capacity(n_ticks),
+            q: Vec::with_capacity(n_ticks * n),
+            qd: Vec::with_capacity(n_ticks * n),
+            q_des: Vec::with_capacity(n_ticks * n),
+            qd_des: Vec::with_capacity(n_ticks * n),
+            tau: Vec::with_capacity(n_ticks * n),
+            lambda: Vec::with_capacity(n_ticks),
+            alpha: Vec::with_capacity(n_ticks),
+            emg_quality: Vec::with_capacity(n_ticks),
+            calibrating: Vec::with_capacity(n_ticks),
+            assist: Vec::with_capacity(n_ticks),
+            fis_flags: Vec::with_capacity(n_ticks),
+            emg_filtered: Vec::with_capacity(emg.len()),
+        };
+        Ok(ClosedLoop {
+            controller,
+            plant,
+            rk: Rk4::new(n),
+            q,
+            qd: vec![0.0; n],
+            dt,
+            substeps,
+            tick: 0,
+            n_ticks,
+            emg,
+            emg_fs,
+            emg_pos: 0,
+            log,
+        })
+    }
+
+    pub fn ticks(&self) -> usize {
+        self.n_ticks
+    }
+
+    pub fn done(&self) -> usize {
+        self.tick
+    }
+
+    pub fn state(&self) -> (&[f64], &[f64]) {
+        (&self.q, &self.qd)
+    }
+
+    /// Run up to `ticks` more control ticks; returns how many ran.
+    pub fn advance(&mut self, ticks: usize) -> usize {
+        let end = (self.tick + ticks).min(self.n_ticks);
+        let start = self.tick;
+        while self.tick < end {
+            let t = self.tick as f64 * self.dt;
+            // The sEMG samples recorded up to now.
+            let upto = if self.emg.is_empty() {
+                0
+            } else {
+                ((t * self.emg_fs + 1e-9).floor() as usize + 1).min(self.emg.len())
+            };
+            let from = self.emg_pos.min(upto);
+            self.emg_pos = upto;
+            let out = self
+                .controller
+                .tick(t, &self.q, &self.qd, &self.emg[from..upto]);
+            let log = &mut self.log;
+            log.t.push(t);
+            log.q.extend_from_slice(&self.q);
+            log.qd.extend_from_slice(&self.qd);
+            log.q_des.extend_from_slice(&out.q_des);
+            log.qd_des.extend_from_slice(&out.qd_des);
+            log.tau.extend_from_slice(&out.tau);
+            log.lambda.push(out.lambda);
+            let (alpha, quality, cal) = match out.effort {
+                Some(s) => (s.alpha, s.quality, s.calibrating),
+                None => (f64::NAN, 0, false),
+            };
+            log.alpha.push(alpha);
+            log.emg_quality.push(quality);
+            log.calibrating.push(cal);
+            log.assist.push(out.assist);
+            log.fis_flags.push(out.fis_flags);
+            log.emg_filtered
+                .extend_from_slice(&self.controller.emg_filtered);
+            let human_alpha = if alpha.is_finite() { alpha } else { 0.0 };
+            let h = self.dt / self.substeps as f64;
+            let tau = &self.controller.out.tau;
+            for s in 0..self.substeps {
+                self.rk.step(
+                    &mut self.plant,
+                    t + s as f64 * h,
+                    h,
+                    &mut self.q,
+                    &mut self.qd,
+                    tau,
+                    human_alpha,
+                );
+            }
+            self.tick += 1;
+        }
+        end - start
+    }
+}

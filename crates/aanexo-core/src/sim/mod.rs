@@ -1,0 +1,8 @@
+//! Simulation: the uncertain, disturbed plant, the integrator and the closed loop.
+
+pub mod closed_loop;
+pub mod integrate;
+pub mod plant;
+
+pub use closed_loop::{ClosedLoop, Log};
+pub use plant::{Disturbance, HumanTorque, Plant};

@@ -1,0 +1,95 @@
+//! The simulated robot: its own model (the uncertain plant), disturbance torques and an optional
+//! EMG-driven human torque, turned into joint accelerations by forward dynamics.
+
+use crate::dynamics::{forward_dynamics, Data};
+use crate::model::Model;
+
+/// A sinusoidal disturbance torque `amplitude · sin(2π t / period + phase)` on one joint.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Disturbance {
+    pub joint: usize,
+    pub amplitude: f64,
+    pub period: f64,
+    pub phase: f64,
+}
+
+impl Disturbance {
+    #[inline]
+    pub fn at(&self, t: f64) -> f64 {
+        self.amplitude * (std::f64::consts::TAU * t / self.period + self.phase).sin()
+    }
+}
+
+/// The human's own torque `gain · α` on one joint (SPEC §7), in its flexion direction.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct HumanTorque {
+    pub joint: usize,
+    pub gain: f64,
+}
+
+#[derive(Clone, Debug)]
+pub struct Plant {
+    model: Model,
+    data: Data,
+    pub disturbances: Vec<Disturbance>,
+    pub human: Option<HumanTorque>,
+    total: Vec<f64>,
+}
+
+impl Plant {
+    pub fn new(
+        model: Model,
+        disturbances: Vec<Disturbance>,
+        human: Option<HumanTorque>,
+    ) -> Result<Plant, String> {
+        let n = model.dof();
+        for d in &disturbances {
+            let period_ok = d.period.is_finite() && d.period > 0.0;
+            if d.joint >= n || !period_ok || !d.amplitude.is_finite() {
+                return Err(format!(
+                    "disturbance: bad joint, period or amplitude: {d:?}"
+                ));
+            }
+        }
+        if let Some(h) = human {
+            if h.joint >= n || !h.gain.is_finite() {
+                return Err(format!("human: bad joint or gain: {h:?}"));
+            }
+        }
+        let data = Data::new(&model);
+        Ok(Plant {
+            model,
+            data,
+            disturbances,
+            human,
+            total: vec![0.0; n],
+        })
+    }
+
+    pub fn model(&self) -> &Model {
+        &self.model
+    }
+
+    /// The torque on the joints besides the motors' at time `t`: disturbances and human.
+    pub fn external(&self, t: f64, alpha: f64, out: &mut [f64]) {
+        out.fill(0.0);
+        for d in &self.disturbances {
+            out[d.joint] += d.at(t);
+        }
+        if let Some(h) = self.human {
+            out[h.joint] += h.gain * alpha;
+        }
+    }
+
+    /// `q̈` under the motor torque `tau` (held over the step) at time `t`.
+    pub fn accel(&mut self, t: f64, q: &[f64], qd: &[f64], tau: &[f64], alpha: f64) -> &[f64] {
+        let mut total = std::mem::take(&mut self.total);
+        self.external(t, alpha, &mut total);
+        for (o, m) in total.iter_mut().zip(tau) {
+            *o += m;
+        }
+        let a = forward_dynamics(&self.model, &mut self.data, q, qd, &total, None);
+        self.total = total;
+        a
+    }
+}

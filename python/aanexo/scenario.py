@@ -1,0 +1,213 @@
+"""Scenarios: everything one closed-loop run needs, as a TOML file (see ``docs/guide.md``).
+
+Bundled: ``paper-smc`` (Section 5.1, no assistance) and ``paper-aan-s1`` … ``paper-aan-s4``
+(Section 5.2, with assistance, subjects 1–4). Paths inside a scenario file (models, ``.fis``,
+recordings) are relative to the file.
+"""
+
+from __future__ import annotations
+
+import os
+import tomllib
+from dataclasses import dataclass, field
+from importlib import resources
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+BUNDLED_SCENARIOS = ("paper-smc", "paper-aan-s1", "paper-aan-s2", "paper-aan-s3", "paper-aan-s4")
+
+
+class ScenarioError(ValueError):
+    """A scenario that cannot be run: the message names the file and the key."""
+
+
+# The schema: table -> {key: (type, default)}; a default of REQUIRED must be given.
+REQUIRED = object()
+NUM = (int, float)
+SCHEMA: dict[str, dict[str, tuple[Any, Any]]] = {
+    "scenario": {"name": (str, REQUIRED), "description": (str, ""), "duration": (NUM, 90.0)},
+    "model": {
+        "controller": (str, "paper"),
+        "plant": (str, ""),
+        "uncertainty": (str, "scaled"),
+        "rho": (NUM, 0.2),
+        "seed": (int, 0),
+    },
+    "controller": {
+        "rate_hz": (NUM, 1000.0),
+        "lambda": (list, [15.0, 15.0, 15.0, 15.0]),
+        "eta": (list, [4.0, 4.0, 4.0, 4.0]),
+        "theta": (NUM, 0.5),
+        "rho": (NUM, 0.2),
+        "disturbance_bound": (list, [0.0, 0.0, 0.0, 0.5]),
+    },
+    "aan": {"enabled": (bool, True), "fis": (str, "paper"), "joint": (int, 4), "output": (int, 1)},
+    "trajectory": {
+        "waypoints_deg": (list, [[0, 0, 0, 0], [0, 0, 0, 120], [0, 0, 0, 0]]),
+        "v_max": (NUM, 0.24),
+        "a_max": (NUM, 1.0),
+        "dwell": (NUM, 0.0),
+        "repeats": (int, 5),
+    },
+    "disturbance": {
+        "joint": (int, 4),
+        "amplitude": (NUM, 0.5),
+        "period": (NUM, 2.0),
+        "phase": (NUM, 0.0),
+    },
+    "emg": {
+        "source": (str, REQUIRED),
+        "channel": ((str, int), None),
+        "seed": (int, 0),
+        "fs": (NUM, 2000.0),
+        "band": (list, [20.0, 150.0]),
+        "window_s": (NUM, 0.2),
+        "calibration_s": (NUM, 10.0),
+    },
+    "human": {"gain": (NUM, 0.0), "joint": (int, 4)},
+    "integrator": {"substeps": (int, 1)},
+}
+UNCERTAINTY = ("none", "scaled", "random")
+
+
+def _typename(t) -> str:
+    if t is NUM:
+        return "a number"
+    if isinstance(t, tuple):
+        return " or ".join(_typename(x) for x in t)
+    return {str: "a string", int: "an integer", bool: "true or false", list: "an array"}[t]
+
+
+def _check_type(value, t, where: str):
+    types = t if isinstance(t, tuple) else (t,)
+    if (isinstance(value, bool) and bool not in types) or not isinstance(value, types):
+        raise ScenarioError(f"{where}: expected {_typename(t)}, got {type(value).__name__}")
+
+
+@dataclass
+class Scenario:
+    """A parsed, checked scenario. ``raw`` holds every table with the defaults filled in."""
+
+    name: str
+    raw: dict[str, Any]
+    source: str = ""
+    base_dir: Path = field(default_factory=Path.cwd)
+
+    @property
+    def duration(self) -> float:
+        return float(self.raw["scenario"]["duration"])
+
+    @property
+    def aan(self) -> bool:
+        return "aan" in self.raw and self.raw["aan"]["enabled"]
+
+    @property
+    def has_emg(self) -> bool:
+        return "emg" in self.raw
+
+    def path(self, value: str) -> str:
+        """A bundled name stays; a relative path is taken from the scenario's folder."""
+        if value in ("paper",) or value.startswith("synthetic:"):
+            return value
+        p = Path(value)
+        return str(p if p.is_absolute() else self.base_dir / p)
+
+    @classmethod
+    def load(cls, name_or_path: str | os.PathLike) -> Scenario:
+        """A bundled scenario by name, or a scenario file."""
+        s = str(name_or_path)
+        if s in BUNDLED_SCENARIOS:
+            res = resources.files("aanexo.data").joinpath("scenarios", f"{s}.toml")
+            return cls.from_text(res.read_text("utf-8"), source=s, base_dir=Path.cwd())
+        p = Path(s)
+        if p.suffix.lower() != ".toml":
+            raise ScenarioError(
+                f"{s}: expected a .toml scenario file or a bundled scenario "
+                f"({', '.join(BUNDLED_SCENARIOS)})"
+            )
+        try:
+            text = p.read_text(encoding="utf-8")
+        except FileNotFoundError:
+            raise ScenarioError(f"{p}: no such file") from None
+        except (IsADirectoryError, UnicodeDecodeError):
+            raise ScenarioError(f"{p}: not a TOML text file") from None
+        return cls.from_text(text, source=str(p), base_dir=p.resolve().parent)
+
+    @classmethod
+    def from_text(cls, text: str, source: str = "<text>", base_dir: Path | None = None) -> Scenario:
+        try:
+            data = tomllib.loads(text)
+        except tomllib.TOMLDecodeError as e:
+            raise ScenarioError(f"{source}: invalid TOML: {e}") from None
+        raw = cls._validate(data, source)
+        return cls(raw["scenario"]["name"], raw, source, base_dir or Path.cwd())
+
+    @staticmethod
+    def _validate(data: dict, source: str) -> dict:
+        unknown = [k for k in data if k not in SCHEMA]
+        if unknown:
+            raise ScenarioError(
+                f"{source}: unknown table [{unknown[0]}] (expected: {', '.join(SCHEMA)})"
+            )
+        if "scenario" not in data:
+            raise ScenarioError(f"{source}: missing table [scenario]")
+        out: dict[str, Any] = {}
+        optional = ("aan", "emg", "disturbance", "human")
+        for table, keys in SCHEMA.items():
+            if table not in data and table in optional:
+                continue
+            given = data.get(table, {})
+            if table == "disturbance":
+                given_list = given if isinstance(given, list) else [given]
+                out[table] = [
+                    Scenario._table(g, keys, f"{source}: disturbance[{k}]")
+                    for k, g in enumerate(given_list)
+                ]
+                continue
+            if not isinstance(given, dict):
+                raise ScenarioError(f"{source}: [{table}] must be a table")
+            out[table] = Scenario._table(given, keys, f"{source}: {table}")
+        m = out["model"]
+        if m["uncertainty"] not in UNCERTAINTY:
+            raise ScenarioError(
+                f"{source}: model.uncertainty: expected one of {', '.join(UNCERTAINTY)}, "
+                f"got '{m['uncertainty']}'"
+            )
+        for key in ("duration",):
+            if not out["scenario"][key] > 0:
+                raise ScenarioError(f"{source}: scenario.{key}: must be > 0")
+        if not out["controller"]["rate_hz"] > 0:
+            raise ScenarioError(f"{source}: controller.rate_hz: must be > 0")
+        if out["integrator"]["substeps"] < 1:
+            raise ScenarioError(f"{source}: integrator.substeps: must be at least 1")
+        if "aan" in out and out["aan"]["enabled"] and "emg" not in out:
+            raise ScenarioError(f"{source}: [aan] needs an [emg] source")
+        return out
+
+    @staticmethod
+    def _table(given: dict, keys: dict, where: str) -> dict:
+        for k in given:
+            if k not in keys:
+                raise ScenarioError(f"{where}: unknown key '{k}' (expected: {', '.join(keys)})")
+        out = {}
+        for k, (t, default) in keys.items():
+            if k in given:
+                _check_type(given[k], t, f"{where}.{k}")
+                out[k] = given[k]
+            elif default is REQUIRED:
+                raise ScenarioError(f"{where}.{k}: missing")
+            else:
+                out[k] = default
+        return out
+
+    def vector(self, table: str, key: str, n: int) -> np.ndarray:
+        """A per-joint setting: an array of ``n`` numbers, or one number for all joints."""
+        v = self.raw[table][key]
+        arr = np.asarray(v if isinstance(v, list) else [v] * n, dtype=float)
+        if arr.shape != (n,) or not np.isfinite(arr).all():
+            raise ScenarioError(
+                f"{self.source}: {table}.{key}: expected {n} numbers (one per joint), got {v}"
+            )
+        return arr

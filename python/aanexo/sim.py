@@ -1,0 +1,333 @@
+"""Closed-loop simulation of the assist-as-needed system (Figure 2) and its results.
+
+:func:`simulate` builds the controller (trajectory, sliding-mode law, sEMG effort and fuzzy
+system) and the plant (the uncertain model, disturbances, optional human torque) from a
+:class:`~aanexo.scenario.Scenario`, runs the Rust closed loop, and returns a :class:`Result`
+with the time series, the metrics, and ways to save and plot them.
+"""
+
+from __future__ import annotations
+
+import json
+import sys
+import time
+from collections.abc import Callable
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+from scipy import signal as sps
+
+from aanexo import _core
+from aanexo.emg import MuscleEffort, load, synthetic
+from aanexo.emg.pipeline import EffortTrace
+from aanexo.fuzzy import load_fis
+from aanexo.model import Model, load_model
+from aanexo.scenario import Scenario, ScenarioError
+from aanexo.trajectory import Trajectory
+
+ASSIST_NO_EMG = _core.ASSIST_NO_EMG
+ASSIST_CALIBRATING = _core.ASSIST_CALIBRATING
+ASSIST_EMG_FAULT = _core.ASSIST_EMG_FAULT
+ASSIST_FIS_FLAG = _core.ASSIST_FIS_FLAG
+
+BAND_RAD = 0.05  # the paper's error bound, ±5e-2 rad
+CHATTER_HZ = 10.0  # torque content above this is counted as chattering
+
+
+@dataclass
+class Result:
+    """One run: arrays per control tick (``t``, ``q``, ``qd``, ``q_d``, ``qd_d``, ``e``, ``tau``
+    of shape ``(ticks, dof)``; ``alpha``, ``lam``, ``flags``, ``emg_quality``, ``calibrating`` of
+    shape ``(ticks,)``) and per sEMG sample (``emg_t``, ``emg_raw``, ``emg_filtered``).
+
+    ``flags`` says why a tick used full assistance (``ASSIST_*`` bits; 0 = the fuzzy λ was used).
+    """
+
+    scenario: Scenario
+    t: np.ndarray
+    q: np.ndarray
+    qd: np.ndarray
+    q_d: np.ndarray
+    qd_d: np.ndarray
+    tau: np.ndarray
+    alpha: np.ndarray
+    lam: np.ndarray
+    flags: np.ndarray
+    emg_quality: np.ndarray
+    calibrating: np.ndarray
+    fis_flags: np.ndarray
+    emg_fs: float
+    emg_raw: np.ndarray
+    emg_filtered: np.ndarray
+    wall_time_s: float
+    aan_joint: int = 3
+    metrics: dict = field(default_factory=dict)
+
+    @property
+    def e(self) -> np.ndarray:
+        return self.q - self.q_d
+
+    @property
+    def emg_t(self) -> np.ndarray:
+        return np.arange(len(self.emg_raw)) / self.emg_fs if self.emg_fs else np.zeros(0)
+
+    def effort_trace(self) -> EffortTrace | None:
+        """The sEMG pipeline's full trace for this run's sEMG (RMS, β, …), recomputed with the
+        scenario's settings — the same numbers the loop used."""
+        if not len(self.emg_raw):
+            return None
+        e = self.scenario.raw["emg"]
+        est = MuscleEffort(
+            self.emg_fs,
+            band=tuple(e["band"]),
+            window_s=e["window_s"],
+            calibration_s=e["calibration_s"],
+        )
+        return est.process(self.emg_raw)
+
+    def compute_metrics(self) -> dict:
+        e, tau = self.e, self.tau
+        j = self.aan_joint
+        dt = float(self.t[1] - self.t[0]) if len(self.t) > 1 else 1.0
+        usable = (self.flags == 0) & np.isfinite(self.alpha)
+        m = {
+            "error_min": e.min(axis=0).tolist(),
+            "error_max": e.max(axis=0).tolist(),
+            "error_rms": np.sqrt((e**2).mean(axis=0)).tolist(),
+            "torque_min": tau.min(axis=0).tolist(),
+            "torque_max": tau.max(axis=0).tolist(),
+            "chattering_index": chattering_index(tau, 1.0 / dt).tolist(),
+            "in_band_fraction": float(np.mean(np.abs(e[:, j]) <= BAND_RAD)),
+            "lambda_min": float(self.lam.min()),
+            "lambda_mean": float(self.lam.mean()),
+            "lambda_max": float(self.lam.max()),
+            "alpha_mean": float(self.alpha[usable].mean()) if usable.any() else None,
+            "full_assistance_fraction": float(np.mean(self.lam == self.lam.max()))
+            if not self.scenario.aan
+            else 1.0 - float(usable.mean()),
+            "sim_time_s": float(len(self.t) * dt),
+            "wall_time_s": float(self.wall_time_s),
+        }
+        self.metrics = m
+        return m
+
+    def arrays(self) -> dict[str, np.ndarray]:
+        return {
+            "t": self.t,
+            "q": self.q,
+            "qd": self.qd,
+            "q_d": self.q_d,
+            "qd_d": self.qd_d,
+            "e": self.e,
+            "tau": self.tau,
+            "alpha": self.alpha,
+            "lam": self.lam,
+            "flags": self.flags,
+            "emg_quality": self.emg_quality,
+            "calibrating": self.calibrating,
+            "fis_flags": self.fis_flags,
+            "emg_t": self.emg_t,
+            "emg_raw": self.emg_raw,
+            "emg_filtered": self.emg_filtered,
+        }
+
+    def save(self, out_dir: str | Path) -> Path:
+        """Write ``NAME.npz`` (every array), ``NAME.csv`` (per tick) and ``NAME.metrics.json``."""
+        d = Path(out_dir)
+        d.mkdir(parents=True, exist_ok=True)
+        name = self.scenario.name
+        np.savez_compressed(d / f"{name}.npz", **self.arrays())
+        n = self.q.shape[1]
+        cols = {"t": self.t}
+        for key in ("q", "qd", "q_d", "e", "tau"):
+            arr = getattr(self, key)
+            for k in range(n):
+                cols[f"{key}{k + 1}"] = arr[:, k]
+        cols.update(alpha=self.alpha, lam=self.lam, flags=self.flags, emg_quality=self.emg_quality)
+        header = ",".join(cols)
+        table = np.column_stack([np.asarray(v, dtype=float) for v in cols.values()])
+        np.savetxt(d / f"{name}.csv", table, delimiter=",", header=header, comments="", fmt="%.10g")
+        (d / f"{name}.metrics.json").write_text(
+            json.dumps(self.metrics or self.compute_metrics(), indent=2)
+        )
+        return d
+
+    def plot(self, out_dir: str | Path) -> list[Path]:
+        """The figures of this run (see :mod:`aanexo.plots`)."""
+        from aanexo.plots import plot_result
+
+        return plot_result(self, Path(out_dir))
+
+
+def chattering_index(tau: np.ndarray, fs: float) -> np.ndarray:
+    """Per joint: the RMS (N·m) of the torque above ``CHATTER_HZ`` — what is left after a
+    zero-phase 2nd-order Butterworth low-pass at 10 Hz. A smooth command scores ~1e-4 or less;
+    sliding-mode chattering (switching at the control rate) scores on the order of the gain."""
+    if len(tau) < 20 or fs <= 2 * CHATTER_HZ:
+        return np.zeros(tau.shape[1])
+    sos = sps.butter(2, CHATTER_HZ, "lowpass", fs=fs, output="sos")
+    low = sps.sosfiltfilt(sos, tau, axis=0)
+    return np.sqrt(((tau - low) ** 2).mean(axis=0))
+
+
+def plant_model(sc: Scenario, controller: Model) -> Model:
+    """The simulated robot: SPEC §4's uncertainty applied to the plant model."""
+    m = sc.raw["model"]
+    base = load_model(sc.path(m["plant"])) if m["plant"] else controller
+    rho = float(m["rho"])
+    n = base.dof
+    if m["uncertainty"] == "none":
+        return base
+    if m["uncertainty"] == "scaled":
+        # The estimate is 20 % high: the real masses and inertias are the model's over 1 + ρ.
+        return base.scaled_inertia(1.0 + rho)
+    rng = np.random.default_rng(m["seed"])
+    return base.scaled(rng.uniform(1 - rho, 1 + rho, n), rng.uniform(1 - rho, 1 + rho, n))
+
+
+def emg_recording(sc: Scenario, duration: float, trajectory: Trajectory):
+    e = sc.raw["emg"]
+    src = e["source"]
+    if src.startswith("synthetic:"):
+        try:
+            subject = int(src.split(":", 1)[1])
+        except ValueError:
+            raise ScenarioError(
+                f"{sc.source}: emg.source: expected synthetic:N, got {src}"
+            ) from None
+        return synthetic(
+            subject, duration, fs=float(e["fs"]), seed=e["seed"], trajectory=trajectory
+        )
+    return load(sc.path(src), channel=e["channel"])
+
+
+def build(sc: Scenario):
+    """The Rust controller and simulation for a scenario, and the sEMG replayed."""
+    controller_model = load_model(sc.path(sc.raw["model"]["controller"]))
+    n = controller_model.dof
+    plant = plant_model(sc, controller_model)
+    tr = sc.raw["trajectory"]
+    way = np.deg2rad(np.asarray(tr["waypoints_deg"], dtype=float))
+    if way.ndim != 2 or way.shape[1] != n:
+        raise ScenarioError(
+            f"{sc.source}: trajectory.waypoints_deg: expected rows of {n} angles, got {tr['waypoints_deg']}"
+        )
+    try:
+        traj = Trajectory(
+            way,
+            sc.vector("trajectory", "v_max", n),
+            sc.vector("trajectory", "a_max", n),
+            tr["dwell"],
+            tr["repeats"],
+        )
+    except ValueError as err:
+        raise ScenarioError(f"{sc.source}: trajectory: {err}") from None
+    c = sc.raw["controller"]
+    smc = (
+        sc.vector("controller", "eta", n).tolist(),
+        sc.vector("controller", "theta", n).tolist(),
+        float(c["rho"]),
+        sc.vector("controller", "disturbance_bound", n).tolist(),
+    )
+    lam = sc.vector("controller", "lambda", n).tolist()
+    emg = np.zeros(0)
+    emg_fs = 0.0
+    effort = None
+    if sc.has_emg:
+        rec = emg_recording(sc, sc.duration, traj)
+        emg, emg_fs = rec.samples[:, 0].astype(float), rec.fs
+        e = sc.raw["emg"]
+        try:
+            est = MuscleEffort(
+                emg_fs,
+                band=tuple(e["band"]),
+                window_s=e["window_s"],
+                calibration_s=e["calibration_s"],
+            )
+        except ValueError as err:
+            raise ScenarioError(f"{sc.source}: emg: {err}") from None
+        effort = _core.EffortPipeline(*est._args)
+    fis = None
+    joint, output = 3, 0
+    if sc.aan:
+        a = sc.raw["aan"]
+        fis = load_fis(sc.path(a["fis"]))
+        joint, output = a["joint"] - 1, a["output"] - 1
+        if not 0 <= joint < n:
+            raise ScenarioError(f"{sc.source}: aan.joint: must be in 1..{n}, got {a['joint']}")
+    try:
+        ctrl = _core.Controller(controller_model, traj, smc, lam, joint, output, fis, effort)
+        dist = [
+            (d["joint"] - 1, float(d["amplitude"]), float(d["period"]), float(d["phase"]))
+            for d in sc.raw.get("disturbance", [])
+        ]
+        human = None
+        if "human" in sc.raw and sc.raw["human"]["gain"] != 0:
+            human = (sc.raw["human"]["joint"] - 1, float(sc.raw["human"]["gain"]))
+        sim = _core.Simulation(
+            ctrl,
+            plant,
+            dist,
+            human,
+            1.0 / float(c["rate_hz"]),
+            sc.raw["integrator"]["substeps"],
+            sc.duration,
+            emg.tolist(),
+            emg_fs,
+        )
+    except ValueError as err:
+        raise ScenarioError(f"{sc.source}: {err}") from None
+    return sim, emg, emg_fs, joint
+
+
+def simulate(scenario: Scenario | str, progress: Callable[[float], None] | None = None) -> Result:
+    """Run a scenario (a :class:`Scenario`, a bundled name or a path). ``progress`` is called
+    with the fraction done as the run goes."""
+    sc = scenario if isinstance(scenario, Scenario) else Scenario.load(scenario)
+    t0 = time.perf_counter()
+    sim, emg, emg_fs, joint = build(sc)
+    chunk = max(1, sim.ticks // 50)
+    while sim.done < sim.ticks:
+        sim.advance(chunk)
+        if progress:
+            progress(sim.done / sim.ticks)
+    wall = time.perf_counter() - t0
+    log = sim.log()
+    r = Result(
+        sc,
+        log["t"],
+        log["q"],
+        log["qd"],
+        log["q_d"],
+        log["qd_d"],
+        log["tau"],
+        log["alpha"],
+        log["lam"],
+        log["assist"],
+        log["emg_quality"],
+        log["calibrating"],
+        log["fis_flags"],
+        emg_fs,
+        emg[: len(log["emg_filtered"])],
+        log["emg_filtered"],
+        wall,
+        joint,
+    )
+    r.compute_metrics()
+    return r
+
+
+def progress_bar(label: str, stream=sys.stderr) -> Callable[[float], None]:
+    """A one-line text progress bar for :func:`simulate`."""
+    start = time.perf_counter()
+
+    def show(frac: float) -> None:
+        n = int(30 * frac)
+        el = time.perf_counter() - start
+        stream.write(f"\r{label} [{'#' * n}{'.' * (30 - n)}] {100 * frac:5.1f} % {el:6.2f} s")
+        if frac >= 1:
+            stream.write("\n")
+        stream.flush()
+
+    return show
