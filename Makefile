@@ -21,8 +21,9 @@ $(STAMP): pyproject.toml
 build: $(STAMP)
 	VIRTUAL_ENV=$(abspath $(VENV)) $(BIN)/maturin develop --release --quiet --extras dev
 
+# The main job: every experiment of the paper's Section 5, its figures and the report.
 run: build
-	$(BIN)/aanexo model show paper
+	$(BIN)/aanexo reproduce --out $(OUT)
 	$(BIN)/aanexo model export-urdf paper -o $(OUT)/paper.urdf
 
 rust-test:
@@ -40,8 +41,11 @@ py-test: build
 test: rust-test lint py-test
 
 bench: build
-	cargo bench -p aanexo-core --bench dynamics
+	cargo bench -p aanexo-core
 	$(PY) benchmarks/dynamics_vs_pinocchio.py
+	$(PY) benchmarks/fuzzy_vs_skfuzzy.py
+	$(PY) benchmarks/emg_vs_scipy.py
+	$(PY) benchmarks/peer_pinocchio.py
 
 fmt: $(STAMP)
 	cargo fmt --all

@@ -10,16 +10,26 @@ effort and a Mamdani fuzzy system, on a Rust core.
 4
 """
 
+from aanexo import emg
 from aanexo._core import __version__
 from aanexo.fuzzy import FisError, FuzzySystem, load_fis
 from aanexo.model import Model, ModelError, load_model
+from aanexo.scenario import Scenario, ScenarioError
+from aanexo.sim import Result, simulate
+from aanexo.trajectory import Trajectory
 
 __all__ = [
     "FisError",
     "FuzzySystem",
     "Model",
     "ModelError",
+    "Result",
+    "Scenario",
+    "ScenarioError",
+    "Trajectory",
+    "__version__",
+    "emg",
     "load_fis",
     "load_model",
-    "__version__",
+    "simulate",
 ]

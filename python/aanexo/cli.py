@@ -16,6 +16,7 @@ from aanexo import __version__
 from aanexo.emg.recording import RecordingError
 from aanexo.fuzzy import FisError, flag_messages, load_fis
 from aanexo.model import BUNDLED, ModelError, load_model
+from aanexo.scenario import ScenarioError
 from aanexo.tables import TableError, read_csv_columns, write_csv
 
 MODEL_HELP = f"a .toml or .urdf model file, or a bundled name ({', '.join(BUNDLED)})"
@@ -196,6 +197,35 @@ def _emg_effort(args: argparse.Namespace) -> int:
     return 0
 
 
+def _simulate(args: argparse.Namespace) -> int:
+    from aanexo.scenario import Scenario
+    from aanexo.sim import progress_bar, simulate
+
+    sc = Scenario.load(args.scenario)
+    r = simulate(sc, progress=None if args.quiet else progress_bar(sc.name))
+    out = Path(args.out)
+    r.save(out)
+    if not args.no_plots:
+        r.plot(out)
+    m = r.metrics
+    j = r.aan_joint
+    print(
+        f"{sc.name}: {m['sim_time_s']:.1f} s simulated in {m['wall_time_s']:.2f} s; "
+        f"e{j + 1} in [{m['error_min'][j]:.3g}, {m['error_max'][j]:.3g}] rad, "
+        f"tau{j + 1} in [{m['torque_min'][j]:.3g}, {m['torque_max'][j]:.3g}] N·m, "
+        f"lambda mean {m['lambda_mean']:.2f}; wrote {out}/"
+    )
+    return 0
+
+
+def _reproduce(args: argparse.Namespace) -> int:
+    from aanexo.report import reproduce
+
+    path = reproduce(args.out, progress=not args.quiet)
+    print(f"wrote {path} (metrics.json, figures/ and runs/ beside it)")
+    return 0
+
+
 def build_parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(
         prog="aanexo",
@@ -326,6 +356,25 @@ def build_parser() -> argparse.ArgumentParser:
     )
     eff.add_argument("--seed", type=int, default=0, help="seed of a synthetic recording")
     eff.set_defaults(func=_emg_effort)
+
+    simp = sub.add_parser(
+        "simulate",
+        help="run one closed-loop scenario",
+        description="Run a scenario (a .toml file or a bundled name: paper-smc, paper-aan-s1 ... "
+        "paper-aan-s4) and write its time series (npz, csv), metrics.json and figures to DIR.",
+    )
+    simp.add_argument("scenario", metavar="SCENARIO", help="a scenario .toml or a bundled name")
+    simp.add_argument("--out", required=True, metavar="DIR", help="folder for the results")
+    simp.add_argument("--no-plots", action="store_true", help="skip the figures")
+    simp.add_argument("-q", "--quiet", action="store_true", help="no progress bar")
+    simp.set_defaults(func=_simulate)
+    rep = sub.add_parser(
+        "reproduce",
+        help="run every paper scenario; write report.md, metrics.json, figures/",
+    )
+    rep.add_argument("--out", default="results", metavar="DIR", help="folder (default: results)")
+    rep.add_argument("-q", "--quiet", action="store_true", help="no progress bars")
+    rep.set_defaults(func=_reproduce)
     return p
 
 
@@ -334,7 +383,7 @@ def main(argv: list[str] | None = None) -> int:
     args = parser.parse_args(argv)  # argparse itself exits 2 on a bad command line
     try:
         return args.func(args)
-    except (ModelError, FisError, TableError, RecordingError, UsageError) as e:
+    except (ModelError, FisError, TableError, RecordingError, ScenarioError, UsageError) as e:
         print(f"aanexo: error: {e}", file=sys.stderr)
         return 2
     except KeyboardInterrupt:

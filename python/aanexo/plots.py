@@ -139,3 +139,108 @@ def plot_effort(trace, path: str | os.PathLike | None = None, *, title: str = ""
         fig.savefig(path, dpi=120)
         plt.close(fig)
     return fig
+
+
+def _save(fig, path):
+    if path is not None:
+        fig.savefig(path, dpi=110)
+        plt.close(fig)
+    return fig
+
+
+def plot_trajectory(result, path=None):
+    """The desired trajectory: q_d and q̇_d (the paper's Figure 7)."""
+    fig, (a, b) = plt.subplots(2, 1, figsize=(10, 6), sharex=True)
+    for k in range(result.q_d.shape[1]):
+        a.plot(result.t, np.rad2deg(result.q_d[:, k]), label=f"joint {k + 1}")
+        b.plot(result.t, result.qd_d[:, k], label=f"joint {k + 1}")
+    a.set_ylabel("q_d (deg)")
+    b.set_ylabel("q̇_d (rad/s)")
+    b.set_xlabel("time (s)")
+    for ax in (a, b):
+        ax.grid(alpha=0.3)
+        ax.legend(fontsize=8, loc="upper right")
+    fig.suptitle(f"{result.scenario.name}: desired trajectory (a) q_d, (b) q̇_d")
+    fig.tight_layout()
+    return _save(fig, path)
+
+
+def _per_joint(result, data, ylabel, title, path, band=None):
+    n = data.shape[1]
+    fig, axes = plt.subplots(n, 1, figsize=(10, 1.9 * n + 1), sharex=True, squeeze=False)
+    for k, ax in enumerate(axes[:, 0]):
+        ax.plot(result.t, data[:, k], lw=0.8)
+        if band is not None:
+            for s in (-band, band):
+                ax.axhline(s, color="tab:red", lw=0.8, ls="--")
+        ax.set_ylabel(f"joint {k + 1}\n{ylabel}")
+        ax.grid(alpha=0.3)
+    axes[-1, 0].set_xlabel("time (s)")
+    fig.suptitle(f"{result.scenario.name}: {title}")
+    fig.tight_layout()
+    return _save(fig, path)
+
+
+def plot_errors(result, path=None):
+    """Tracking errors e(t) of every joint (Figure 8), with the ±5e-2 rad bound."""
+    return _per_joint(result, result.e, "e (rad)", "error dynamics e(t)", path)
+
+
+def plot_torques(result, path=None):
+    """Commanded torques τ(t) of every joint (Figure 9)."""
+    return _per_joint(result, result.tau, "τ (N·m)", "required torque τ(t)", path)
+
+
+def plot_aan(result, path=None):
+    """The assist-as-needed panels of Figures 10–13: joint error and torque, the effort α and
+    the controller parameter λ, full-assistance stretches shaded."""
+    j = result.aan_joint
+    t = result.t
+    fig, axes = plt.subplots(4, 1, figsize=(10, 9), sharex=True)
+    axes[0].plot(t, result.e[:, j], lw=0.8)
+    axes[0].set_ylabel(f"e{j + 1} (rad)")
+    axes[1].plot(t, result.tau[:, j], lw=0.8, color="tab:purple")
+    axes[1].set_ylabel(f"τ{j + 1} (N·m)")
+    axes[2].plot(t, 100 * result.alpha, lw=0.8, color="tab:green")
+    axes[2].set_ylabel("effort α (%)")
+    axes[2].set_ylim(-2, 102)
+    axes[3].plot(t, result.lam, lw=0.8, color="tab:red")
+    axes[3].set_ylabel("λ")
+    axes[3].set_ylim(0, 15.5)
+    axes[3].set_xlabel("time (s)")
+    full = result.flags != 0
+    for ax in axes:
+        _shade(ax, t, full, "tab:orange", "full assistance (calibration or fault)")
+        ax.grid(alpha=0.3)
+    axes[3].legend(loc="lower right", fontsize=8)
+    fig.suptitle(f"{result.scenario.name}: joint {j + 1} error and torque, sEMG effort, λ")
+    fig.tight_layout()
+    return _save(fig, path)
+
+
+def plot_result(result, out_dir) -> list:
+    """Every figure of one run into ``out_dir``; returns the paths."""
+    from pathlib import Path
+
+    d = Path(out_dir)
+    d.mkdir(parents=True, exist_ok=True)
+    name = result.scenario.name
+    paths = []
+    for suffix, fn in (
+        ("trajectory", plot_trajectory),
+        ("errors", plot_errors),
+        ("torques", plot_torques),
+    ):
+        p = d / f"{name}_{suffix}.png"
+        fn(result, p)
+        paths.append(p)
+    if result.scenario.aan:
+        p = d / f"{name}_aan.png"
+        plot_aan(result, p)
+        paths.append(p)
+        trace = result.effort_trace()
+        if trace is not None:
+            p = d / f"{name}_effort.png"
+            plot_effort(trace, p, title=f"{name}: adaptive sEMG effort", unit="mV")
+            paths.append(p)
+    return paths

@@ -19,7 +19,7 @@ import numpy as np
 from scipy import signal as sps
 
 from aanexo import _core
-from aanexo.emg import MuscleEffort, load, synthetic
+from aanexo.emg import MuscleEffort, RecordingError, load, synthetic
 from aanexo.emg.pipeline import EffortTrace
 from aanexo.fuzzy import load_fis
 from aanexo.model import Model, load_model
@@ -199,10 +199,28 @@ def emg_recording(sc: Scenario, duration: float, trajectory: Trajectory):
         return synthetic(
             subject, duration, fs=float(e["fs"]), seed=e["seed"], trajectory=trajectory
         )
-    return load(sc.path(src), channel=e["channel"])
+    try:
+        return load(sc.path(src), channel=e["channel"])
+    except RecordingError as err:
+        raise ScenarioError(f"{sc.source}: emg.source: {err}") from None
 
 
-def build(sc: Scenario):
+@dataclass
+class Built:
+    """What a scenario turns into: the Rust controller and simulation, and their inputs."""
+
+    controller: _core.Controller
+    simulation: _core.Simulation
+    plant: Model
+    disturbances: list
+    human: tuple | None
+    emg: np.ndarray
+    emg_fs: float
+    aan_joint: int
+    dt: float
+
+
+def build(sc: Scenario) -> Built:
     """The Rust controller and simulation for a scenario, and the sEMG replayed."""
     controller_model = load_model(sc.path(sc.raw["model"]["controller"]))
     n = controller_model.dof
@@ -211,7 +229,8 @@ def build(sc: Scenario):
     way = np.deg2rad(np.asarray(tr["waypoints_deg"], dtype=float))
     if way.ndim != 2 or way.shape[1] != n:
         raise ScenarioError(
-            f"{sc.source}: trajectory.waypoints_deg: expected rows of {n} angles, got {tr['waypoints_deg']}"
+            f"{sc.source}: trajectory.waypoints_deg: expected rows of {n} angles, "
+            f"got {tr['waypoints_deg']}"
         )
     try:
         traj = Trajectory(
@@ -265,12 +284,13 @@ def build(sc: Scenario):
         human = None
         if "human" in sc.raw and sc.raw["human"]["gain"] != 0:
             human = (sc.raw["human"]["joint"] - 1, float(sc.raw["human"]["gain"]))
-        sim = _core.Simulation(
+        dt = 1.0 / float(c["rate_hz"])
+        simulation = _core.Simulation(
             ctrl,
             plant,
             dist,
             human,
-            1.0 / float(c["rate_hz"]),
+            dt,
             sc.raw["integrator"]["substeps"],
             sc.duration,
             emg.tolist(),
@@ -278,7 +298,7 @@ def build(sc: Scenario):
         )
     except ValueError as err:
         raise ScenarioError(f"{sc.source}: {err}") from None
-    return sim, emg, emg_fs, joint
+    return Built(ctrl, simulation, plant, dist, human, emg, emg_fs, joint, dt)
 
 
 def simulate(scenario: Scenario | str, progress: Callable[[float], None] | None = None) -> Result:
@@ -286,7 +306,8 @@ def simulate(scenario: Scenario | str, progress: Callable[[float], None] | None 
     with the fraction done as the run goes."""
     sc = scenario if isinstance(scenario, Scenario) else Scenario.load(scenario)
     t0 = time.perf_counter()
-    sim, emg, emg_fs, joint = build(sc)
+    b = build(sc)
+    sim, emg, emg_fs, joint = b.simulation, b.emg, b.emg_fs, b.aan_joint
     chunk = max(1, sim.ticks // 50)
     while sim.done < sim.ticks:
         sim.advance(chunk)
@@ -321,8 +342,11 @@ def simulate(scenario: Scenario | str, progress: Callable[[float], None] | None 
 def progress_bar(label: str, stream=sys.stderr) -> Callable[[float], None]:
     """A one-line text progress bar for :func:`simulate`."""
     start = time.perf_counter()
+    live = hasattr(stream, "isatty") and stream.isatty()
 
     def show(frac: float) -> None:
+        if not live and frac < 1:
+            return  # a log file gets the final line only
         n = int(30 * frac)
         el = time.perf_counter() - start
         stream.write(f"\r{label} [{'#' * n}{'.' * (30 - n)}] {100 * frac:5.1f} % {el:6.2f} s")

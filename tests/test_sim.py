@@ -1,0 +1,258 @@
+"""The closed loop: trajectories, the RK4 loop against scipy's solve_ivp, the paper's claims,
+the safety fallbacks, scenarios and their errors, saving and plotting."""
+
+from __future__ import annotations
+
+import json
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+from scipy.integrate import solve_ivp
+
+from aanexo import sim
+from aanexo.scenario import Scenario, ScenarioError
+from aanexo.trajectory import Trajectory
+
+
+@pytest.fixture(scope="module")
+def paper_runs():
+    return {
+        name: sim.simulate(name)
+        for name in ("paper-smc", "paper-aan-s1", "paper-aan-s2", "paper-aan-s3", "paper-aan-s4")
+    }
+
+
+def test_paper_trajectory_from_python():
+    tr = Trajectory.paper()
+    t = np.arange(0, 95, 0.001)
+    q, qd, qdd = tr.sample(t)
+    assert np.abs(qd).max() <= 0.24 + 1e-12 and np.abs(qdd).max() <= 1.0 + 1e-12
+    assert np.abs(np.diff(q[:, 3])).max() <= 0.24 * 0.001 + 1e-12
+    assert np.abs(np.diff(qd[:, 3])).max() <= 1.0 * 0.001 + 1e-12
+    assert q[:, :3].max() == 0 and q[:, 3].max() == pytest.approx(np.deg2rad(120), abs=1e-6)
+    assert q[-1, 3] == pytest.approx(0.0, abs=1e-12)
+    with pytest.raises(ValueError, match="v_max: must be positive"):
+        Trajectory([[0, 0], [1, 1]], [1, -1], 1.0)
+
+
+def test_rk4_loop_matches_solve_ivp():
+    """Same controller (ticked from Python), same plant; the plant integrated by DOP853 at tight
+    tolerance between ticks instead of one RK4 step."""
+    sc = Scenario.load("paper-smc")
+    sc.raw["scenario"]["duration"] = 2.0
+    ours = sim.simulate(sc)
+    built = sim.build(sc)
+    ctrl, plant, dist = built.controller, built.plant, built.disturbances
+    n = plant.dof
+
+    def disturbance(t):
+        d = np.zeros(n)
+        for joint, amp, period, phase in dist:
+            d[joint] += amp * np.sin(2 * np.pi * t / period + phase)
+        return d
+
+    x = np.concatenate([ours.q[0], ours.qd[0]])
+    worst = 0.0
+    for k, t in enumerate(ours.t):
+        worst = max(worst, np.abs(x[:n] - ours.q[k]).max())
+        tau, _, _ = ctrl.tick(float(t), x[:n], x[n:], [])
+        np.testing.assert_allclose(tau, ours.tau[k], rtol=0, atol=1e-6)
+
+        def rhs(tt, y, tau=tau):
+            return np.concatenate(
+                [y[n:], plant.forward_dynamics(y[:n], y[n:], tau + disturbance(tt))]
+            )
+
+        x = solve_ivp(rhs, (t, t + built.dt), x, method="DOP853", rtol=1e-11, atol=1e-13).y[:, -1]
+    assert worst < 1e-9, worst
+
+
+def test_paper_claims(paper_runs):
+    for name, r in paper_runs.items():
+        m = r.metrics
+        assert max(map(abs, m["error_min"] + m["error_max"])) <= 0.05, name
+        assert max(map(abs, m["torque_min"] + m["torque_max"])) <= 5.0, name
+        assert max(m["chattering_index"]) < 0.05, f"{name}: chattering"
+        assert m["in_band_fraction"] == 1.0
+    smc = paper_runs["paper-smc"].metrics
+    # Without assistance the elbow torque spans about [-0.5, 1.5] N·m (SPEC §4).
+    assert smc["torque_min"][3] == pytest.approx(-0.5, abs=0.15)
+    assert smc["torque_max"][3] == pytest.approx(1.5, abs=0.15)
+    assert smc["lambda_min"] == smc["lambda_max"] == 15.0
+    # Higher effort, less aggressive control: λ lower for subjects 3-4 than for subject 1, and
+    # subject 2's high peaks drive λ to the Low set.
+    lam = {s: paper_runs[f"paper-aan-s{s}"].metrics["lambda_mean"] for s in (1, 2, 3, 4)}
+    assert lam[3] < lam[1] and lam[4] < lam[1] and lam[2] < lam[1]
+    assert paper_runs["paper-aan-s2"].metrics["lambda_min"] < 2.0
+
+
+def test_full_assistance_during_calibration(paper_runs):
+    r = paper_runs["paper-aan-s1"]
+    cal = r.t < 10.0
+    assert (r.lam[cal] == 15.0).all()
+    assert ((r.flags[cal] & sim.ASSIST_CALIBRATING) != 0).all()
+    assert (r.lam[~cal] < 15.0).any()
+
+
+def test_bad_emg_falls_back_to_full_assistance(tmp_path):
+    """A recording whose electrode fails (NaN, then a flat line) for a while: λ is 15 there,
+    never lower."""
+    from aanexo.emg import synthetic
+
+    rec = synthetic(3, 30.0)
+    x = rec.samples[:, 0].copy()
+    x[int(15 * rec.fs) : int(17 * rec.fs)] = np.nan
+    x[int(22 * rec.fs) : int(24 * rec.fs)] = 0.25
+    path = tmp_path / "bad.csv"
+    path.write_text("EMG\n" + "\n".join(str(v) for v in x.tolist()))
+    text = Scenario.load("paper-aan-s3").raw
+    sc = Scenario.from_text(
+        f"""
+[scenario]
+name = "bad-electrode"
+duration = 30.0
+[aan]
+fis = "paper"
+[emg]
+source = "{path}"
+[[disturbance]]
+joint = 4
+amplitude = 0.5
+period = 2.0
+""".replace("{path}", "bad.csv"),
+        base_dir=tmp_path,
+    )
+    assert text["emg"]["source"] == "synthetic:3"
+    with pytest.raises(ScenarioError):  # a CSV without a time column needs the rate
+        sim.simulate(sc)
+    path.write_text("time,EMG\n" + "\n".join(f"{k / 2000.0},{v}" for k, v in enumerate(x.tolist())))
+    r = sim.simulate(sc)
+    fault = (r.flags & sim.ASSIST_EMG_FAULT) != 0
+    nan_ticks = (r.t >= 15.0) & (r.t < 17.0)
+    flat_ticks = (r.t >= 22.1) & (r.t < 24.0)
+    assert fault[nan_ticks].all() and fault[flat_ticks].all()
+    assert (r.lam[fault] == 15.0).all()
+    assert (r.lam[(r.t > 11) & (r.t < 14)] < 15).any(), (
+        "assistance is lowered when the signal is good"
+    )
+
+
+def test_human_torque_unloads_the_motor():
+    sc = Scenario.load("paper-aan-s3")
+    sc.raw["scenario"]["duration"] = 20.0
+    base = sim.simulate(sc)
+    sc.raw["human"] = {"gain": 0.5, "joint": 4}
+    helped = sim.simulate(sc)
+    late = base.t > 12
+    assert helped.tau[late, 3].mean() < base.tau[late, 3].mean() - 0.1
+
+
+def test_random_uncertainty_is_seeded():
+    sc = Scenario.load("paper-smc")
+    sc.raw["scenario"]["duration"] = 3.0
+    sc.raw["model"]["uncertainty"] = "random"
+    a, b = sim.simulate(sc), sim.simulate(sc)
+    np.testing.assert_array_equal(a.q, b.q)
+    sc.raw["model"]["seed"] = 1
+    assert not np.array_equal(sim.simulate(sc).q, a.q)
+
+
+def test_save_and_plot(tmp_path, paper_runs):
+    r = paper_runs["paper-aan-s2"]
+    r.save(tmp_path)
+    data = np.load(tmp_path / "paper-aan-s2.npz")
+    assert (
+        data["q"].shape == r.q.shape
+        and len(data["emg_raw"]) == len(data["emg_filtered"]) == 179_999
+    )
+    m = json.loads((tmp_path / "paper-aan-s2.metrics.json").read_text())
+    for key in (
+        "error_min",
+        "error_max",
+        "error_rms",
+        "torque_min",
+        "torque_max",
+        "chattering_index",
+        "in_band_fraction",
+        "lambda_min",
+        "lambda_mean",
+        "lambda_max",
+        "alpha_mean",
+        "sim_time_s",
+        "wall_time_s",
+    ):
+        assert key in m
+    header = (tmp_path / "paper-aan-s2.csv").read_text().splitlines()[0]
+    assert header.startswith("t,q1,q2,q3,q4,qd1") and header.endswith("alpha,lam,flags,emg_quality")
+    paths = r.plot(tmp_path)
+    assert len(paths) == 5 and all(p.stat().st_size > 10_000 for p in paths)
+
+
+@pytest.mark.parametrize(
+    ("text", "message"),
+    [
+        ('[scenario]\nname = "x"\ncolour = "red"\n', "scenario: unknown key 'colour'"),
+        (
+            '[scenario]\nname = "x"\nduration = "long"\n',
+            "scenario.duration: expected a number, got str",
+        ),
+        ("[scenario]\nduration = 1.0\n", "scenario.name: missing"),
+        ('[scenario]\nname = "x"\n[robot]\n', "unknown table [robot]"),
+        (
+            '[scenario]\nname = "x"\n[model]\nuncertainty = "huge"\n',
+            "model.uncertainty: expected one of",
+        ),
+        ('[scenario]\nname = "x"\n[aan]\nfis = "paper"\n', "[aan] needs an [emg] source"),
+        (
+            '[scenario]\nname = "x"\n[controller]\nlambda = [15, 15]\n',
+            "controller.lambda: expected 4 numbers",
+        ),
+        (
+            '[scenario]\nname = "x"\n[model]\ncontroller = "robot.toml"\n',
+            "robot.toml: no such file",
+        ),
+        ("[scenario\n", "invalid TOML"),
+    ],
+)
+def test_bad_scenarios_are_clear_errors(tmp_path, text, message):
+    p = tmp_path / "s.toml"
+    p.write_text(text)
+    with pytest.raises(
+        (ScenarioError, ValueError), match=message.replace("[", r"\[").replace("(", r"\(")
+    ):
+        sim.simulate(Scenario.load(p))
+    r = subprocess.run(
+        [sys.executable, "-m", "aanexo", "simulate", str(p), "--out", str(tmp_path / "o")],
+        capture_output=True,
+        text=True,
+    )
+    assert r.returncode == 2 and "Traceback" not in r.stderr
+    assert (
+        len(r.stderr.strip().splitlines()) == 1 and message.split(":")[0].split("[")[0] in r.stderr
+    )
+
+
+def test_cli_simulate_and_missing_file(tmp_path):
+    sc = tmp_path / "short.toml"
+    sc.write_text(
+        Scenario.load("paper-smc").raw
+        and ('[scenario]\nname = "short"\nduration = 2.0\n[[disturbance]]\njoint = 4\n')
+    )
+    r = subprocess.run(
+        [sys.executable, "-m", "aanexo", "simulate", str(sc), "--out", str(tmp_path / "out")],
+        capture_output=True,
+        text=True,
+    )
+    assert r.returncode == 0, r.stderr
+    assert (tmp_path / "out" / "short.npz").exists() and (
+        tmp_path / "out" / "short_errors.png"
+    ).exists()
+    r = subprocess.run(
+        [sys.executable, "-m", "aanexo", "simulate", "nope.toml", "--out", "o"],
+        capture_output=True,
+        text=True,
+        cwd=tmp_path,
+    )
+    assert r.returncode == 2 and "nope.toml: no such file" in r.stderr
