@@ -233,3 +233,13 @@ def test_arguments_of_any_numeric_kind(paper):
         paper.gravity(["a", "b", "c", "d"])
     with pytest.raises(ValueError, match=r"f_tip: expected shape \(6,\)"):
         paper.gravity(np.zeros(4), f_tip=np.zeros(3))
+
+
+def test_point_mass_adds_its_gravity_torque(paper):
+    heavier = paper.with_point_mass(3, 1.5, [0.297 * 0.57, 0.0, 0.0])
+    q = [0, 0, 0, np.pi / 2]
+    extra = heavier.gravity(q)[3] - paper.gravity(q)[3]
+    assert extra == pytest.approx(1.5 * 9.81 * 0.297 * 0.43, rel=1e-12)
+    assert heavier.masses[3] == pytest.approx(0.425 + 1.5)
+    with pytest.raises(ValueError, match="point mass: need mass > 0"):
+        paper.with_point_mass(3, -1.0, [0, 0, 0])

@@ -256,3 +256,43 @@ def test_cli_simulate_and_missing_file(tmp_path):
         cwd=tmp_path,
     )
     assert r.returncode == 2 and "nope.toml: no such file" in r.stderr
+
+
+def test_human_limb_masses_load_the_plant():
+    sc = Scenario.load("paper-smc")
+    sc.raw["scenario"]["duration"] = 20.0
+    base = sim.simulate(sc)
+    # A forearm-and-hand segment of 1.5 kg, its centre 43 % of the way from elbow to wrist
+    # (DH frame 4 sits at the wrist, the elbow at x = +0.297).
+    sc.raw["human"] = {
+        "gain": 0.0,
+        "joint": 4,
+        "limbs": [{"link": 4, "mass": 1.5, "com": [0.297 * 0.57, 0.0, 0.0]}],
+    }
+    loaded = sim.simulate(sc)
+    extra = 1.5 * 9.81 * 0.297 * 0.43
+    assert loaded.tau[:, 3].max() == pytest.approx(base.tau[:, 3].max() + extra, abs=0.15)
+    assert max(map(abs, loaded.metrics["error_min"] + loaded.metrics["error_max"])) < 0.05
+    sc.raw["human"]["limbs"] = [{"link": 9, "mass": 1.0}]
+    with pytest.raises(ScenarioError, match=r"human.limbs\[0\]: link: must be 0..3"):
+        sim.simulate(sc)
+
+
+def test_emg_that_stops_falls_back_to_full_assistance(tmp_path):
+    """A recording shorter than the run: once the samples stop, the effort is stale."""
+    from aanexo.emg import synthetic
+
+    rec = synthetic(3, 15.0)
+    path = tmp_path / "short.csv"
+    path.write_text(
+        "time,EMG\n"
+        + "\n".join(f"{k / rec.fs},{v}" for k, v in enumerate(rec.samples[:, 0].tolist()))
+    )
+    sc = Scenario.from_text(
+        '[scenario]\nname = "short-emg"\nduration = 20.0\n[aan]\n[emg]\nsource = "short.csv"\n',
+        base_dir=tmp_path,
+    )
+    r = sim.simulate(sc)
+    after = r.t > 15.06
+    assert (r.lam[after] == 15.0).all() and ((r.flags[after] & sim.ASSIST_EMG_FAULT) != 0).all()
+    assert (r.lam[(r.t > 11) & (r.t < 15)] < 15).any()

@@ -178,12 +178,29 @@ def plant_model(sc: Scenario, controller: Model) -> Model:
     rho = float(m["rho"])
     n = base.dof
     if m["uncertainty"] == "none":
-        return base
-    if m["uncertainty"] == "scaled":
+        plant = base
+    elif m["uncertainty"] == "scaled":
         # The estimate is 20 % high: the real masses and inertias are the model's over 1 + ρ.
-        return base.scaled_inertia(1.0 + rho)
-    rng = np.random.default_rng(m["seed"])
-    return base.scaled(rng.uniform(1 - rho, 1 + rho, n), rng.uniform(1 - rho, 1 + rho, n))
+        plant = base.scaled_inertia(1.0 + rho)
+    else:
+        rng = np.random.default_rng(m["seed"])
+        plant = base.scaled(rng.uniform(1 - rho, 1 + rho, n), rng.uniform(1 - rho, 1 + rho, n))
+    return with_limbs(sc, plant)
+
+
+def with_limbs(sc: Scenario, plant: Model) -> Model:
+    """The plant carrying the human's limb segments (``[human] limbs``) as point masses; the
+    controller does not know them (an unmodelled load)."""
+    for k, limb in enumerate(sc.raw.get("human", {}).get("limbs", [])):
+        where = f"{sc.source}: human.limbs[{k}]"
+        if not isinstance(limb, dict) or set(limb) - {"link", "mass", "com"}:
+            raise ScenarioError(f"{where}: expected {{ link, mass, com }}")
+        try:
+            com = [float(c) for c in limb.get("com", [0.0, 0.0, 0.0])]
+            plant = plant.with_point_mass(int(limb["link"]) - 1, float(limb["mass"]), com)
+        except (KeyError, TypeError, ValueError) as err:
+            raise ScenarioError(f"{where}: {err}") from None
+    return plant
 
 
 def emg_recording(sc: Scenario, duration: float, trajectory: Trajectory):

@@ -260,6 +260,43 @@ impl Model {
     }
 }
 
+impl Model {
+    /// A copy with a point mass `mass` (kg) added to link `link` at `com` (m, in the frame the
+    /// link is stated in) — a human limb segment carried by the exoskeleton (SPEC §7).
+    pub fn with_point_mass(&self, link: usize, mass: f64, com: V3) -> Result<Model, ModelError> {
+        if link >= self.dof() {
+            return err(format!("link: must be 0..{}, got {link}", self.dof() - 1));
+        }
+        if !(mass.is_finite() && mass > 0.0) || com.iter().any(|c| !c.is_finite()) {
+            return err(format!(
+                "point mass: need mass > 0 and a finite position, got {mass} at {com:?}"
+            ));
+        }
+        let mut links = self.links.clone();
+        let l = &mut links[link];
+        let body = BodyInertia {
+            mass: l.mass,
+            com: l.com,
+            inertia_com: l.inertia,
+        }
+        .combine(&BodyInertia {
+            mass,
+            com,
+            inertia_com: [[0.0; 3]; 3],
+        });
+        l.mass = body.mass;
+        l.com = body.com;
+        l.inertia = body.inertia_com;
+        Model::new(
+            self.name.clone(),
+            self.convention,
+            self.gravity,
+            links,
+            self.tool_origin,
+        )
+    }
+}
+
 /// DH's constant part of link `i`: `Tz(d) Tx(a) Rx(α)`.
 fn dh_fixed(a: f64, alpha: f64, d: f64) -> Pose {
     Pose::new(rot_x(alpha), [a, 0.0, d])

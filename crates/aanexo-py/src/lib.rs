@@ -234,6 +234,23 @@ impl PyModel {
         slf.get_type().call1((text, "toml"))
     }
 
+    /// A copy (of the same Python class) with a point mass (kg) on link `link` (0-based) at
+    /// `com` (m, in the link's stated frame).
+    fn with_point_mass<'py>(
+        slf: &Bound<'py, Self>,
+        link: usize,
+        mass: f64,
+        com: [f64; 3],
+    ) -> PyResult<Bound<'py, PyAny>> {
+        let text = slf
+            .borrow()
+            .model
+            .with_point_mass(link, mass, com)
+            .map_err(|e| PyValueError::new_err(e.0))?
+            .to_toml_string();
+        slf.get_type().call1((text, "toml"))
+    }
+
     /// Inverse dynamics τ = M q̈ + C q̇ + g + Jᵀ F_tip.
     #[pyo3(signature = (q, qd, qdd, f_tip = None))]
     fn rnea<'py>(
@@ -839,6 +856,7 @@ impl PyController {
             lambda: lambda_,
             joint: aan_joint,
             output: aan_output,
+            stale_s: 0.05,
         };
         let inner = AanController::new(
             law,

@@ -5,8 +5,9 @@
 //! time, the measured joint state and the sEMG samples that arrived since the last tick.
 //!
 //! Safety: `Λ_jj` is the full-assistance value (the paper's 15) whenever the effort cannot be
-//! trusted — no sEMG at all, the calibration, any signal-quality flag, or any flag from the
-//! fuzzy system. A fault never leads to less assistance.
+//! trusted — no sEMG at all, the calibration, any signal-quality flag, a stream that has sent
+//! nothing for `stale_s`, or any flag from the fuzzy system. A fault never leads to less
+//! assistance.
 
 use super::smc::SlidingMode;
 use super::trajectory::Trajectory;
@@ -29,6 +30,9 @@ pub struct AanConfig {
     pub joint: usize,
     /// Which fuzzy output is `λ`, and the inputs: the fuzzy system takes `(e_joint, 100·α)`.
     pub output: usize,
+    /// The effort counts as lost (full assistance) when no sEMG sample has arrived for this
+    /// long, s.
+    pub stale_s: f64,
 }
 
 /// What one tick decided.
@@ -59,6 +63,7 @@ pub struct AanController {
     cfg: AanConfig,
     limits: Vec<f64>,
     lambda_now: Vec<f64>,
+    last_emg_t: f64,
     /// Filtered sEMG of the samples pushed in the last tick.
     pub emg_filtered: Vec<f64>,
     pub out: TickOutput,
@@ -107,8 +112,15 @@ impl AanController {
             None => None,
         };
         let limits = smc.model().effort_limits();
+        if !(cfg.stale_s.is_finite() && cfg.stale_s > 0.0) {
+            return Err(format!(
+                "aan: the sEMG timeout must be > 0 s, got {}",
+                cfg.stale_s
+            ));
+        }
         Ok(AanController {
             lambda_now: cfg.lambda.clone(),
+            last_emg_t: f64::NEG_INFINITY,
             out: TickOutput {
                 tau: vec![0.0; n],
                 q_des: vec![0.0; n],
@@ -160,6 +172,9 @@ impl AanController {
                 self.emg_filtered.push(s.filtered);
                 self.out.effort = Some(s);
             }
+            if !emg.is_empty() {
+                self.last_emg_t = t;
+            }
         }
         let j = self.cfg.joint;
         let full = self.cfg.lambda[j];
@@ -173,7 +188,8 @@ impl AanController {
                     if s.calibrating {
                         assist |= ASSIST_CALIBRATING;
                     }
-                    if s.quality != 0 {
+                    // A flagged sample, or a stream that stopped, is a fault.
+                    if s.quality != 0 || t - self.last_emg_t > self.cfg.stale_s {
                         assist |= ASSIST_EMG_FAULT;
                     }
                     if assist == 0 {
