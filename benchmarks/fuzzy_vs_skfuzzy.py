@@ -11,36 +11,19 @@ scikit-fuzzy discretise the inputs and where its centroid integrates piecewise-l
 from __future__ import annotations
 
 import argparse
+import sys
 import time
 import warnings
+from pathlib import Path
 
 import numpy as np
 import skfuzzy as fuzz
-from skfuzzy import control as ctrl
 
 import aanexo
 
-
-def skfuzzy_paper(n_out: int = 101):
-    err = ctrl.Antecedent(np.linspace(-np.pi, np.pi, 20001), "error")
-    eff = ctrl.Antecedent(np.linspace(0, 100, 1001), "effort")
-    lam = ctrl.Consequent(np.linspace(0, 15, n_out), "lambda")
-    err["NH"] = fuzz.zmf(err.universe, -0.06, -0.04)
-    err["M"] = fuzz.gbellmf(err.universe, 0.05, 3, 0)
-    err["PH"] = fuzz.smf(err.universe, 0.04, 0.06)
-    eff["Low"] = fuzz.trapmf(eff.universe, [0, 0, 20, 40])
-    eff["Medium"] = fuzz.trapmf(eff.universe, [20, 40, 60, 80])
-    eff["High"] = fuzz.trapmf(eff.universe, [60, 80, 100, 100])
-    for name, c in (("Low", 0), ("Medium", 7.5), ("High", 15)):
-        lam[name] = fuzz.gbellmf(lam.universe, 2.5, 2, c)
-    rules = [
-        ctrl.Rule(err["PH"], lam["High"]),
-        ctrl.Rule(err["NH"], lam["High"]),
-        ctrl.Rule(err["M"] & eff["High"], lam["Low"]),
-        ctrl.Rule(err["M"] & eff["Medium"], lam["Medium"]),
-        ctrl.Rule(err["M"] & eff["Low"], lam["High"]),
-    ]
-    return ctrl.ControlSystemSimulation(ctrl.ControlSystem(rules))
+# The scikit-fuzzy form of the paper's system lives with the tests' references.
+sys.path.insert(0, str(Path(__file__).resolve().parent.parent / "tests"))
+from fuzzy_reference import skfuzzy_paper  # noqa: E402
 
 
 def main() -> None:
@@ -52,7 +35,7 @@ def main() -> None:
     a = np.linspace(0, 100, args.points)
     grid = np.array([(x, y) for x in e for y in a])
 
-    sim = skfuzzy_paper()
+    sim = skfuzzy_paper(20001, 1001, 101)
     t0 = time.perf_counter()
     ref = np.empty(len(grid))
     for k, (x, y) in enumerate(grid):

@@ -187,3 +187,30 @@ def defuzz(xs, mu, method, empty):
     if method == "som":
         return float(xs[peak[np.argmin(mags)]])
     return float(xs[peak[np.argmax(mags)]])
+
+
+def skfuzzy_paper(n_error: int, n_effort: int, n_out: int):
+    """The paper's system (SPEC §6) in scikit-fuzzy's control API, on universes of the given
+    sizes; returns a ``ControlSystemSimulation``."""
+    import skfuzzy as fuzz
+    from skfuzzy import control as ctrl
+
+    err = ctrl.Antecedent(np.linspace(-np.pi, np.pi, n_error), "error")
+    eff = ctrl.Antecedent(np.linspace(0, 100, n_effort), "effort")
+    lam = ctrl.Consequent(np.linspace(0, 15, n_out), "lambda")
+    err["NH"] = fuzz.zmf(err.universe, -0.06, -0.04)
+    err["M"] = fuzz.gbellmf(err.universe, 0.05, 3, 0)
+    err["PH"] = fuzz.smf(err.universe, 0.04, 0.06)
+    eff["Low"] = fuzz.trapmf(eff.universe, [0, 0, 20, 40])
+    eff["Medium"] = fuzz.trapmf(eff.universe, [20, 40, 60, 80])
+    eff["High"] = fuzz.trapmf(eff.universe, [60, 80, 100, 100])
+    for name, c in (("Low", 0), ("Medium", 7.5), ("High", 15)):
+        lam[name] = fuzz.gbellmf(lam.universe, 2.5, 2, c)
+    rules = [
+        ctrl.Rule(err["PH"], lam["High"]),
+        ctrl.Rule(err["NH"], lam["High"]),
+        ctrl.Rule(err["M"] & eff["High"], lam["Low"]),
+        ctrl.Rule(err["M"] & eff["Medium"], lam["Medium"]),
+        ctrl.Rule(err["M"] & eff["Low"], lam["High"]),
+    ]
+    return ctrl.ControlSystemSimulation(ctrl.ControlSystem(rules))

@@ -2,38 +2,14 @@
 
 from __future__ import annotations
 
+from pathlib import Path
+
 import numpy as np
 import pinocchio as pin
 
 import aanexo
 
-SEVEN_DOF_TOML = """
-[model]
-name = "seven"
-convention = "urdf"
-tool = { xyz = [0.05, 0.0, 0.1], rpy = [0.0, 0.3, 0.0] }
-"""
-_AXES = [
-    "[0, 0, 1]",
-    "[0, 1, 0]",
-    "[0, 0, -1]",
-    "[1, 0, 0]",
-    "[0, 0.6, 0.8]",
-    "[0, 1, 0]",
-    "[0, 0, 1]",
-]
-for _i, _ax in enumerate(_AXES):
-    SEVEN_DOF_TOML += f"""
-[[links]]
-name = "l{_i}"
-joint = "j{_i}"
-origin = {{ xyz = [0.0{_i}, 0.1, 0.2], rpy = [0.{_i}, -0.2, 0.1] }}
-axis = {_ax}
-mass = {1.0 + 0.3 * _i}
-com = [0.02, -0.01, 0.1]
-inertia = {{ ixx = 0.02, iyy = 0.03, izz = 0.015, ixy = 0.001, ixz = -0.002, iyz = 0.0005 }}
-limits = {{ lower = -3.0, upper = 3.0, velocity = 5.0, effort = 50.0 }}
-"""
+SEVEN_DOF_TOML = (Path(__file__).parent / "data" / "seven_dof.toml").read_text()
 
 
 def seven_dof() -> aanexo.Model:

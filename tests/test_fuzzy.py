@@ -7,7 +7,7 @@ import itertools
 
 import numpy as np
 import pytest
-from fuzzy_reference import aggregate, defuzz, evalfis, firing_strengths, mf
+from fuzzy_reference import aggregate, defuzz, evalfis, firing_strengths, mf, skfuzzy_paper
 
 import aanexo
 from aanexo import FisError, FuzzySystem
@@ -192,9 +192,6 @@ def test_paper_system_default_centroid_matches_matlab_formula():
 def test_paper_system_against_scikit_fuzzy_at_fine_resolution():
     """scikit-fuzzy's control API (its own rule engine, fuzzifier and centroid) on very fine
     universes; aanexo with a very fine output sampling. Both approach the continuous system."""
-    import skfuzzy as fuzz
-    from skfuzzy import control as ctrl
-
     n_fine = 400_001
     text = (
         FuzzySystem.paper()
@@ -204,25 +201,7 @@ def test_paper_system_against_scikit_fuzzy_at_fine_resolution():
     ours = FuzzySystem(text)
     assert ours.num_samples == n_fine
 
-    err = ctrl.Antecedent(np.linspace(-np.pi, np.pi, 600_001), "error")
-    eff = ctrl.Antecedent(np.linspace(0, 100, 20_001), "effort")
-    lam = ctrl.Consequent(np.linspace(0, 15, n_fine), "lambda")
-    err["NH"] = fuzz.zmf(err.universe, -0.06, -0.04)
-    err["M"] = fuzz.gbellmf(err.universe, 0.05, 3, 0)
-    err["PH"] = fuzz.smf(err.universe, 0.04, 0.06)
-    eff["Low"] = fuzz.trapmf(eff.universe, [0, 0, 20, 40])
-    eff["Medium"] = fuzz.trapmf(eff.universe, [20, 40, 60, 80])
-    eff["High"] = fuzz.trapmf(eff.universe, [60, 80, 100, 100])
-    for name, c in (("Low", 0), ("Medium", 7.5), ("High", 15)):
-        lam[name] = fuzz.gbellmf(lam.universe, 2.5, 2, c)
-    rules = [
-        ctrl.Rule(err["PH"], lam["High"]),
-        ctrl.Rule(err["NH"], lam["High"]),
-        ctrl.Rule(err["M"] & eff["High"], lam["Low"]),
-        ctrl.Rule(err["M"] & eff["Medium"], lam["Medium"]),
-        ctrl.Rule(err["M"] & eff["Low"], lam["High"]),
-    ]
-    sim = ctrl.ControlSystemSimulation(ctrl.ControlSystem(rules))
+    sim = skfuzzy_paper(600_001, 20_001, n_fine)
     worst = 0.0
     for e in (-0.2, -0.05, -0.03, 0.0, 0.02, 0.045, 0.07):
         for a in (0, 30, 50, 70, 100):

@@ -26,6 +26,7 @@ from pathlib import Path
 import numpy as np
 
 from aanexo import _core
+from aanexo._files import read_text
 
 FisError = _core.FisError
 FLAG_INPUT_OUT_OF_RANGE = _core.FLAG_INPUT_OUT_OF_RANGE
@@ -71,20 +72,6 @@ def _variables(raw) -> tuple[Variable, ...]:
     )
 
 
-def _read(path: str | os.PathLike) -> str:
-    p = Path(path)
-    try:
-        return p.read_text(encoding="utf-8")
-    except FileNotFoundError:
-        raise FisError(f"{p}: no such file") from None
-    except IsADirectoryError:
-        raise FisError(f"{p}: is a directory, expected a .fis file") from None
-    except UnicodeDecodeError:
-        raise FisError(f"{p}: not a text file") from None
-    except OSError as e:
-        raise FisError(f"{p}: cannot read ({e.strerror})") from None
-
-
 class FuzzySystem(_core.FuzzySystem):
     """A Mamdani or Sugeno fuzzy inference system.
 
@@ -107,7 +94,7 @@ class FuzzySystem(_core.FuzzySystem):
     @classmethod
     def from_fis(cls, path: str | os.PathLike) -> FuzzySystem:
         """Read a MATLAB ``.fis`` file."""
-        text = _read(path)
+        text = read_text(path, FisError, "a .fis file")
         try:
             return cls(text)
         except FisError as e:

@@ -14,6 +14,7 @@ from pathlib import Path
 import numpy as np
 
 from aanexo import _core
+from aanexo._files import read_text
 
 ModelError = _core.ModelError
 """Raised for a model that cannot be used; the message names the file and field."""
@@ -22,17 +23,7 @@ BUNDLED = ("paper",)
 
 
 def _read(path: str | os.PathLike) -> str:
-    p = Path(path)
-    try:
-        return p.read_text(encoding="utf-8")
-    except FileNotFoundError:
-        raise ModelError(f"{p}: no such file") from None
-    except IsADirectoryError:
-        raise ModelError(f"{p}: is a directory, expected a model file") from None
-    except UnicodeDecodeError:
-        raise ModelError(f"{p}: not a text file") from None
-    except OSError as e:
-        raise ModelError(f"{p}: cannot read ({e.strerror})") from None
+    return read_text(path, ModelError, "a model file")
 
 
 class Model(_core.Model):

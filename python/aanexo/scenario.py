@@ -16,6 +16,8 @@ from typing import Any
 
 import numpy as np
 
+from aanexo._files import read_text
+
 BUNDLED_SCENARIOS = ("paper-smc", "paper-aan-s1", "paper-aan-s2", "paper-aan-s3", "paper-aan-s4")
 
 
@@ -127,12 +129,7 @@ class Scenario:
                 f"{s}: expected a .toml scenario file or a bundled scenario "
                 f"({', '.join(BUNDLED_SCENARIOS)})"
             )
-        try:
-            text = p.read_text(encoding="utf-8")
-        except FileNotFoundError:
-            raise ScenarioError(f"{p}: no such file") from None
-        except (IsADirectoryError, UnicodeDecodeError):
-            raise ScenarioError(f"{p}: not a TOML text file") from None
+        text = read_text(p, ScenarioError, "a scenario file")
         return cls.from_text(text, source=str(p), base_dir=p.resolve().parent)
 
     @classmethod

@@ -103,6 +103,23 @@ pub struct Link {
     pub limits: Limits,
 }
 
+impl Link {
+    /// The link's inertia as stated (COM and tensor in its stated frame).
+    pub fn body(&self) -> BodyInertia {
+        BodyInertia {
+            mass: self.mass,
+            com: self.com,
+            inertia_com: self.inertia,
+        }
+    }
+
+    pub(crate) fn set_body(&mut self, b: &BodyInertia) {
+        self.mass = b.mass;
+        self.com = b.com;
+        self.inertia = b.inertia_com;
+    }
+}
+
 /// A serial chain of revolute joints, as stated and compiled.
 #[derive(Clone, Debug)]
 pub struct Model {
@@ -250,17 +267,9 @@ impl Model {
                 l
             })
             .collect();
-        Model::new(
-            self.name.clone(),
-            self.convention,
-            self.gravity,
-            links,
-            self.tool_origin,
-        )
+        self.with_links(links)
     }
-}
 
-impl Model {
     /// A copy with a point mass `mass` (kg) added to link `link` at `com` (m, in the frame the
     /// link is stated in) — a human limb segment carried by the exoskeleton (SPEC §7).
     pub fn with_point_mass(&self, link: usize, mass: f64, com: V3) -> Result<Model, ModelError> {
@@ -273,20 +282,18 @@ impl Model {
             ));
         }
         let mut links = self.links.clone();
-        let l = &mut links[link];
-        let body = BodyInertia {
-            mass: l.mass,
-            com: l.com,
-            inertia_com: l.inertia,
-        }
-        .combine(&BodyInertia {
+        let point = BodyInertia {
             mass,
             com,
             inertia_com: [[0.0; 3]; 3],
-        });
-        l.mass = body.mass;
-        l.com = body.com;
-        l.inertia = body.inertia_com;
+        };
+        let body = links[link].body().combine(&point);
+        links[link].set_body(&body);
+        self.with_links(links)
+    }
+
+    /// The same model (name, convention, gravity, tool) with other links, validated anew.
+    fn with_links(&self, links: Vec<Link>) -> Result<Model, ModelError> {
         Model::new(
             self.name.clone(),
             self.convention,
@@ -336,11 +343,7 @@ fn compile(links: &[Link], tool_origin: Option<(V3, V3)>) -> Compiled {
     // stated in: DH's fixed part of the previous row, or the inverse of an axis-alignment.
     let mut carry = Pose::IDENTITY;
     for l in links {
-        let stated = BodyInertia {
-            mass: l.mass,
-            com: l.com,
-            inertia_com: l.inertia,
-        };
+        let stated = l.body();
         match l.placement {
             Placement::Dh {
                 a,

@@ -190,16 +190,8 @@ impl Model {
                     };
                     pending = pending.compose(&Pose::from_xyz_rpy(j.xyz, j.rpy));
                     if let (Some(b), Some(last)) = (child_inertia, out.last_mut()) {
-                        let moved = b.transformed(&pending);
-                        let merged = BodyInertia {
-                            mass: last.mass,
-                            com: last.com,
-                            inertia_com: last.inertia,
-                        }
-                        .combine(&moved);
-                        last.mass = merged.mass;
-                        last.com = merged.com;
-                        last.inertia = merged.inertia_com;
+                        let merged = last.body().combine(&b.transformed(&pending));
+                        last.set_body(&merged);
                     }
                 }
                 "revolute" | "continuous" => {

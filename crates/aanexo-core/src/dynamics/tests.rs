@@ -25,29 +25,7 @@ fn paper() -> Model {
 
 /// A 7-DOF chain with offset COMs and mixed axes, written in the URDF convention.
 pub(crate) fn seven_dof() -> Model {
-    let mut s = String::from("[model]\nname = \"seven\"\nconvention = \"urdf\"\n");
-    s.push_str("tool = { xyz = [0.05, 0.0, 0.1], rpy = [0.0, 0.3, 0.0] }\n");
-    let axes = [
-        "[0, 0, 1]",
-        "[0, 1, 0]",
-        "[0, 0, -1]",
-        "[1, 0, 0]",
-        "[0, 0.6, 0.8]",
-        "[0, 1, 0]",
-        "[0, 0, 1]",
-    ];
-    for (i, ax) in axes.iter().enumerate() {
-        let k = i as f64;
-        s.push_str(&format!(
-            "\n[[links]]\nname = \"l{i}\"\njoint = \"j{i}\"\n\
-             origin = {{ xyz = [0.0{i}, 0.1, 0.2], rpy = [0.{i}, -0.2, 0.1] }}\naxis = {ax}\n\
-             mass = {}\ncom = [0.02, -0.01, 0.1]\n\
-             inertia = {{ ixx = 0.02, iyy = 0.03, izz = 0.015, ixy = 0.001, ixz = -0.002, iyz = 0.0005 }}\n\
-             limits = {{ velocity = 5.0, effort = 50.0 }}\n",
-            1.0 + 0.3 * k
-        ));
-    }
-    Model::from_toml_str(&s).unwrap()
+    Model::from_toml_str(include_str!("../../../../tests/data/seven_dof.toml")).unwrap()
 }
 
 fn mass(model: &Model, q: &[f64]) -> Vec<f64> {
