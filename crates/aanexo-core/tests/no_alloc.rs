@@ -83,3 +83,56 @@ fn fuzzy_evaluation_allocates_nothing() {
     });
     assert_eq!(n, 0, "fuzzy evaluation allocated {n} times");
 }
+
+#[test]
+fn controller_tick_allocates_nothing_after_warm_up() {
+    use aanexo_core::control::{AanConfig, AanController, SlidingMode, SmcParams, Trajectory};
+    use aanexo_core::emg::{EffortConfig, MuscleEffort};
+
+    let model = Model::from_toml_str(PAPER_MODEL_TOML).unwrap();
+    let params = SmcParams {
+        eta: vec![4.0; 4],
+        theta: vec![0.5; 4],
+        rho: 0.2,
+        disturbance_bound: vec![0.0, 0.0, 0.0, 0.5],
+    };
+    let law = SlidingMode::new(model, params).unwrap();
+    let z = vec![0.0; 4];
+    let up = vec![0.0, 0.0, 0.0, 2.0];
+    let traj = Trajectory::new(&[z.clone(), up, z], &[0.24; 4], &[1.0; 4], 0.0, 1).unwrap();
+    let fis = FuzzySystem::from_fis_str(PAPER_FIS).unwrap();
+    let mut cfg = EffortConfig::new(2000.0);
+    cfg.calibration = 100;
+    let effort = MuscleEffort::new(cfg, &[[1.0, -2.0, 1.0, 1.0, -1.9, 0.9]]).unwrap();
+    let aan = AanConfig {
+        lambda: vec![15.0; 4],
+        joint: 3,
+        output: 0,
+        stale_s: 0.05,
+    };
+    let mut ctrl = AanController::new(law, traj, Some(fis), Some(effort), aan).unwrap();
+    let q = [0.0, 0.0, 0.0, 0.3];
+    let qd = [0.0, 0.0, 0.0, 0.2];
+    let mut k = 0usize;
+    let mut emg = move || {
+        k += 1;
+        [
+            ((k * 7919) % 1000) as f64 * 1e-3 - 0.5,
+            ((k * 104729) % 1000) as f64 * 1e-3 - 0.5,
+        ]
+    };
+    for i in 0..1000 {
+        ctrl.tick(i as f64 * 1e-3, &q, &qd, &emg());
+    }
+    let n = count(|| {
+        for i in 1000..3000 {
+            ctrl.tick(i as f64 * 1e-3, &q, &qd, &emg());
+        }
+    });
+    assert_eq!(n, 0, "a controller tick allocated {n} times");
+    assert!(
+        ctrl.out.lambda < 15.0,
+        "the fuzzy layer was in use: {}",
+        ctrl.out.lambda
+    );
+}
