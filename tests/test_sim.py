@@ -107,24 +107,11 @@ def test_bad_emg_falls_back_to_full_assistance(tmp_path):
     x[int(22 * rec.fs) : int(24 * rec.fs)] = 0.25
     path = tmp_path / "bad.csv"
     path.write_text("EMG\n" + "\n".join(str(v) for v in x.tolist()))
-    text = Scenario.load("paper-aan-s3").raw
     sc = Scenario.from_text(
-        f"""
-[scenario]
-name = "bad-electrode"
-duration = 30.0
-[aan]
-fis = "paper"
-[emg]
-source = "{path}"
-[[disturbance]]
-joint = 4
-amplitude = 0.5
-period = 2.0
-""".replace("{path}", "bad.csv"),
+        '[scenario]\nname = "bad-electrode"\nduration = 30.0\n[aan]\n[emg]\nsource = "bad.csv"\n'
+        "[[disturbance]]\njoint = 4\n",
         base_dir=tmp_path,
     )
-    assert text["emg"]["source"] == "synthetic:3"
     with pytest.raises(ScenarioError):  # a CSV without a time column needs the rate
         sim.simulate(sc)
     path.write_text("time,EMG\n" + "\n".join(f"{k / 2000.0},{v}" for k, v in enumerate(x.tolist())))
@@ -236,10 +223,7 @@ def test_bad_scenarios_are_clear_errors(tmp_path, text, message):
 
 def test_cli_simulate_and_missing_file(tmp_path):
     sc = tmp_path / "short.toml"
-    sc.write_text(
-        Scenario.load("paper-smc").raw
-        and ('[scenario]\nname = "short"\nduration = 2.0\n[[disturbance]]\njoint = 4\n')
-    )
+    sc.write_text('[scenario]\nname = "short"\nduration = 2.0\n[[disturbance]]\njoint = 4\n')
     r = subprocess.run(
         [sys.executable, "-m", "aanexo", "simulate", str(sc), "--out", str(tmp_path / "out")],
         capture_output=True,

@@ -103,9 +103,9 @@ class Result:
             "lambda_mean": float(self.lam.mean()),
             "lambda_max": float(self.lam.max()),
             "alpha_mean": float(self.alpha[usable].mean()) if usable.any() else None,
-            "full_assistance_fraction": float(np.mean(self.lam == self.lam.max()))
-            if not self.scenario.aan
-            else 1.0 - float(usable.mean()),
+            "full_assistance_fraction": float(np.mean(self.flags != 0))
+            if self.scenario.aan
+            else 1.0,
             "sim_time_s": float(len(self.t) * dt),
             "wall_time_s": float(self.wall_time_s),
         }
@@ -283,7 +283,7 @@ def build(sc: Scenario) -> Built:
             )
         except ValueError as err:
             raise ScenarioError(f"{sc.source}: emg: {err}") from None
-        effort = _core.EffortPipeline(*est._args)
+        effort = est.pipeline()
     fis = None
     joint, output = 3, 0
     if sc.aan:

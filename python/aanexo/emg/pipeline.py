@@ -154,8 +154,13 @@ class MuscleEffort:
         _core.EffortPipeline(*self._args)  # validate now, not at the first sample
         self._stream: list | None = None
 
+    def pipeline(self) -> _core.EffortPipeline:
+        """A fresh Rust pipeline of one channel with these settings (what the closed loop and
+        the real-time runtime run)."""
+        return _core.EffortPipeline(*self._args)
+
     def _pipes(self, channels: int) -> list:
-        return [_core.EffortPipeline(*self._args) for _ in range(channels)]
+        return [self.pipeline() for _ in range(channels)]
 
     @staticmethod
     def _prepare(signal, timestamps):
