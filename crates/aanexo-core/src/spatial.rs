@@ -78,10 +78,20 @@ pub fn transpose(a: &M3) -> M3 {
     ]
 }
 
-/// `R I Rᵀ`: a second-order tensor (an inertia) expressed in the rotated frame.
+/// `R I Rᵀ` for a symmetric `I`: a second-order tensor (an inertia) in the rotated frame.
 #[inline(always)]
 pub fn rotate_tensor(r: &M3, i: &M3) -> M3 {
-    mat_mul(&mat_mul(r, i), &transpose(r))
+    // (R I) Rᵀ, computing the upper triangle only: the result is symmetric when I is.
+    let a = mat_mul(r, i);
+    let mut out = [[0.0; 3]; 3];
+    for row in 0..3 {
+        for col in row..3 {
+            let v = a[row][0] * r[col][0] + a[row][1] * r[col][1] + a[row][2] * r[col][2];
+            out[row][col] = v;
+            out[col][row] = v;
+        }
+    }
+    out
 }
 
 /// `[a]`, the skew-symmetric matrix with `[a] b = a × b`.
