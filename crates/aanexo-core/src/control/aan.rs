@@ -223,3 +223,98 @@ impl AanController {
         &self.out
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::control::SmcParams;
+    use crate::emg::EffortConfig;
+    use crate::fuzzy::PAPER_FIS;
+    use crate::model::Model;
+    use crate::PAPER_MODEL_TOML;
+
+    fn controller() -> AanController {
+        let model = Model::from_toml_str(PAPER_MODEL_TOML).unwrap();
+        let params = SmcParams {
+            eta: vec![4.0; 4],
+            theta: vec![0.5; 4],
+            rho: 0.2,
+            disturbance_bound: vec![0.0, 0.0, 0.0, 0.5],
+        };
+        let z = vec![0.0; 4];
+        let traj = Trajectory::new(&[z.clone(), z], &[1.0; 4], &[1.0; 4], 0.0, 1).unwrap();
+        let mut cfg = EffortConfig::new(1000.0);
+        cfg.calibration = 500;
+        cfg.window = 50;
+        cfg.holdoff = 60;
+        let effort = MuscleEffort::new(cfg, &[[1.0, -1.0, 0.0, 1.0, -0.9, 0.0]]).unwrap();
+        let aan = AanConfig {
+            lambda: vec![15.0; 4],
+            joint: 3,
+            output: 0,
+            stale_s: 0.05,
+        };
+        let fis = FuzzySystem::from_fis_str(PAPER_FIS).unwrap();
+        AanController::new(
+            SlidingMode::new(model, params).unwrap(),
+            traj,
+            Some(fis),
+            Some(effort),
+            aan,
+        )
+        .unwrap()
+    }
+
+    /// Ticks at 1 kHz with one sEMG sample each; returns (λ, assist) of the last tick.
+    fn run(
+        c: &mut AanController,
+        from: usize,
+        to: usize,
+        sample: impl Fn(usize) -> f64,
+    ) -> (f64, u32) {
+        let z = [0.0; 4];
+        for k in from..to {
+            c.tick(k as f64 * 1e-3, &z, &z, &[sample(k)]);
+        }
+        (c.out.lambda, c.out.assist)
+    }
+
+    fn noisy(k: usize) -> f64 {
+        if k % 2 == 0 {
+            0.5
+        } else {
+            -0.5
+        }
+    }
+
+    #[test]
+    fn full_assistance_unless_the_effort_can_be_trusted() {
+        let mut c = controller();
+        assert_eq!(run(&mut c, 0, 100, noisy), (15.0, ASSIST_CALIBRATING));
+        let (lam, assist) = run(&mut c, 100, 1000, noisy);
+        assert!(
+            lam < 15.0 && assist == 0,
+            "after calibration the fuzzy λ is used: {lam}"
+        );
+        let (lam, assist) = run(&mut c, 1000, 1010, |_| f64::NAN);
+        assert_eq!((lam, assist & ASSIST_EMG_FAULT), (15.0, ASSIST_EMG_FAULT));
+        // Still full assistance while the fault settles, then back to the fuzzy λ.
+        assert_eq!(run(&mut c, 1010, 1040, noisy).0, 15.0);
+        assert!(run(&mut c, 1040, 1200, noisy).0 < 15.0);
+        // The stream stops: after 50 ms without samples, full assistance.
+        let z = [0.0; 4];
+        for k in 1200..1300 {
+            c.tick(k as f64 * 1e-3, &z, &z, &[]);
+        }
+        assert_eq!((c.out.lambda, c.out.assist), (15.0, ASSIST_EMG_FAULT));
+    }
+
+    #[test]
+    fn torque_is_clipped_to_the_limits() {
+        let mut c = controller();
+        // Far from the target: the law asks for more than 9 N·m.
+        c.tick(0.0, &[0.0, 0.0, 0.0, 1.5], &[0.0, 0.0, 0.0, 30.0], &[0.1]);
+        assert!(c.smc().tau[3].abs() > 9.0);
+        assert_eq!(c.out.tau[3].abs(), 9.0);
+    }
+}
