@@ -154,7 +154,11 @@ def test_save_and_plot(tmp_path, paper_runs):
         data["q"].shape == r.q.shape
         and len(data["emg_raw"]) == len(data["emg_filtered"]) == 179_999
     )
-    m = json.loads((tmp_path / "paper-aan-s2.metrics.json").read_text())
+    r.save(tmp_path)  # saving again replaces the entry
+    paper_runs["paper-smc"].save(tmp_path)
+    table = json.loads((tmp_path / "metrics.json").read_text())["scenarios"]
+    assert sorted(table) == ["paper-aan-s2", "paper-smc"]
+    m = table["paper-aan-s2"]
     for key in (
         "error_min",
         "error_max",

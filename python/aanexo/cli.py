@@ -361,8 +361,8 @@ def build_parser() -> argparse.ArgumentParser:
         "simulate",
         help="run one closed-loop scenario",
         description="Run a scenario (a .toml file or a bundled name: paper-smc, paper-aan-s1 ... "
-        "paper-aan-s4) and write NAME.npz (every array), NAME.csv (per tick), "
-        "NAME.metrics.json and the figures to DIR.",
+        "paper-aan-s4) and write NAME.npz (every array), NAME.csv (per tick), the figures, and "
+        "its metrics into DIR/metrics.json.",
     )
     simp.add_argument("scenario", metavar="SCENARIO", help="a scenario .toml or a bundled name")
     simp.add_argument("--out", required=True, metavar="DIR", help="folder for the results")

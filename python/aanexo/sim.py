@@ -133,7 +133,8 @@ class Result:
         }
 
     def save(self, out_dir: str | Path) -> Path:
-        """Write ``NAME.npz`` (every array), ``NAME.csv`` (per tick) and ``NAME.metrics.json``."""
+        """Write ``NAME.npz`` (every array) and ``NAME.csv`` (per tick), and add the metrics to
+        the folder's ``metrics.json`` under ``scenarios.NAME``."""
         d = Path(out_dir)
         d.mkdir(parents=True, exist_ok=True)
         name = self.scenario.name
@@ -148,9 +149,16 @@ class Result:
         header = ",".join(cols)
         table = np.column_stack([np.asarray(v, dtype=float) for v in cols.values()])
         np.savetxt(d / f"{name}.csv", table, delimiter=",", header=header, comments="", fmt="%.10g")
-        (d / f"{name}.metrics.json").write_text(
-            json.dumps(self.metrics or self.compute_metrics(), indent=2)
-        )
+        # One metrics.json a folder, {"scenarios": {NAME: {...}}}, as `aanexo reproduce` writes.
+        path = d / "metrics.json"
+        try:
+            table = json.loads(path.read_text()) if path.exists() else {}
+        except (OSError, ValueError):
+            table = {}
+        if not isinstance(table.get("scenarios"), dict):
+            table = {"scenarios": {}}
+        table["scenarios"][name] = self.metrics or self.compute_metrics()
+        path.write_text(json.dumps(table, indent=2))
         return d
 
     def plot(self, out_dir: str | Path) -> list[Path]:

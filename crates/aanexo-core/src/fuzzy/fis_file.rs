@@ -254,7 +254,7 @@ pub fn parse(text: &str) -> Result<FisSpec, String> {
     let mut rule_list = Vec::new();
     if let Some(sec) = rules {
         for l in &sec.1 {
-            rule_list.push(parse_rule(l, inputs.len(), outputs.len())?);
+            rule_list.push(parse_rule(l, &inputs, &outputs)?);
         }
     }
     let declared = n_rules.unwrap_or(rule_list.len());
@@ -368,7 +368,8 @@ fn parse_mf(v: &str, line: usize, n_inputs: usize) -> Result<MembershipFunction,
 }
 
 /// `a1 a2 …, c1 c2 … (weight) : connection`
-fn parse_rule(l: &Line, n_in: usize, n_out: usize) -> Result<Rule, String> {
+fn parse_rule(l: &Line, inputs: &[Variable], outputs: &[Variable]) -> Result<Rule, String> {
+    let (n_in, n_out) = (inputs.len(), outputs.len());
     let t = l.text;
     let bad = |why: &str| {
         format!(
@@ -413,6 +414,22 @@ fn parse_rule(l: &Line, n_in: usize, n_out: usize) -> Result<Rule, String> {
             "{} output indices for {n_out} outputs",
             consequent.len()
         )));
+    }
+    for (label, idx, vars) in [
+        ("input", &antecedent, inputs),
+        ("output", &consequent, outputs),
+    ] {
+        for (k, (&m, v)) in idx.iter().zip(vars).enumerate() {
+            if m.unsigned_abs() as usize > v.mfs.len() {
+                return Err(bad(&format!(
+                    "{label} {} ('{}') has {} membership functions, not {}",
+                    k + 1,
+                    v.name,
+                    v.mfs.len(),
+                    m.abs()
+                )));
+            }
+        }
     }
     Ok(Rule {
         antecedent,

@@ -79,7 +79,7 @@ fn parser_errors_name_the_line() {
         (
             "2 3, 1 (1) : 1",
             "2 4, 1 (1) : 1",
-            "rule 3: input 2 ('effort') has 3 membership functions, the rule names MF 4",
+            "line 41: input 2 ('effort') has 3 membership functions, not 4 in rule '2 4, 1 (1) : 1'",
         ),
         (
             "2 3, 1 (1) : 1",
