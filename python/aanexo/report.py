@@ -11,6 +11,7 @@ import numpy as np
 
 from aanexo import sim
 from aanexo.fuzzy import FuzzySystem
+from aanexo.model import load_model
 from aanexo.scenario import BUNDLED_SCENARIOS, Scenario
 
 SUBJECTS = {1: "paper-aan-s1", 2: "paper-aan-s2", 3: "paper-aan-s3", 4: "paper-aan-s4"}
@@ -76,7 +77,25 @@ def _table(rows: list[tuple[str, str, str, str]]) -> list[str]:
     return out
 
 
-def report_text(results: dict[str, sim.Result], figs: dict[str, str], wall: float) -> str:
+def heavier_plant_check() -> dict:
+    """paper-smc with the other reading of "20 % uncertainty": the plant 20 % heavier than the
+    model (instead of the model 20 % heavier than the plant)."""
+    sc = Scenario.load("paper-smc")
+    model = load_model(sc.path(sc.raw["model"]["controller"]))
+    heavy = model.scaled([1.2] * model.dof, [1.2] * model.dof)
+    b = sim.build_with_plant(sc, heavy)
+    b.simulation.advance(b.simulation.ticks)
+    log = b.simulation.log()
+    e = log["q"][:, 3] - log["q_d"][:, 3]
+    return {
+        "error": (float(e.min()), float(e.max())),
+        "torque": (float(log["tau"][:, 3].min()), float(log["tau"][:, 3].max())),
+    }
+
+
+def report_text(
+    results: dict[str, sim.Result], figs: dict[str, str], wall: float, heavy: dict | None = None
+) -> str:
     smc = results["paper-smc"].metrics
     j = 3
     e_lo, e_hi = smc["error_min"][j], smc["error_max"][j]
@@ -94,6 +113,14 @@ def report_text(results: dict[str, sim.Result], figs: dict[str, str], wall: floa
                 "sinusoid and the 20 % inertia mismatch, both symmetric over a cycle. The paper's "
                 "larger negative excursion (a lag) is not reproduced; its cause is not stated "
                 "(initial condition, solver, or a plant that differs from SPEC §4's reading)."
+                + (
+                    " The other reading of the 20 % (a plant 20 % heavier than the model) gives "
+                    f"{_rng(*heavy['error'])} rad but a torque peak of {heavy['torque'][1]:.2f} "
+                    "N·m, well above the paper's 1.5: it does not explain the lag either, and "
+                    "it contradicts the paper's torque range, which SPEC §4's reading matches."
+                    if heavy
+                    else ""
+                )
             ),
         ),
         (
@@ -256,9 +283,10 @@ def reproduce(out: str | Path = "results", progress: bool = True) -> Path:
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
     results = run_all(out, progress)
+    heavy = heavier_plant_check()
     figs = figures(results, out / "figures")
     metrics = {"scenarios": {name: r.metrics for name, r in results.items()}}
     (out / "metrics.json").write_text(json.dumps(metrics, indent=2))
     wall = time.perf_counter() - t0
-    (out / "report.md").write_text(report_text(results, figs, wall))
+    (out / "report.md").write_text(report_text(results, figs, wall, heavy))
     return out / "report.md"

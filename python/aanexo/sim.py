@@ -247,9 +247,15 @@ class Built:
 
 def build(sc: Scenario) -> Built:
     """The Rust controller and simulation for a scenario, and the sEMG replayed."""
+    return build_with_plant(sc, None)
+
+
+def build_with_plant(sc: Scenario, plant: Model | None) -> Built:
+    """As :func:`build`, with the simulated robot given instead of derived from ``[model]``."""
     controller_model = load_model(sc.path(sc.raw["model"]["controller"]))
     n = controller_model.dof
-    plant = plant_model(sc, controller_model)
+    if plant is None:
+        plant = plant_model(sc, controller_model)
     tr = sc.raw["trajectory"]
     way = np.deg2rad(np.asarray(tr["waypoints_deg"], dtype=float))
     if way.ndim != 2 or way.shape[1] != n:
