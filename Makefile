@@ -32,6 +32,7 @@ rust-test:
 lint: build
 	cargo fmt --all -- --check
 	cargo clippy --workspace --all-targets --release -- -D warnings
+	RUSTDOCFLAGS="-D warnings" cargo doc -p aanexo-core --no-deps --quiet
 	$(BIN)/ruff check .
 	$(BIN)/ruff format --check .
 

@@ -1,6 +1,6 @@
 //! Spatial vector algebra: 3-vectors, rotations, rigid transforms, twists and wrenches.
 //!
-//! Conventions follow Lynch & Park, *Modern Robotics* (the paper's ref. [31]): a twist is
+//! Conventions follow Lynch & Park, *Modern Robotics* (the paper's ref. 31): a twist is
 //! `V = (ω, v)` and a wrench is `F = (m, f)`, angular part first. A [`Pose`] `T_ab = (R, p)` maps
 //! coordinates in frame `b` to frame `a`: `x_a = R x_b + p`. Everything here is `Copy` and lives on
 //! the stack, so nothing allocates.

@@ -1,7 +1,7 @@
 //! Rigid-body dynamics of a serial revolute chain, `M(q) q̈ + C(q, q̇) q̇ + h(q) = τ` with
 //! `h = g(q) + J(q)ᵀ F_tip` (the paper's Eq. 2).
 //!
-//! One algorithm a file, as in Pinocchio: [`rnea`] (the paper's Algorithm 1), [`mass`] (CRBA),
+//! One algorithm a file, as in Pinocchio: [`mod@rnea`] (the paper's Algorithm 1), [`mass`] (CRBA),
 //! [`coriolis`] (Echeandia & Wensing 2021), [`forward`] (Cholesky solve of `M`), and [`terms`]
 //! (`M`, `C` and `g` in one pass, for a controller tick). Every call writes into a [`Data`]
 //! workspace made once per model, and allocates nothing.
@@ -40,7 +40,7 @@ pub struct Data {
     pub(crate) s: Vec<V6>,
     pub(crate) sdot: Vec<V6>,
     pub(crate) v: Vec<V6>,
-    /// Joint torques from [`rnea`] / [`gravity`].
+    /// Joint torques from [`fn@rnea`] / [`gravity`].
     pub tau: Vec<f64>,
     /// Mass matrix, row-major.
     pub m: Vec<f64>,
