@@ -139,7 +139,7 @@ def _emg_source(spec: str, channel, fs, duration: float, seed: int):
 
 
 def _emg_effort(args: argparse.Namespace) -> int:
-    from aanexo.emg import MuscleEffort, describe_quality
+    from aanexo.emg import NO_REFERENCE, MuscleEffort, describe_quality
 
     rec = _emg_source(args.source, args.channel, args.fs, args.duration, args.seed)
     if rec.samples.shape[1] > 1:
@@ -179,7 +179,8 @@ def _emg_effort(args: argparse.Namespace) -> int:
         f"wrote {out}: '{name}', {rec.duration:.1f} s at {rec.fs:g} Hz; {summary}; "
         f"final beta {trace.beta[-1]:.4g} {unit}".rstrip()
     )
-    bad = trace.quality != 0
+    # The first window has no reference yet by design; warn about real faults only.
+    bad = (trace.quality & ~np.uint32(NO_REFERENCE)) != 0
     if bad.any():
         words = np.bitwise_or.reduce(trace.quality[bad])
         print(

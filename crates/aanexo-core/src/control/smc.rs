@@ -24,6 +24,12 @@ pub struct SmcParams {
 
 impl SmcParams {
     pub fn validate(&self, n: usize) -> Result<(), String> {
+        if self.theta.iter().any(|t| !(t.is_finite() && *t > 0.0)) {
+            return Err(format!(
+                "controller.theta: must be > 0, got {:?}",
+                self.theta
+            ));
+        }
         for (name, v) in [
             ("eta", &self.eta),
             ("theta", &self.theta),
@@ -40,12 +46,6 @@ impl SmcParams {
                     "controller.{name}: must be finite and >= 0, got {v:?}"
                 ));
             }
-        }
-        if self.theta.iter().any(|t| *t <= 0.0) {
-            return Err(format!(
-                "controller.theta: must be > 0, got {:?}",
-                self.theta
-            ));
         }
         if !(self.rho.is_finite() && self.rho >= 0.0) {
             return Err(format!("controller.rho: must be >= 0, got {}", self.rho));

@@ -1,0 +1,60 @@
+//! One control tick of the paper-smc loop (Section 5.1): the controller (trajectory, M, C, g,
+//! sliding-mode law, limits) plus one RK4 step of the plant (four forward dynamics).
+//! Run: `cargo bench -p aanexo-core --bench closed_loop`.
+
+use aanexo_core::control::{AanConfig, AanController, SlidingMode, SmcParams, Trajectory};
+use aanexo_core::sim::{ClosedLoop, Disturbance, Plant};
+use aanexo_core::{Model, PAPER_MODEL_TOML};
+use criterion::{criterion_group, criterion_main, Criterion, Throughput};
+
+fn paper_smc(duration: f64) -> ClosedLoop {
+    let model = Model::from_toml_str(PAPER_MODEL_TOML).unwrap();
+    let plant_model = model.scaled(&[1.0 / 1.2; 4], &[1.0 / 1.2; 4]).unwrap();
+    let params = SmcParams {
+        eta: vec![4.0; 4],
+        theta: vec![0.5; 4],
+        rho: 0.2,
+        disturbance_bound: vec![0.0, 0.0, 0.0, 0.5],
+    };
+    let z = vec![0.0; 4];
+    let up = vec![0.0, 0.0, 0.0, 120f64.to_radians()];
+    let traj = Trajectory::new(&[z.clone(), up, z], &[0.24; 4], &[1.0; 4], 0.0, 5).unwrap();
+    let aan = AanConfig {
+        lambda: vec![15.0; 4],
+        joint: 3,
+        output: 0,
+        stale_s: 0.05,
+    };
+    let ctrl = AanController::new(
+        SlidingMode::new(model, params).unwrap(),
+        traj,
+        None,
+        None,
+        aan,
+    )
+    .unwrap();
+    let dist = Disturbance {
+        joint: 3,
+        amplitude: 0.5,
+        period: 2.0,
+        phase: 0.0,
+    };
+    let plant = Plant::new(plant_model, vec![dist], None).unwrap();
+    ClosedLoop::new(ctrl, plant, 1e-3, 1, duration, Vec::new(), 0.0).unwrap()
+}
+
+fn bench(c: &mut Criterion) {
+    let mut g = c.benchmark_group("closed_loop");
+    g.throughput(Throughput::Elements(1000));
+    g.bench_function("paper_smc_1000_ticks", |b| {
+        b.iter_batched(
+            || paper_smc(1.0),
+            |mut sim| sim.advance(1000),
+            criterion::BatchSize::LargeInput,
+        )
+    });
+    g.finish();
+}
+
+criterion_group!(benches, bench);
+criterion_main!(benches);
