@@ -4,7 +4,7 @@
 
 use super::coriolis::{composite_pass, Outputs};
 use super::{check_len, Data};
-use crate::model::Model;
+use crate::model::{Model, MAX_DOF};
 use crate::spatial::V6;
 
 /// Joint accelerations for torques `tau` (and an optional end-effector wrench), into `data.qdd`.
@@ -34,15 +34,23 @@ pub fn forward_dynamics<'a>(
 }
 
 /// Solve `A x = b` in place for symmetric positive-definite `A` (row-major, `n × n`), using `l`
-/// as scratch for the factor.
+/// as scratch for the factor. Each diagonal's reciprocal is taken once (divisions are the slow
+/// part of a small solve).
 pub(crate) fn cholesky_solve(n: usize, a: &[f64], l: &mut [f64], b: &mut [f64]) {
+    let mut inv = [0.0; MAX_DOF];
     for i in 0..n {
         for j in 0..=i {
             let mut s = a[i * n + j];
             for k in 0..j {
                 s -= l[i * n + k] * l[j * n + k];
             }
-            l[i * n + j] = if i == j { s.sqrt() } else { s / l[j * n + j] };
+            if i == j {
+                let d = s.sqrt();
+                l[i * n + i] = d;
+                inv[i] = 1.0 / d;
+            } else {
+                l[i * n + j] = s * inv[j];
+            }
         }
     }
     for i in 0..n {
@@ -50,13 +58,13 @@ pub(crate) fn cholesky_solve(n: usize, a: &[f64], l: &mut [f64], b: &mut [f64]) 
         for k in 0..i {
             s -= l[i * n + k] * b[k];
         }
-        b[i] = s / l[i * n + i];
+        b[i] = s * inv[i];
     }
     for i in (0..n).rev() {
         let mut s = b[i];
         for k in i + 1..n {
             s -= l[k * n + i] * b[k];
         }
-        b[i] = s / l[i * n + i];
+        b[i] = s * inv[i];
     }
 }
