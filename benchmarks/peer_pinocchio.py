@@ -3,7 +3,7 @@ Python with Pinocchio — same 1 kHz sliding-mode law, same RK4 plant — timed 
 ``aanexo.simulate`` on the same scenario, in one process. Prints both wall times, the ratio and
 the largest difference between the two runs' joint angles and torques.
 
-    python benchmarks/peer_pinocchio.py [--duration 90]
+    python benchmarks/peer_pinocchio.py [--duration 90] [--repeat 6]
 """
 
 from __future__ import annotations
@@ -80,6 +80,9 @@ def peer(sc: Scenario, ctrl_model: aanexo.Model, plant_model: aanexo.Model):
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--duration", type=float, default=90.0)
+    ap.add_argument(
+        "--repeat", type=int, default=6, help="runs of aanexo (a third as many peer runs)"
+    )
     args = ap.parse_args()
     sc = Scenario.load("paper-smc")
     sc.raw["scenario"]["duration"] = args.duration
@@ -87,19 +90,27 @@ def main() -> None:
     plant_model = sim.plant_model(sc, ctrl_model)
 
     sim.simulate(sc)  # warm-up (imports, first-call costs)
-    t0 = time.perf_counter()
-    ours = sim.simulate(sc)
-    t_ours = time.perf_counter() - t0
-    t0 = time.perf_counter()
-    q_peer, tau_peer = peer(sc, ctrl_model, plant_model)
-    t_peer = time.perf_counter() - t0
+    ours_times = []
+    for _ in range(args.repeat):
+        t0 = time.perf_counter()
+        ours = sim.simulate(sc)
+        ours_times.append(time.perf_counter() - t0)
+    peer_times = []
+    for _ in range(max(1, args.repeat // 3)):
+        t0 = time.perf_counter()
+        q_peer, tau_peer = peer(sc, ctrl_model, plant_model)
+        peer_times.append(time.perf_counter() - t0)
+    t_ours, t_peer = min(ours_times), min(peer_times)
     print(
         f"paper-smc, {args.duration:g} s at 1 kHz, RK4: aanexo {aanexo.__version__} vs "
         f"Python + pinocchio {pin.__version__}"
     )
-    print(f"aanexo.simulate   {t_ours:8.3f} s wall")
-    print(f"python+pinocchio  {t_peer:8.3f} s wall")
-    print(f"ratio             {t_peer / t_ours:8.1f} x")
+    print(
+        f"aanexo.simulate   {t_ours:8.3f} s wall (best of {len(ours_times)}; "
+        f"median {sorted(ours_times)[len(ours_times) // 2]:.3f} s)"
+    )
+    print(f"python+pinocchio  {t_peer:8.3f} s wall (best of {len(peer_times)})")
+    print(f"ratio             {t_peer / t_ours:8.1f} x (best against best)")
     print(f"max |q difference|   {np.abs(ours.q - q_peer).max():.2e} rad")
     print(f"max |tau difference| {np.abs(ours.tau - tau_peer).max():.2e} N·m")
 
