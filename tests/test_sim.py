@@ -284,3 +284,19 @@ def test_emg_that_stops_falls_back_to_full_assistance(tmp_path):
     after = r.t > 15.06
     assert (r.lam[after] == 15.0).all() and ((r.flags[after] & sim.ASSIST_EMG_FAULT) != 0).all()
     assert (r.lam[(r.t > 11) & (r.t < 15)] < 15).any()
+
+
+def test_report_has_every_figure_and_claim(tmp_path, paper_runs):
+    from aanexo import report
+
+    figs = report.figures(paper_runs, tmp_path / "figures")
+    assert sorted(figs, key=int) == ["3", "4", "5", "7", "8", "9", "10", "11", "12", "13"]
+    for rel in figs.values():
+        assert (tmp_path / rel).stat().st_size > 10_000
+    text = report.report_text(paper_runs, figs, 1.0, report.heavier_plant_check())
+    assert "| claim | paper | aanexo | agreement and explanation |" in text
+    for k in figs:
+        assert f"### Figure {k}." in text and f"![Figure {k}]({figs[k]})" in text
+    assert "[−20e−3, 4e−3]" in text and "[−0.5, 1.5]" in text and "1.69 … 13.31" in text
+    for name in paper_runs:
+        assert f"| {name} |" in text
