@@ -130,6 +130,7 @@ class Controller:
         aan_output: int,
         fis: FuzzySystem | None = None,
         effort: EffortPipeline | None = None,
+        stale_s: float = 0.05,
     ) -> None: ...
     def tick(
         self, t: float, q: ArrayLike, qd: ArrayLike, emg: list[float]

@@ -67,6 +67,7 @@ SCHEMA: dict[str, dict[str, tuple[Any, Any]]] = {
         "band": (list, [20.0, 150.0]),
         "window_s": (NUM, 0.2),
         "calibration_s": (NUM, 10.0),
+        "stale_s": (NUM, 0.05),
     },
     "human": {"gain": (NUM, 0.0), "joint": (int, 4), "limbs": (list, [])},
     "integrator": {"substeps": (int, 1)},

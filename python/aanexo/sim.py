@@ -307,7 +307,8 @@ def build_with_plant(sc: Scenario, plant: Model | None) -> Built:
         if not 0 <= joint < n:
             raise ScenarioError(f"{sc.source}: aan.joint: must be in 1..{n}, got {a['joint']}")
     try:
-        ctrl = _core.Controller(controller_model, traj, smc, lam, joint, output, fis, effort)
+        stale = float(sc.raw["emg"]["stale_s"]) if sc.has_emg else 0.05
+        ctrl = _core.Controller(controller_model, traj, smc, lam, joint, output, fis, effort, stale)
         dist = [
             (d["joint"] - 1, float(d["amplitude"]), float(d["period"]), float(d["phase"]))
             for d in sc.raw.get("disturbance", [])

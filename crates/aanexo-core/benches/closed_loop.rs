@@ -10,21 +10,11 @@ use criterion::{criterion_group, criterion_main, Criterion, Throughput};
 fn paper_smc(duration: f64) -> ClosedLoop {
     let model = Model::from_toml_str(PAPER_MODEL_TOML).unwrap();
     let plant_model = model.scaled(&[1.0 / 1.2; 4], &[1.0 / 1.2; 4]).unwrap();
-    let params = SmcParams {
-        eta: vec![4.0; 4],
-        theta: vec![0.5; 4],
-        rho: 0.2,
-        disturbance_bound: vec![0.0, 0.0, 0.0, 0.5],
-    };
+    let params = SmcParams::paper();
     let z = vec![0.0; 4];
     let up = vec![0.0, 0.0, 0.0, 120f64.to_radians()];
     let traj = Trajectory::new(&[z.clone(), up, z], &[0.24; 4], &[1.0; 4], 0.0, 5).unwrap();
-    let aan = AanConfig {
-        lambda: vec![15.0; 4],
-        joint: 3,
-        output: 0,
-        stale_s: 0.05,
-    };
+    let aan = AanConfig::paper();
     let ctrl = AanController::new(
         SlidingMode::new(model, params).unwrap(),
         traj,

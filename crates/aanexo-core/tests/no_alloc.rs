@@ -90,12 +90,7 @@ fn controller_tick_allocates_nothing_after_warm_up() {
     use aanexo_core::emg::{EffortConfig, MuscleEffort};
 
     let model = Model::from_toml_str(PAPER_MODEL_TOML).unwrap();
-    let params = SmcParams {
-        eta: vec![4.0; 4],
-        theta: vec![0.5; 4],
-        rho: 0.2,
-        disturbance_bound: vec![0.0, 0.0, 0.0, 0.5],
-    };
+    let params = SmcParams::paper();
     let law = SlidingMode::new(model, params).unwrap();
     let z = vec![0.0; 4];
     let up = vec![0.0, 0.0, 0.0, 2.0];
@@ -104,12 +99,7 @@ fn controller_tick_allocates_nothing_after_warm_up() {
     let mut cfg = EffortConfig::new(2000.0);
     cfg.calibration = 100;
     let effort = MuscleEffort::new(cfg, &[[1.0, -2.0, 1.0, 1.0, -1.9, 0.9]]).unwrap();
-    let aan = AanConfig {
-        lambda: vec![15.0; 4],
-        joint: 3,
-        output: 0,
-        stale_s: 0.05,
-    };
+    let aan = AanConfig::paper();
     let mut ctrl = AanController::new(law, traj, Some(fis), Some(effort), aan).unwrap();
     let q = [0.0, 0.0, 0.0, 0.3];
     let qd = [0.0, 0.0, 0.0, 0.2];

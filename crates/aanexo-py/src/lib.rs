@@ -830,10 +830,11 @@ struct PyController {
 
 #[pymethods]
 impl PyController {
-    /// `smc = (eta, theta, rho, disturbance_bound)`; `fis`/`effort` may be None.
+    /// `smc = (eta, theta, rho, disturbance_bound)`; `fis`/`effort` may be None; the sEMG counts
+    /// as lost after `stale_s` without a sample.
     #[new]
     #[allow(clippy::too_many_arguments)]
-    #[pyo3(signature = (model, trajectory, smc, lambda_, aan_joint, aan_output, fis = None, effort = None))]
+    #[pyo3(signature = (model, trajectory, smc, lambda_, aan_joint, aan_output, fis = None, effort = None, stale_s = 0.05))]
     fn new(
         model: PyRef<'_, PyModel>,
         trajectory: PyRef<'_, PyTrajectory>,
@@ -843,6 +844,7 @@ impl PyController {
         aan_output: usize,
         fis: Option<PyRef<'_, PyFis>>,
         effort: Option<PyRef<'_, PyEffort>>,
+        stale_s: f64,
     ) -> PyResult<Self> {
         let (eta, theta, rho, disturbance_bound) = smc;
         let params = SmcParams {
@@ -856,7 +858,7 @@ impl PyController {
             lambda: lambda_,
             joint: aan_joint,
             output: aan_output,
-            stale_s: 0.05,
+            stale_s,
         };
         let inner = AanController::new(
             law,

@@ -35,6 +35,19 @@ pub struct AanConfig {
     pub stale_s: f64,
 }
 
+impl AanConfig {
+    /// The paper's layout (SPEC §3, §7): Λ = 15·I, the fuzzy system's first output sets the
+    /// elbow's entry, and the sEMG counts as lost after 50 ms of silence.
+    pub fn paper() -> AanConfig {
+        AanConfig {
+            lambda: vec![15.0; 4],
+            joint: 3,
+            output: 0,
+            stale_s: 0.05,
+        }
+    }
+}
+
 /// What one tick decided.
 #[derive(Clone, Debug, Default)]
 pub struct TickOutput {
@@ -235,12 +248,7 @@ mod tests {
 
     fn controller() -> AanController {
         let model = Model::from_toml_str(PAPER_MODEL_TOML).unwrap();
-        let params = SmcParams {
-            eta: vec![4.0; 4],
-            theta: vec![0.5; 4],
-            rho: 0.2,
-            disturbance_bound: vec![0.0, 0.0, 0.0, 0.5],
-        };
+        let params = SmcParams::paper();
         let z = vec![0.0; 4];
         let traj = Trajectory::new(&[z.clone(), z], &[1.0; 4], &[1.0; 4], 0.0, 1).unwrap();
         let mut cfg = EffortConfig::new(1000.0);
@@ -248,12 +256,7 @@ mod tests {
         cfg.window = 50;
         cfg.holdoff = 60;
         let effort = MuscleEffort::new(cfg, &[[1.0, -1.0, 0.0, 1.0, -0.9, 0.0]]).unwrap();
-        let aan = AanConfig {
-            lambda: vec![15.0; 4],
-            joint: 3,
-            output: 0,
-            stale_s: 0.05,
-        };
+        let aan = AanConfig::paper();
         let fis = FuzzySystem::from_fis_str(PAPER_FIS).unwrap();
         AanController::new(
             SlidingMode::new(model, params).unwrap(),

@@ -23,6 +23,18 @@ pub struct SmcParams {
 }
 
 impl SmcParams {
+    /// The paper's values (Section 5.1, SPEC §3) for its 4-joint exoskeleton: η = 4, θ = 0.5,
+    /// ρ = 0.2, a 0.5 N·m disturbance bound on the elbow. (Scenario files carry them as data;
+    /// this is for Rust callers, tests and benchmarks.)
+    pub fn paper() -> SmcParams {
+        SmcParams {
+            eta: vec![4.0; 4],
+            theta: vec![0.5; 4],
+            rho: 0.2,
+            disturbance_bound: vec![0.0, 0.0, 0.0, 0.5],
+        }
+    }
+
     pub fn validate(&self, n: usize) -> Result<(), String> {
         if self.theta.iter().any(|t| !(t.is_finite() && *t > 0.0)) {
             return Err(format!(
@@ -139,13 +151,7 @@ mod tests {
 
     fn smc() -> SlidingMode {
         let model = Model::from_toml_str(PAPER_MODEL_TOML).unwrap();
-        let p = SmcParams {
-            eta: vec![4.0; 4],
-            theta: vec![0.5; 4],
-            rho: 0.2,
-            disturbance_bound: vec![0.0, 0.0, 0.0, 0.5],
-        };
-        SlidingMode::new(model, p).unwrap()
+        SlidingMode::new(model, SmcParams::paper()).unwrap()
     }
 
     #[test]
