@@ -123,6 +123,18 @@ fn square<'py>(py: Python<'py>, n: usize, m: &[f64]) -> Bound<'py, PyArray2<f64>
     }
 }
 
+/// A model derived from `slf`'s, as an object of `slf`'s Python class (so `aanexo.Model`
+/// methods return `aanexo.Model`s); it goes through TOML, which reads back exactly.
+fn same_class<'py>(
+    slf: &Bound<'py, PyModel>,
+    derived: Result<Model, aanexo_core::ModelError>,
+) -> PyResult<Bound<'py, PyAny>> {
+    let text = derived
+        .map_err(|e| PyValueError::new_err(e.0))?
+        .to_toml_string();
+    slf.get_type().call1((text, "toml"))
+}
+
 /// The rigid-body model of a serial revolute chain and its dynamics (aanexo-core).
 #[pyclass(subclass, module = "aanexo._core", name = "Model")]
 struct PyModel {
@@ -225,13 +237,8 @@ impl PyModel {
         mass: Vec<f64>,
         inertia: Vec<f64>,
     ) -> PyResult<Bound<'py, PyAny>> {
-        let text = slf
-            .borrow()
-            .model
-            .scaled(&mass, &inertia)
-            .map_err(|e| PyValueError::new_err(e.0))?
-            .to_toml_string();
-        slf.get_type().call1((text, "toml"))
+        let derived = slf.borrow().model.scaled(&mass, &inertia);
+        same_class(slf, derived)
     }
 
     /// A copy (of the same Python class) with a point mass (kg) on link `link` (0-based) at
@@ -242,13 +249,8 @@ impl PyModel {
         mass: f64,
         com: [f64; 3],
     ) -> PyResult<Bound<'py, PyAny>> {
-        let text = slf
-            .borrow()
-            .model
-            .with_point_mass(link, mass, com)
-            .map_err(|e| PyValueError::new_err(e.0))?
-            .to_toml_string();
-        slf.get_type().call1((text, "toml"))
+        let derived = slf.borrow().model.with_point_mass(link, mass, com);
+        same_class(slf, derived)
     }
 
     /// Inverse dynamics τ = M q̈ + C q̇ + g + Jᵀ F_tip.
