@@ -12,6 +12,7 @@ pub mod control;
 pub mod dynamics;
 pub mod emg;
 pub mod fuzzy;
+pub mod hw;
 pub mod model;
 mod model_toml;
 pub mod sim;

@@ -163,6 +163,19 @@ impl AanController {
         &self.trajectory
     }
 
+    /// Follow another trajectory from now on (the runtime's lead-in from the measured pose).
+    pub fn set_trajectory(&mut self, trajectory: Trajectory) -> Result<(), String> {
+        if trajectory.dof() != self.dof() {
+            return Err(format!(
+                "trajectory: has {} joints, the model {}",
+                trajectory.dof(),
+                self.dof()
+            ));
+        }
+        self.trajectory = trajectory;
+        Ok(())
+    }
+
     /// The controller's sliding-mode law (its last surface and gain are there).
     pub fn smc(&self) -> &SlidingMode {
         &self.smc

@@ -166,6 +166,50 @@ impl Trajectory {
         self.n
     }
 
+    /// This trajectory preceded by a smooth move from `q0` to its first point within `v_max` and
+    /// `a_max` (trapezoidal, joints synchronised): what a real robot follows from wherever it was
+    /// when the session started. Returns the new trajectory and the lead-in's duration (the time
+    /// this trajectory's `t = 0` moves to).
+    pub fn lead_in(
+        &self,
+        q0: &[f64],
+        v_max: &[f64],
+        a_max: &[f64],
+    ) -> Result<(Trajectory, f64), String> {
+        let n = self.n;
+        if q0.len() != n || v_max.len() != n || a_max.len() != n {
+            return Err(format!("lead-in: expected {n} joints"));
+        }
+        if q0.iter().any(|v| !v.is_finite()) {
+            return Err(format!("lead-in: start pose must be finite, got {q0:?}"));
+        }
+        for v in [v_max, a_max] {
+            if v.iter().any(|x| !(x.is_finite() && *x > 0.0)) {
+                return Err(format!("lead-in: limits must be positive, got {v:?}"));
+            }
+        }
+        let dur = (0..n)
+            .map(|j| Profile::min_time(self.first[j] - q0[j], v_max[j], a_max[j]))
+            .fold(0.0, f64::max);
+        let mut moves = Vec::with_capacity(self.moves.len() + 1);
+        if dur > 0.0 {
+            let prof = (0..n)
+                .map(|j| Profile::with_duration(q0[j], self.first[j] - q0[j], dur, a_max[j]))
+                .collect();
+            moves.push((0.0, prof));
+        }
+        moves.extend(self.moves.iter().map(|(t, p)| (t + dur, p.clone())));
+        Ok((
+            Trajectory {
+                n,
+                moves,
+                end: self.end + dur,
+                first: q0.to_vec(),
+            },
+            dur,
+        ))
+    }
+
     /// When the last move (and its dwell) ends, s.
     pub fn duration(&self) -> f64 {
         self.end
@@ -230,6 +274,34 @@ mod tests {
         assert!((q[3] - 2.0 * PI / 3.0).abs() < 1e-12 && qd[3] == 0.0);
         tr.sample(1e6, &mut q, &mut qd, &mut qdd);
         assert!(q[3].abs() < 1e-12 && qd[3] == 0.0);
+    }
+
+    #[test]
+    fn lead_in_joins_smoothly_and_shifts_the_rest() {
+        let tr = paper();
+        let q0 = [0.05, -0.02, 0.0, 0.3];
+        let (lead, dur) = tr.lead_in(&q0, &[0.24; 4], &[1.0; 4]).unwrap();
+        assert!((dur - (0.3 / 0.24 + 0.24)).abs() < 1e-12, "{dur}");
+        assert!((lead.duration() - tr.duration() - dur).abs() < 1e-12);
+        let (mut q, mut qd, mut qdd) = ([0.0; 4], [0.0; 4], [0.0; 4]);
+        let (mut p, mut pd, mut pdd) = ([0.0; 4], [0.0; 4], [0.0; 4]);
+        lead.sample(0.0, &mut q, &mut qd, &mut qdd);
+        assert_eq!(q, q0);
+        let mut prev = q;
+        for k in 1..20_000 {
+            let t = k as f64 * 1e-3;
+            lead.sample(t, &mut q, &mut qd, &mut qdd);
+            for j in 0..4 {
+                assert!((q[j] - prev[j]).abs() <= 0.24e-3 + 1e-12 && qdd[j].abs() <= 1.0 + 1e-12);
+            }
+            prev = q;
+            if t >= dur {
+                tr.sample(t - dur, &mut p, &mut pd, &mut pdd);
+                assert!(q.iter().zip(&p).all(|(a, b)| (a - b).abs() < 1e-9), "{t}");
+            }
+        }
+        // Already at the start: no lead-in.
+        assert_eq!(tr.lead_in(&[0.0; 4], &[0.24; 4], &[1.0; 4]).unwrap().1, 0.0);
     }
 
     #[test]

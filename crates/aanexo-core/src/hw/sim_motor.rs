@@ -1,0 +1,275 @@
+//! Simulated RMD-X8 motors that speak the V3 frames, driven by the engine's plant.
+//!
+//! Each request is handled at the time it arrives: the plant is first integrated up to then
+//! (RK4, steps of at most 0.5 ms) under the torque of the currents the motors hold, so a torque
+//! command takes effect when its frame arrives. Replies carry the real quantisation: 1° and 1 dps
+//! in the 0xA1/0x9C feedback, 0.01° from 0x92, 0.01 A. The comm-loss timeout (0xB3) turns a
+//! motor off when no frame has reached it for that long. Faults can be injected per motor: from
+//! a time on it goes silent (no reply, commands lost), reports error bits (and stops executing
+//! 0xA1, as a faulted motor does), or its encoder sticks at the angle it had.
+//!
+//! Not modelled: the holding brake's mechanics (0x77/0x78 change only the reported state), 0x81's
+//! speed loop (it is acknowledged and holds zero current), temperature and voltage (constant).
+
+use super::rmd::{self, Feedback, Reply, Status1};
+use super::{Frame, MotorConfig};
+use crate::sim::integrate::Rk4;
+use crate::sim::Plant;
+
+/// Faults of one simulated motor, each from a time on (`f64::INFINITY`: never).
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct MotorFault {
+    pub silent_at: f64,
+    pub error_at: f64,
+    pub error_bits: u16,
+    pub stuck_at: f64,
+}
+
+impl Default for MotorFault {
+    fn default() -> Self {
+        MotorFault {
+            silent_at: f64::INFINITY,
+            error_at: f64::INFINITY,
+            error_bits: 0,
+            stuck_at: f64::INFINITY,
+        }
+    }
+}
+
+#[derive(Clone, Debug)]
+struct Motor {
+    cfg: MotorConfig,
+    iq: i16,
+    on: bool,
+    comm_loss_ms: u32,
+    last_frame: f64,
+    brake_released: bool,
+    fault: MotorFault,
+    stuck_deg: Option<f64>,
+    comm_loss_tripped: bool,
+}
+
+#[derive(Clone, Debug)]
+pub struct SimMotors {
+    plant: Plant,
+    rk: Rk4,
+    q: Vec<f64>,
+    qd: Vec<f64>,
+    tau: Vec<f64>,
+    t: f64,
+    /// Viscous joint friction, N·m·s/rad.
+    pub friction: f64,
+    motors: Vec<Motor>,
+}
+
+const H_MAX: f64 = 5e-4;
+const TEMPERATURE: i8 = 35;
+const VOLTAGE: u16 = 480;
+
+impl SimMotors {
+    /// Motors on a plant starting at rest at `q0`, at time 0.
+    pub fn new(plant: Plant, motors: Vec<MotorConfig>, q0: &[f64]) -> Result<SimMotors, String> {
+        let n = plant.model().dof();
+        if q0.len() != n || motors.len() != n {
+            return Err(format!("simulated motors: expected {n} joints and motors"));
+        }
+        for (m, mc) in motors.iter().enumerate() {
+            mc.validate(&format!("motors[{m}]"))?;
+            if mc.joint >= n {
+                return Err(format!("motors[{m}].joint: out of range"));
+            }
+        }
+        Ok(SimMotors {
+            plant,
+            rk: Rk4::new(n),
+            q: q0.to_vec(),
+            qd: vec![0.0; n],
+            tau: vec![0.0; n],
+            t: 0.0,
+            friction: 0.05,
+            motors: motors
+                .into_iter()
+                .map(|cfg| Motor {
+                    cfg,
+                    iq: 0,
+                    on: false,
+                    comm_loss_ms: 0,
+                    last_frame: 0.0,
+                    brake_released: false,
+                    fault: MotorFault::default(),
+                    stuck_deg: None,
+                    comm_loss_tripped: false,
+                })
+                .collect(),
+        })
+    }
+
+    pub fn set_fault(&mut self, motor: usize, fault: MotorFault) {
+        self.motors[motor].fault = fault;
+    }
+
+    pub fn time(&self) -> f64 {
+        self.t
+    }
+
+    /// The true joint state.
+    pub fn state(&self) -> (&[f64], &[f64]) {
+        (&self.q, &self.qd)
+    }
+
+    /// Per motor: is it producing torque; did its comm-loss protection turn it off.
+    pub fn motor_on(&self, m: usize) -> (bool, bool) {
+        (self.motors[m].on, self.motors[m].comm_loss_tripped)
+    }
+
+    /// The joint torque the motors apply now.
+    pub fn torque(&self) -> &[f64] {
+        &self.tau
+    }
+
+    fn update_torque(&mut self) {
+        self.tau.fill(0.0);
+        for mo in &self.motors {
+            if mo.on {
+                self.tau[mo.cfg.joint] +=
+                    mo.cfg.direction * rmd::torque_for_current(mo.iq, mo.cfg.kt);
+            }
+        }
+        for j in 0..self.tau.len() {
+            self.tau[j] -= self.friction * self.qd[j];
+        }
+    }
+
+    /// Integrate the plant up to time `t` (a time in the past is ignored).
+    pub fn advance(&mut self, t: f64) {
+        while self.t < t {
+            for mo in self.motors.iter_mut() {
+                let limit = mo.comm_loss_ms as f64 * 1e-3;
+                if mo.on && mo.comm_loss_ms > 0 && self.t - mo.last_frame > limit {
+                    mo.on = false;
+                    mo.iq = 0;
+                    mo.brake_released = false;
+                    mo.comm_loss_tripped = true;
+                }
+            }
+            let h = (t - self.t).min(H_MAX);
+            self.update_torque();
+            let tau = std::mem::take(&mut self.tau);
+            self.rk.step(
+                &mut self.plant,
+                self.t,
+                h,
+                &mut self.q,
+                &mut self.qd,
+                &tau,
+                0.0,
+            );
+            self.tau = tau;
+            self.t += h;
+        }
+    }
+
+    fn feedback(&self, m: usize, cmd: u8) -> Reply {
+        let mo = &self.motors[m];
+        let (deg, dps) = self.reading(m);
+        Reply::Feedback(
+            cmd,
+            Feedback {
+                temperature: TEMPERATURE,
+                iq: if mo.on { mo.iq } else { 0 },
+                speed: dps.round().clamp(i16::MIN as f64, i16::MAX as f64) as i16,
+                // The field wraps like the motor's 16-bit counter.
+                angle: (deg.round() as i64) as i16,
+            },
+        )
+    }
+
+    /// What the encoder says: motor angle (degrees) and speed (dps).
+    fn reading(&self, m: usize) -> (f64, f64) {
+        let mo = &self.motors[m];
+        if let Some(d) = mo.stuck_deg {
+            return (d, 0.0);
+        }
+        let j = mo.cfg.joint;
+        (
+            mo.cfg.motor_angle(self.q[j]),
+            mo.cfg.direction * self.qd[j].to_degrees(),
+        )
+    }
+
+    /// A frame reaches the motors at time `t`: the reply, if the addressed motor gives one.
+    pub fn handle(&mut self, t: f64, frame: &Frame) -> Option<Frame> {
+        self.advance(t);
+        let rmd::Protocol::Old(id) = rmd::protocol_of(frame.id) else {
+            return None;
+        };
+        let m = self
+            .motors
+            .iter()
+            .position(|mo| mo.cfg.can_id == id && mo.cfg.bus == frame.bus)?;
+        let now = self.t;
+        // Faults that have begun.
+        {
+            let (deg, _) = self.reading(m);
+            let mo = &mut self.motors[m];
+            if now >= mo.fault.silent_at {
+                return None;
+            }
+            if now >= mo.fault.stuck_at && mo.stuck_deg.is_none() {
+                mo.stuck_deg = Some(deg);
+            }
+            if now >= mo.fault.error_at {
+                mo.on = false;
+                mo.iq = 0;
+            }
+        }
+        let errors = if now >= self.motors[m].fault.error_at {
+            self.motors[m].fault.error_bits
+        } else {
+            0
+        };
+        self.motors[m].last_frame = now;
+        let d = &frame.data;
+        let cmd = d[0];
+        let reply = match cmd {
+            rmd::CMD_TORQUE => {
+                if errors == 0 {
+                    let mo = &mut self.motors[m];
+                    mo.iq = i16::from_le_bytes([d[4], d[5]]);
+                    mo.on = true;
+                }
+                self.feedback(m, cmd)
+            }
+            rmd::CMD_STATUS2 => self.feedback(m, cmd),
+            rmd::CMD_MULTI_TURN_ANGLE => {
+                let (deg, _) = self.reading(m);
+                Reply::MultiTurnAngle((deg / rmd::FINE_ANGLE_LSB_DEG).round() as i32)
+            }
+            rmd::CMD_STATUS1 => Reply::Status1(Status1 {
+                temperature: TEMPERATURE,
+                brake_released: self.motors[m].brake_released,
+                voltage: VOLTAGE,
+                errors,
+            }),
+            rmd::CMD_SHUTDOWN | rmd::CMD_STOP => {
+                let mo = &mut self.motors[m];
+                mo.on = false;
+                mo.iq = 0;
+                Reply::Echo(cmd)
+            }
+            rmd::CMD_BRAKE_RELEASE | rmd::CMD_BRAKE_LOCK => {
+                self.motors[m].brake_released = cmd == rmd::CMD_BRAKE_RELEASE;
+                Reply::Echo(cmd)
+            }
+            rmd::CMD_COMM_LOSS => {
+                self.motors[m].comm_loss_ms = u32::from_le_bytes([d[4], d[5], d[6], d[7]]);
+                Reply::Echo(cmd)
+            }
+            // 0x76 (reset) has no reply.
+            0x76 => return None,
+            c => Reply::Echo(c),
+        };
+        self.update_torque();
+        Some(rmd::encode_reply(frame.bus, id, &reply))
+    }
+}
