@@ -200,6 +200,33 @@ class Scenario:
                 out[k] = default
         return out
 
+    def with_overrides(self, overrides: dict[str, Any]) -> Scenario:
+        """A copy with keys set by dotted path (``controller.theta``, ``disturbance.0.amplitude``),
+        checked as if the file had said so."""
+        import copy
+
+        data = copy.deepcopy(self.raw)
+        for path, value in overrides.items():
+            parts = path.split(".")
+            node: Any = data
+            for k, part in enumerate(parts[:-1]):
+                key: Any = int(part) if isinstance(node, list) and part.isdigit() else part
+                try:
+                    node = node[key]
+                except (KeyError, IndexError, TypeError):
+                    where = ".".join(parts[: k + 1])
+                    raise ScenarioError(f"{self.source}: --set {path}: no [{where}]") from None
+            last = parts[-1]
+            if not isinstance(node, dict) or last not in node:
+                raise ScenarioError(f"{self.source}: --set {path}: no such key")
+            node[last] = value
+        for body in data.values():
+            for row in body if isinstance(body, list) else [body]:
+                for k in [k for k, v in row.items() if v is None]:
+                    del row[k]  # defaults of "not given"
+        raw = self._validate(data, f"{self.source} (with --set)")
+        return Scenario(raw["scenario"]["name"], raw, self.source, self.base_dir)
+
     def vector(self, table: str, key: str, n: int) -> np.ndarray:
         """A per-joint setting: an array of ``n`` numbers, or one number for all joints."""
         v = self.raw[table][key]
@@ -209,3 +236,29 @@ class Scenario:
                 f"{self.source}: {table}.{key}: expected {n} numbers (one per joint), got {v}"
             )
         return arr
+
+
+def _toml_value(v: Any) -> str:
+    if isinstance(v, bool):
+        return "true" if v else "false"
+    if isinstance(v, (int, float)):
+        return repr(v)
+    if isinstance(v, str):
+        return '"' + v.replace("\\", "\\\\").replace('"', '\\"') + '"'
+    if isinstance(v, list):
+        return "[" + ", ".join(_toml_value(x) for x in v) + "]"
+    if isinstance(v, dict):
+        return "{ " + ", ".join(f"{k} = {_toml_value(x)}" for k, x in v.items()) + " }"
+    raise TypeError(f"cannot write {type(v).__name__} as TOML")
+
+
+def to_toml(raw: dict[str, Any]) -> str:
+    """A scenario's tables (defaults filled in) as TOML text that loads back to the same."""
+    lines: list[str] = []
+    for table, body in raw.items():
+        rows = body if isinstance(body, list) else [body]
+        for row in rows:
+            lines.append(f"[[{table}]]" if isinstance(body, list) else f"[{table}]")
+            lines += [f"{k} = {_toml_value(v)}" for k, v in row.items() if v is not None]
+            lines.append("")
+    return "\n".join(lines)

@@ -243,6 +243,8 @@ class Built:
     emg_fs: float
     aan_joint: int
     dt: float
+    trajectory: Trajectory
+    model: Model
 
 
 def build(sc: Scenario) -> Built:
@@ -330,7 +332,9 @@ def build_with_plant(sc: Scenario, plant: Model | None) -> Built:
         )
     except ValueError as err:
         raise ScenarioError(f"{sc.source}: {err}") from None
-    return Built(ctrl, simulation, plant, dist, human, emg, emg_fs, joint, dt)
+    return Built(
+        ctrl, simulation, plant, dist, human, emg, emg_fs, joint, dt, traj, controller_model
+    )
 
 
 def simulate(scenario: Scenario | str, progress: Callable[[float], None] | None = None) -> Result:

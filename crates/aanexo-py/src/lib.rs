@@ -14,6 +14,8 @@ use pyo3::exceptions::{PyTypeError, PyValueError};
 use pyo3::prelude::*;
 use pyo3::types::PyAny;
 
+mod hw;
+
 create_exception!(
     _core,
     FisError,
@@ -984,6 +986,7 @@ impl PySimulation {
 #[pymodule]
 fn _core(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_class::<PyController>()?;
+    hw::register(m)?;
     m.add_class::<PySimulation>()?;
     {
         use aanexo_core::control::aan as a;

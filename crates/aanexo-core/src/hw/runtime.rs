@@ -75,6 +75,8 @@ pub struct Runtime {
     tx: Vec<Frame>,
     row: Vec<f64>,
     off_sent: bool,
+    tau_ctrl: Vec<f64>,
+    nan_at: f64,
 }
 
 impl Runtime {
@@ -161,6 +163,8 @@ impl Runtime {
             tx: Vec::with_capacity(4 * n + 8),
             row: vec![0.0; ROW_SCALARS.len() + ROW_JOINT.len() * n],
             off_sent: false,
+            tau_ctrl: vec![0.0; n],
+            nan_at: f64::INFINITY,
             cfg,
         })
     }
@@ -195,6 +199,21 @@ impl Runtime {
         self.lead_in_s = lead;
         self.end_s = lead + duration;
         Ok(lead)
+    }
+
+    /// The joint pose (rad, per joint) of the motors' angles (degrees, per motor).
+    pub fn joint_pose(&self, motor_deg: &[f64]) -> Vec<f64> {
+        let mut q = vec![0.0; self.dof()];
+        for (mc, d) in self.cfg.motors.iter().zip(motor_deg) {
+            q[mc.joint] = mc.joint_angle(*d);
+        }
+        q
+    }
+
+    /// Fault injection, for checking the supervisor end to end: from time `t` on, the
+    /// controller's torque on the first joint is replaced by NaN.
+    pub fn inject_nan_torque_at(&mut self, t: f64) {
+        self.nan_at = t;
     }
 
     /// When the session's trajectory ends (lead-in included), s.
@@ -304,6 +323,10 @@ impl Runtime {
             self.qd[j] = v;
         }
         let out = self.ctrl.tick(t, &self.q, &self.qd, emg);
+        self.tau_ctrl.copy_from_slice(&out.tau);
+        if t >= self.nan_at {
+            self.tau_ctrl[0] = f64::NAN;
+        }
         if t >= self.lead_in_s {
             self.sup.enabled();
         }
@@ -313,7 +336,7 @@ impl Runtime {
             q: &self.q,
             qd: &self.qd,
             q_des: &out.q_des,
-            tau: &out.tau,
+            tau: &self.tau_ctrl,
             silent_s: &self.silent,
             errors: &self.errors,
             late,

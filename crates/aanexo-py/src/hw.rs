@@ -1,0 +1,501 @@
+//! Bindings of aanexo-core's `hw`: the runtime tick, simulated motors, lock-step runs, the RMD
+//! codec, the bus schedule and the supervisor's start checks.
+//!
+//! Frames cross as packed records of 12 bytes (`<HBB8s`: CAN id, bus index, pad, 8 data bytes),
+//! so a tick's frames are one `bytes` each way.
+
+use super::{PyController, PyModel};
+use aanexo_core::hw::rmd::{self, Reply};
+use aanexo_core::hw::runtime::{ROW_JOINT, ROW_SCALARS};
+use aanexo_core::hw::supervisor::{start_problems, Probe};
+use aanexo_core::hw::{
+    lockstep, Cause, Frame, MotorConfig, MotorFault, Runtime, RuntimeConfig, SafetyConfig,
+    Schedule, SimMotors, State,
+};
+use aanexo_core::sim::{Disturbance, Plant};
+use numpy::ndarray::Array2;
+use numpy::{IntoPyArray, PyArray1, PyArray2, PyArrayMethods, PyUntypedArrayMethods};
+use pyo3::exceptions::PyValueError;
+use pyo3::prelude::*;
+use pyo3::types::{PyByteArray, PyBytes};
+
+const RECORD: usize = 12;
+const MAX_FRAMES: usize = 256;
+
+fn unpack(buf: &[u8], n: usize, out: &mut Vec<Frame>) -> PyResult<()> {
+    if buf.len() < n * RECORD {
+        return Err(PyValueError::new_err(format!(
+            "frames: {n} records need {} bytes, got {}",
+            n * RECORD,
+            buf.len()
+        )));
+    }
+    out.clear();
+    for r in buf[..n * RECORD].chunks_exact(RECORD) {
+        let mut data = [0u8; 8];
+        data.copy_from_slice(&r[4..12]);
+        out.push(Frame {
+            id: u16::from_le_bytes([r[0], r[1]]),
+            bus: r[2],
+            data,
+        });
+    }
+    Ok(())
+}
+
+fn pack<'py>(py: Python<'py>, frames: &[Frame]) -> Bound<'py, PyBytes> {
+    PyBytes::new_with(py, frames.len() * RECORD, |b| {
+        for (r, f) in b.chunks_exact_mut(RECORD).zip(frames) {
+            r[0..2].copy_from_slice(&f.id.to_le_bytes());
+            r[2] = f.bus;
+            r[3] = 0;
+            r[4..12].copy_from_slice(&f.data);
+        }
+        Ok(())
+    })
+    .expect("bytes")
+}
+
+/// `(joint, can_id, bus, kt, rated_torque, direction, zero_deg, brake)`, joint 0-based.
+type MotorTuple = (usize, u8, u8, f64, f64, f64, f64, bool);
+
+fn motors(v: Vec<MotorTuple>) -> Vec<MotorConfig> {
+    v.into_iter()
+        .map(
+            |(joint, can_id, bus, kt, rated_torque, direction, zero_deg, brake)| MotorConfig {
+                joint,
+                can_id,
+                bus,
+                kt,
+                rated_torque,
+                direction,
+                zero_deg,
+                brake,
+            },
+        )
+        .collect()
+}
+
+fn cause_tuple(c: Cause) -> (u32, i64, u8, String) {
+    let (code, index) = c.code();
+    (code, index, c.category(), c.describe())
+}
+
+/// The runtime's numeric core (aanexo-core `hw::Runtime`).
+#[pyclass(module = "aanexo._core", name = "Runtime")]
+pub struct PyRuntime {
+    inner: Runtime,
+    rx: Vec<Frame>,
+}
+
+#[pymethods]
+impl PyRuntime {
+    /// `safety = (watchdog_s, comm_loss_ms, stop_ramp_s, soft_margin_rad, max_following_error_rad,
+    /// overrun_streak, hold_kp, hold_kd)`, `schedule = (rate_hz, fine_every, status_every)`.
+    #[new]
+    fn new(
+        controller: PyRef<'_, PyController>,
+        motors_: Vec<MotorTuple>,
+        n_buses: usize,
+        safety: (f64, u32, f64, f64, f64, u32, f64, f64),
+        schedule: (f64, usize, usize),
+        velocity_bandwidth_hz: f64,
+    ) -> PyResult<Self> {
+        let (watchdog_s, comm_loss_ms, stop_ramp_s, soft_margin, max_following_error, streak, kp, kd) =
+            safety;
+        let cfg = RuntimeConfig {
+            motors: motors(motors_),
+            n_buses,
+            safety: SafetyConfig {
+                watchdog_s,
+                comm_loss_ms,
+                stop_ramp_s,
+                soft_margin,
+                max_following_error,
+                overrun_streak: streak,
+                hold_kp: kp,
+                hold_kd: kd,
+            },
+            schedule: Schedule {
+                rate_hz: schedule.0,
+                fine_every: schedule.1,
+                status_every: schedule.2,
+            },
+            velocity_bandwidth_hz,
+        };
+        let inner =
+            Runtime::new(controller.inner.clone(), cfg).map_err(PyValueError::new_err)?;
+        Ok(PyRuntime {
+            inner,
+            rx: Vec::with_capacity(MAX_FRAMES),
+        })
+    }
+
+    /// Begin at the measured pose; returns the lead-in's duration (s).
+    fn start(&mut self, q0: Vec<f64>, v_max: Vec<f64>, a_max: Vec<f64>, duration: f64) -> PyResult<f64> {
+        self.inner
+            .start(&q0, &v_max, &a_max, duration)
+            .map_err(PyValueError::new_err)
+    }
+
+    /// One tick: `rx` holds `n_rx` packed frames; `row` (float64, the row's width) is filled
+    /// with the log row. Returns the frames to send, packed.
+    fn tick<'py>(
+        &mut self,
+        py: Python<'py>,
+        t: f64,
+        rx: &Bound<'py, PyByteArray>,
+        n_rx: usize,
+        emg: &Bound<'py, PyArray1<f64>>,
+        late: bool,
+        row: &Bound<'py, PyArray1<f64>>,
+    ) -> PyResult<Bound<'py, PyBytes>> {
+        // SAFETY: the GIL is held and no Python code runs while the bytes are read.
+        unpack(unsafe { rx.as_bytes() }, n_rx, &mut self.rx)?;
+        let width = self.inner.row().len();
+        if row.len() != width {
+            return Err(PyValueError::new_err(format!(
+                "row: expected {width} values, got {}",
+                row.len()
+            )));
+        }
+        let emg = emg.readonly();
+        let samples = emg
+            .as_slice()
+            .map_err(|_| PyValueError::new_err("emg: must be contiguous"))?;
+        let tx = self.inner.tick(t, &self.rx, samples, late);
+        let out = pack(py, tx);
+        let mut row = row.readwrite();
+        row.as_slice_mut()
+            .map_err(|_| PyValueError::new_err("row: must be contiguous"))?
+            .copy_from_slice(self.inner.row());
+        Ok(out)
+    }
+
+    /// The joint pose (rad) of the motors' angles (degrees, in the rig's motor order).
+    fn joint_pose(&self, motor_deg: Vec<f64>) -> Vec<f64> {
+        self.inner.joint_pose(&motor_deg)
+    }
+
+    /// Fault injection (tests, demos): from `t` on the controller's torque is NaN.
+    fn inject_nan_torque_at(&mut self, t: f64) {
+        self.inner.inject_nan_torque_at(t)
+    }
+
+    /// Ask for a stop at the next tick: 2 = user (Ctrl-C, q), 3 = SIGTERM, 15 = exception.
+    fn request_stop(&mut self, code: u32) -> PyResult<()> {
+        let cause = Cause::from_code(code, -1)
+            .filter(|c| matches!(c, Cause::UserStop | Cause::Terminate | Cause::Exception))
+            .ok_or_else(|| PyValueError::new_err(format!("request_stop: bad cause {code}")))?;
+        self.inner.request_stop(cause);
+        Ok(())
+    }
+
+    /// "enable", "run", "stopping" or "off".
+    #[getter]
+    fn state(&self) -> &'static str {
+        state_name(self.inner.state())
+    }
+
+    /// `(code, index, category, text)` of the stop (code 0 while running).
+    #[getter]
+    fn cause(&self) -> (u32, i64, u8, String) {
+        cause_tuple(self.inner.cause())
+    }
+
+    #[getter]
+    fn end_time(&self) -> f64 {
+        self.inner.end_time()
+    }
+
+    #[getter]
+    fn width(&self) -> usize {
+        self.inner.row().len()
+    }
+
+    fn start_frames<'py>(&self, py: Python<'py>) -> Bound<'py, PyBytes> {
+        pack(py, &self.inner.start_frames())
+    }
+
+    fn shutdown_frames<'py>(&self, py: Python<'py>) -> Bound<'py, PyBytes> {
+        pack(py, &self.inner.shutdown_frames())
+    }
+
+    /// The supervisor's start checks: `probes[m] = (old_protocol, status, angle)` with `status =
+    /// (temperature, brake_released, voltage, errors)` or None, `angle` (0.01°) or None.
+    fn start_problems(
+        &self,
+        probes: Vec<(bool, Option<(i8, bool, u16, u16)>, Option<i32>)>,
+    ) -> Vec<String> {
+        let motors = &self.inner.config().motors;
+        let model = self.inner.controller().smc().model();
+        let limits: Vec<_> = model.links.iter().map(|l| l.limits).collect();
+        let probes: Vec<Probe> = probes
+            .into_iter()
+            .map(|(old, s, a)| Probe {
+                old_protocol: old,
+                status: s.map(|(temperature, brake_released, voltage, errors)| rmd::Status1 {
+                    temperature,
+                    brake_released,
+                    voltage,
+                    errors,
+                }),
+                angle: a,
+            })
+            .collect();
+        start_problems(motors, &limits, &probes)
+    }
+}
+
+fn state_name(s: State) -> &'static str {
+    match s {
+        State::Enable => "enable",
+        State::Run => "run",
+        State::Stopping => "stopping",
+        State::Off => "off",
+    }
+}
+
+/// Simulated RMD-X8 motors on the engine's plant (aanexo-core `hw::SimMotors`).
+#[pyclass(module = "aanexo._core", name = "SimMotors")]
+pub struct PySimMotors {
+    inner: SimMotors,
+}
+
+#[pymethods]
+impl PySimMotors {
+    #[new]
+    fn new(
+        plant: PyRef<'_, PyModel>,
+        disturbances: Vec<(usize, f64, f64, f64)>,
+        motors_: Vec<MotorTuple>,
+        q0: Vec<f64>,
+    ) -> PyResult<Self> {
+        let dist = disturbances
+            .into_iter()
+            .map(|(joint, amplitude, period, phase)| Disturbance {
+                joint,
+                amplitude,
+                period,
+                phase,
+            })
+            .collect();
+        let plant = Plant::new(plant.model.clone(), dist, None).map_err(PyValueError::new_err)?;
+        let inner = SimMotors::new(plant, motors(motors_), &q0).map_err(PyValueError::new_err)?;
+        Ok(PySimMotors { inner })
+    }
+
+    /// A request arrives at time `t`: the reply `(id, bus, data)`, or None.
+    fn handle<'py>(
+        &mut self,
+        py: Python<'py>,
+        t: f64,
+        id: u16,
+        bus: u8,
+        data: &[u8],
+    ) -> Option<(u16, u8, Bound<'py, PyBytes>)> {
+        let mut d = [0u8; 8];
+        let k = data.len().min(8);
+        d[..k].copy_from_slice(&data[..k]);
+        let f = Frame { bus, id, data: d };
+        self.inner
+            .handle(t, &f)
+            .map(|r| (r.id, r.bus, PyBytes::new(py, &r.data)))
+    }
+
+    fn advance(&mut self, t: f64) {
+        self.inner.advance(t)
+    }
+
+    /// Inject faults on motor `m` (0-based) from the given times (inf: never).
+    #[pyo3(signature = (m, silent_at = f64::INFINITY, error_at = f64::INFINITY, error_bits = 0, stuck_at = f64::INFINITY))]
+    fn set_fault(&mut self, m: usize, silent_at: f64, error_at: f64, error_bits: u16, stuck_at: f64) -> PyResult<()> {
+        if m >= self.inner.state().0.len() {
+            return Err(PyValueError::new_err(format!("set_fault: no motor {m}")));
+        }
+        self.inner.set_fault(
+            m,
+            MotorFault {
+                silent_at,
+                error_at,
+                error_bits,
+                stuck_at,
+            },
+        );
+        Ok(())
+    }
+
+    #[getter]
+    fn time(&self) -> f64 {
+        self.inner.time()
+    }
+
+    /// The true joint state `(q, qd)`.
+    fn state<'py>(&self, py: Python<'py>) -> (Bound<'py, PyArray1<f64>>, Bound<'py, PyArray1<f64>>) {
+        let (q, qd) = self.inner.state();
+        (PyArray1::from_slice(py, q), PyArray1::from_slice(py, qd))
+    }
+
+    /// The joint torque the motors apply now.
+    fn torque<'py>(&self, py: Python<'py>) -> Bound<'py, PyArray1<f64>> {
+        PyArray1::from_slice(py, self.inner.torque())
+    }
+
+    /// `(producing torque, turned off by its comm-loss protection)` of motor `m`.
+    fn motor_on(&self, m: usize) -> (bool, bool) {
+        self.inner.motor_on(m)
+    }
+}
+
+/// Run the runtime against the simulated motors in lock-step (no wall clock); the log rows.
+#[pyfunction]
+fn lockstep_run<'py>(
+    py: Python<'py>,
+    rt: &mut PyRuntime,
+    sim: &mut PySimMotors,
+    emg: Vec<f64>,
+    emg_fs: f64,
+    latency: f64,
+    max_ticks: usize,
+) -> Bound<'py, PyArray2<f64>> {
+    let (r, s) = (&mut rt.inner, &mut sim.inner);
+    let width = r.row().len();
+    let rows = py.detach(|| lockstep::run(r, s, &emg, emg_fs, latency, max_ticks));
+    let m = rows.len() / width;
+    Array2::from_shape_vec((m, width), rows)
+        .expect("ticks × width")
+        .into_pyarray(py)
+}
+
+/// The log row's column names for `n` joints.
+#[pyfunction]
+fn runtime_row_names(n: usize) -> Vec<String> {
+    let mut v: Vec<String> = ROW_SCALARS.iter().map(|s| s.to_string()).collect();
+    for c in ROW_JOINT {
+        for j in 0..n {
+            v.push(format!("{c}{}", j + 1));
+        }
+    }
+    v
+}
+
+/// A V3 request with no argument (`cmd`), or 0xA1 with `value` (0.01 A), or 0xB3 with `value`
+/// (ms): the 8 data bytes and the CAN id.
+#[pyfunction]
+#[pyo3(signature = (can_id, cmd, value = 0))]
+fn rmd_request<'py>(py: Python<'py>, can_id: u8, cmd: u8, value: i64) -> PyResult<(u16, Bound<'py, PyBytes>)> {
+    if !(1..=rmd::MAX_ID).contains(&can_id) {
+        return Err(PyValueError::new_err(format!("can_id: must be 1..32, got {can_id}")));
+    }
+    let f = match cmd {
+        rmd::CMD_TORQUE => rmd::torque_request(0, can_id, value.clamp(i16::MIN as i64, i16::MAX as i64) as i16),
+        rmd::CMD_COMM_LOSS => rmd::comm_loss_request(0, can_id, value.clamp(0, u32::MAX as i64) as u32),
+        c => rmd::request(0, can_id, c),
+    };
+    Ok((f.id, PyBytes::new(py, &f.data)))
+}
+
+/// Decode a frame: `("v3", id, kind, fields)` for a V3 reply, `("old", id, cmd, None)` for a frame
+/// on 0x140+id, None otherwise. Kinds: "feedback" (temperature °C, current A, speed dps, angle °),
+/// "angle" (degrees), "status" (temperature, brake released, voltage V, errors), "echo".
+#[pyfunction]
+fn rmd_decode(py: Python<'_>, can_id: u16, data: &[u8]) -> PyResult<Option<Py<PyAny>>> {
+    let mut d = [0u8; 8];
+    let k = data.len().min(8);
+    d[..k].copy_from_slice(&data[..k]);
+    let f = Frame { bus: 0, id: can_id, data: d };
+    let out = match rmd::protocol_of(can_id) {
+        rmd::Protocol::Old(id) => Some(("old", id, d[0] as u32, py.None()).into_pyobject(py)?.into_any().unbind()),
+        rmd::Protocol::V3(_) => match rmd::decode(&f) {
+            Some((id, r)) => {
+                let (kind, fields): (&str, Py<PyAny>) = match r {
+                    Reply::Feedback(_, fb) => (
+                        "feedback",
+                        (
+                            fb.temperature,
+                            fb.iq as f64 * rmd::CURRENT_LSB_A,
+                            fb.speed as f64 * rmd::SPEED_LSB_DPS,
+                            fb.angle as f64 * rmd::COARSE_ANGLE_LSB_DEG,
+                        )
+                            .into_pyobject(py)?
+                            .into_any()
+                            .unbind(),
+                    ),
+                    Reply::MultiTurnAngle(a) => (
+                        "angle",
+                        (a as f64 * rmd::FINE_ANGLE_LSB_DEG).into_pyobject(py)?.into_any().unbind(),
+                    ),
+                    Reply::Status1(s) => (
+                        "status",
+                        (s.temperature, s.brake_released, s.voltage as f64 * rmd::VOLTAGE_LSB_V, s.errors)
+                            .into_pyobject(py)?
+                            .into_any()
+                            .unbind(),
+                    ),
+                    Reply::Echo(c) => ("echo", (c as u32).into_pyobject(py)?.into_any().unbind()),
+                };
+                Some((("v3", id, kind, fields)).into_pyobject(py)?.into_any().unbind())
+            }
+            None => None,
+        },
+        rmd::Protocol::Other => None,
+    };
+    Ok(out)
+}
+
+/// The names of the error bits set in a 0x9A errorState word.
+#[pyfunction]
+fn rmd_error_names(bits: u16) -> Vec<String> {
+    rmd::error_names(bits)
+}
+
+/// The output-side current (0.01 A) for an output torque through `kt`.
+#[pyfunction]
+fn rmd_current_for_torque(torque: f64, kt: f64) -> i16 {
+    rmd::current_for_torque(torque, kt)
+}
+
+/// Bus loads of a schedule: per bus `(motors, peak_frames, frames_per_s, nominal, worst)`;
+/// ValueError naming the numbers above the limit.
+#[pyfunction]
+fn schedule_load(
+    rate_hz: f64,
+    fine_every: usize,
+    status_every: usize,
+    bus_of: Vec<u8>,
+    bitrates: Vec<f64>,
+) -> PyResult<Vec<(usize, usize, f64, f64, f64)>> {
+    let s = Schedule {
+        rate_hz,
+        fine_every,
+        status_every,
+    };
+    let loads = s.check(&bus_of, &bitrates).map_err(PyValueError::new_err)?;
+    Ok(loads
+        .into_iter()
+        .map(|l| (l.motors, l.peak_frames, l.frames_per_s, l.nominal, l.worst))
+        .collect())
+}
+
+/// `(code, index, category, text)` of a logged stop cause.
+#[pyfunction]
+fn cause_info(code: u32, index: i64) -> PyResult<(u32, i64, u8, String)> {
+    Cause::from_code(code, index)
+        .map(cause_tuple)
+        .ok_or_else(|| PyValueError::new_err(format!("unknown cause {code}")))
+}
+
+pub fn register(m: &Bound<'_, PyModule>) -> PyResult<()> {
+    m.add_class::<PyRuntime>()?;
+    m.add_class::<PySimMotors>()?;
+    m.add_function(wrap_pyfunction!(lockstep_run, m)?)?;
+    m.add_function(wrap_pyfunction!(runtime_row_names, m)?)?;
+    m.add_function(wrap_pyfunction!(rmd_request, m)?)?;
+    m.add_function(wrap_pyfunction!(rmd_decode, m)?)?;
+    m.add_function(wrap_pyfunction!(rmd_error_names, m)?)?;
+    m.add_function(wrap_pyfunction!(rmd_current_for_torque, m)?)?;
+    m.add_function(wrap_pyfunction!(schedule_load, m)?)?;
+    m.add_function(wrap_pyfunction!(cause_info, m)?)?;
+    m.add("RUNTIME_FRAME_RECORD", RECORD)?;
+    Ok(())
+}

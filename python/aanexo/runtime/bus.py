@@ -1,0 +1,171 @@
+"""The CAN side of the runtime, through python-can: any adapter it supports (SocketCAN, PCAN,
+Kvaser, slcan/CANable, gs_usb, Vector, and the ``virtual`` and ``udp_multicast`` software buses).
+
+Frames cross to the Rust tick packed as 12-byte records (``<HBx8s``: id, bus index, pad, data).
+"""
+
+from __future__ import annotations
+
+import struct
+import threading
+import time
+import uuid
+from collections.abc import Callable, Sequence
+
+import can
+
+from aanexo.runtime.rig import Bus, RigError
+
+RECORD = struct.Struct("<HBx8s")
+MAX_RX = 256
+
+
+def open_bus(b: Bus, where: str = "bus") -> can.BusABC:
+    """A python-can bus for a rig's ``[bus]``; a failure is a :class:`RigError` in one line."""
+    kwargs = dict(b.options)
+    if b.interface not in ("virtual", "udp_multicast"):
+        kwargs.setdefault("bitrate", b.bitrate)
+    try:
+        return can.Bus(interface=b.interface, channel=b.channel, **kwargs)
+    except Exception as e:  # python-can raises many kinds (CanError, OSError, ImportError, ...)
+        raise RigError(
+            f"{where}: cannot open {b.interface} channel {b.channel}: {str(e).splitlines()[0]}"
+        ) from None
+
+
+def virtual_pair(n: int) -> tuple[list[Bus], list[Bus]]:
+    """``n`` private virtual channels (one per rig bus): the runtime's side and the motors'."""
+    tag = uuid.uuid4().hex[:8]
+    chans = [f"aanexo-sim-{tag}-{k}" for k in range(n)]
+    return [Bus("virtual", c) for c in chans], [Bus("virtual", c) for c in chans]
+
+
+class Frames:
+    """The runtime's buses: drain what arrived into one packed buffer; send packed frames."""
+
+    def __init__(self, buses: Sequence[can.BusABC]):
+        self.buses = list(buses)
+        self.buf = bytearray(RECORD.size * MAX_RX)
+        self.sent = 0
+        self.received = 0
+        self.send_errors = 0
+
+    def drain(self) -> int:
+        """Every frame waiting, packed into ``self.buf``; returns how many."""
+        n = 0
+        for i, bus in enumerate(self.buses):
+            while n < MAX_RX:
+                msg = bus.recv(timeout=0)
+                if msg is None:
+                    break
+                if msg.is_extended_id or msg.is_remote_frame or msg.is_error_frame:
+                    continue
+                RECORD.pack_into(self.buf, n * RECORD.size, msg.arbitration_id, i, bytes(msg.data))
+                n += 1
+        self.received += n
+        return n
+
+    def send(self, packed: bytes) -> None:
+        for off in range(0, len(packed), RECORD.size):
+            can_id, bus, data = RECORD.unpack_from(packed, off)
+            msg = can.Message(arbitration_id=can_id, data=data, is_extended_id=False)
+            try:
+                self.buses[bus].send(msg)
+                self.sent += 1
+            except can.CanError:
+                # A full transmit queue or a bus-off: the watchdog sees the silence.
+                self.send_errors += 1
+
+    def request(self, can_id: int, bus: int, data: bytes) -> None:
+        self.buses[bus].send(can.Message(arbitration_id=can_id, data=data, is_extended_id=False))
+
+    def collect(self, seconds: float) -> list[tuple[int, int, bytes]]:
+        """Every frame that arrives within ``seconds`` (for the start-up probe)."""
+        out = []
+        end = time.monotonic() + seconds
+        while time.monotonic() < end:
+            got = False
+            for i, bus in enumerate(self.buses):
+                msg = bus.recv(timeout=0.002)
+                if msg is not None and not msg.is_extended_id:
+                    out.append((msg.arbitration_id, i, bytes(msg.data)))
+                    got = True
+            if not got:
+                time.sleep(0.0005)
+        return out
+
+    def close(self) -> None:
+        for b in self.buses:
+            try:
+                b.shutdown()
+            except Exception:  # noqa: BLE001 - closing must not hide the session's own outcome
+                pass
+
+
+class MotorServer:
+    """Simulated motors (a :class:`aanexo._core.SimMotors`) answering on python-can buses, one
+    thread per bus, on the session clock ``clock()``. ``on_event`` hears what the motors did
+    (a comm-loss trip)."""
+
+    def __init__(
+        self,
+        sim,
+        n_motors: int,
+        buses: Sequence[can.BusABC],
+        clock: Callable[[], float],
+        on_event: Callable[[str], None] | None = None,
+    ):
+        self.sim = sim
+        self.n_motors = n_motors
+        self.buses = list(buses)
+        self.clock = clock
+        self.on_event = on_event
+        self.lock = threading.Lock()
+        self.stop_evt = threading.Event()
+        self.threads = [
+            threading.Thread(target=self._serve, args=(i,), daemon=True, name=f"motors-{i}")
+            for i in range(len(self.buses))
+        ]
+        self.handled = 0
+        self._tripped: set[int] = set()
+
+    def start(self) -> MotorServer:
+        for t in self.threads:
+            t.start()
+        return self
+
+    def _serve(self, i: int) -> None:
+        bus = self.buses[i]
+        while not self.stop_evt.is_set():
+            msg = bus.recv(timeout=0.005)
+            with self.lock:
+                now = self.clock()
+                if msg is None or msg.is_extended_id:
+                    self.sim.advance(now)
+                    reply = None
+                else:
+                    reply = self.sim.handle(now, msg.arbitration_id, i, bytes(msg.data))
+                    self.handled += 1
+                self._check_trips()
+            if reply is not None:
+                can_id, _, data = reply
+                try:
+                    bus.send(can.Message(arbitration_id=can_id, data=data, is_extended_id=False))
+                except can.CanError:
+                    pass
+
+    def _check_trips(self) -> None:
+        if self.on_event is None:
+            return
+        for k in range(self.n_motors):
+            _, tripped = self.sim.motor_on(k)
+            if tripped and k not in self._tripped:
+                self._tripped.add(k)
+                self.on_event(
+                    f"t={self.sim.time:.3f} s: motor {k + 1}: comm-loss protection turned it off"
+                )
+
+    def stop(self) -> None:
+        self.stop_evt.set()
+        for t in self.threads:
+            t.join(timeout=1.0)

@@ -1,0 +1,72 @@
+"""Where the runtime's sEMG comes from. A source hands the loop the samples that have arrived
+by a session time, with their session times; recorded and synthetic sEMG are played at the
+loop's pace (live streams come through the same interface)."""
+
+from __future__ import annotations
+
+import numpy as np
+
+from aanexo.scenario import Scenario, ScenarioError
+
+
+class EmgSource:
+    """No sEMG: the controller gives full assistance throughout."""
+
+    name = "none"
+    fs = 0.0
+
+    def take(self, t: float) -> tuple[np.ndarray, np.ndarray]:
+        """``(samples, session times)`` of the samples that arrived since the last call."""
+        return _EMPTY, _EMPTY
+
+    def close(self) -> None:
+        pass
+
+
+_EMPTY = np.zeros(0)
+
+
+class Played(EmgSource):
+    """A recording played in real time: sample ``i`` arrives at ``i / fs`` s."""
+
+    def __init__(self, samples: np.ndarray, fs: float, name: str):
+        self.x = np.ascontiguousarray(samples, dtype=float)
+        self.fs = float(fs)
+        self.name = name
+        self.pos = 0
+
+    def take(self, t: float) -> tuple[np.ndarray, np.ndarray]:
+        upto = min(len(self.x), int(np.floor(t * self.fs + 1e-9)) + 1)
+        if upto <= self.pos:
+            return _EMPTY, _EMPTY
+        k0, self.pos = self.pos, upto
+        return self.x[k0:upto], np.arange(k0, upto) / self.fs
+
+
+def open_source(spec: str | None, sc: Scenario, built, duration: float) -> EmgSource:
+    """``none``, ``synthetic:N``, ``file:PATH``, or None for the scenario's own ``[emg]``."""
+    from aanexo.sim import emg_recording
+
+    if spec is None:
+        if not sc.has_emg:
+            return EmgSource()
+        return Played(built.emg, built.emg_fs, sc.raw["emg"]["source"])
+    if spec == "none":
+        return EmgSource()
+    if spec.startswith("synthetic:") or spec.startswith("file:"):
+        value = spec.split(":", 1)[1] if spec.startswith("file:") else spec
+        if not sc.has_emg:
+            raise ScenarioError(
+                f"{sc.source}: --emg {spec}: the scenario has no [emg] table (no effort pipeline)"
+            )
+        raw = dict(sc.raw)
+        raw["emg"] = {**sc.raw["emg"], "source": value}
+        other = Scenario(sc.name, raw, sc.source, sc.base_dir)
+        rec = emg_recording(other, duration, built.trajectory)
+        if abs(rec.fs - built.emg_fs) > 1e-9 * rec.fs:
+            raise ScenarioError(
+                f"--emg {spec}: recorded at {rec.fs:g} Hz but the scenario's pipeline runs at "
+                f"{built.emg_fs:g} Hz (set emg.fs to match)"
+            )
+        return Played(rec.samples[:, 0].astype(float), rec.fs, spec)
+    raise ScenarioError(f"--emg: expected none, synthetic:N or file:PATH, got '{spec}'")
