@@ -16,6 +16,7 @@ from aanexo import __version__
 from aanexo.emg.recording import RecordingError
 from aanexo.fuzzy import FisError, flag_messages, load_fis
 from aanexo.model import BUNDLED, ModelError, load_model
+from aanexo.runtime.errors import RigError, SessionError
 from aanexo.scenario import ScenarioError
 from aanexo.tables import TableError, read_csv_columns, write_csv
 
@@ -377,6 +378,9 @@ def build_parser() -> argparse.ArgumentParser:
     rep.add_argument("--out", default="results", metavar="DIR", help="folder (default: results)")
     rep.add_argument("-q", "--quiet", action="store_true", help="no progress bars")
     rep.set_defaults(func=_reproduce)
+    from aanexo.runtime.commands import register
+
+    register(sub)
     return p
 
 
@@ -385,7 +389,16 @@ def main(argv: list[str] | None = None) -> int:
     args = parser.parse_args(argv)  # argparse itself exits 2 on a bad command line
     try:
         return args.func(args)
-    except (ModelError, FisError, TableError, RecordingError, ScenarioError, UsageError) as e:
+    except (
+        ModelError,
+        FisError,
+        TableError,
+        RecordingError,
+        ScenarioError,
+        UsageError,
+        RigError,
+        SessionError,
+    ) as e:
         print(f"aanexo: error: {e}", file=sys.stderr)
         return 2
     except KeyboardInterrupt:

@@ -169,3 +169,5 @@ class MotorServer:
         self.stop_evt.set()
         for t in self.threads:
             t.join(timeout=1.0)
+        for b in self.buses:
+            b.shutdown()

@@ -17,10 +17,7 @@ from pathlib import Path
 from typing import Any
 
 from aanexo._files import read_text
-
-
-class RigError(ValueError):
-    """A rig file that cannot be used: the message names the file and the field."""
+from aanexo.runtime.errors import RigError
 
 
 def motor_models() -> dict[str, dict[str, Any]]:

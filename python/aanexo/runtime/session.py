@@ -28,6 +28,7 @@ from aanexo import __version__, _core
 from aanexo.runtime import stability
 from aanexo.runtime.bus import Frames, MotorServer, open_bus, virtual_pair
 from aanexo.runtime.emg_source import EmgSource, open_source
+from aanexo.runtime.errors import SessionError
 from aanexo.runtime.log import SessionLog
 from aanexo.runtime.rig import Rig, RigError
 from aanexo.scenario import Scenario, ScenarioError
@@ -41,10 +42,6 @@ EXIT_FAULT = 4  # a category-0 stop (lost feedback, a motor error, a hard limit,
 CAUSE_USER, CAUSE_TERM, CAUSE_EXCEPTION = 2, 3, 15
 SPIN_S = 3e-4
 PROBE_S = 0.15
-
-
-class SessionError(ValueError):
-    """A session that must not start: one line per problem; exit status 2, no torque sent."""
 
 
 @dataclass
@@ -265,7 +262,9 @@ class Session:
         if self.logw is not None:
             self.logw.event(t, kind, text)
         if self.status is not None:
-            self.status.write(f"\r[{t:8.3f} s] {kind}: {text}\033[K\n")
+            tty = hasattr(self.status, "isatty") and self.status.isatty()
+            lead, clear = ("\r", "\033[K") if tty else ("", "")
+            self.status.write(f"{lead}[{t:8.3f} s] {kind}: {text}{clear}\n")
             self.status.flush()
 
     def clock(self) -> float:
@@ -528,7 +527,7 @@ class Session:
             percentiles(c),
         )
         summary.max_error, summary.max_torque = max_err.tolist(), max_tau.tolist()
-        if self.status is not None:
+        if self.status is not None and hasattr(self.status, "isatty") and self.status.isatty():
             self.status.write("\r\033[K")
 
     def _status_line(self, t, row, col, summary, state, n) -> None:

@@ -1,0 +1,295 @@
+"""The runtime's commands: ``aanexo run``, ``aanexo motors scan`` and ``aanexo motors
+simulate`` (registered by :mod:`aanexo.cli`)."""
+
+from __future__ import annotations
+
+import argparse
+import sys
+import time
+from pathlib import Path
+
+RUN_DESCRIPTION = """\
+Run a scenario on the rig's motors in real time: probe every motor (refuse to start on any
+problem, before any torque), write the comm-loss timeout, join the trajectory from the measured
+pose, run the controller with the safety supervisor, and stop the way the supervisor says.
+Ctrl-C (or q and Enter) is a controlled stop; a second Ctrl-C cuts torque at once. Exit status:
+0 the trajectory ended, 2 bad input or a refused start (no torque sent), 3 a controlled stop
+before the end (Ctrl-C, SIGTERM, a soft limit, overruns), 4 a fault (torque cut at once)."""
+
+
+def _overrides(items: list[str]) -> dict:
+    import tomllib
+
+    from aanexo.scenario import ScenarioError
+
+    out = {}
+    for item in items:
+        key, eq, value = item.partition("=")
+        if not eq or not key:
+            raise ScenarioError(f"--set: expected KEY=VALUE, got '{item}'")
+        try:
+            out[key] = tomllib.loads(f"v = {value}")["v"]
+        except tomllib.TOMLDecodeError:
+            out[key] = value  # a bare string
+    return out
+
+
+def _confirm(prep):
+    def ask(q0) -> bool:
+        import numpy as np
+
+        print(
+            f"{len(prep.rig.motors)} motors found at "
+            f"{np.round(np.rad2deg(q0), 1).tolist()} deg (joint angles).",
+            file=sys.stderr,
+        )
+        if not sys.stdin or not sys.stdin.isatty():
+            print("not a terminal: give --yes to apply torque", file=sys.stderr)
+            return False
+        answer = input("Apply torque and start? [y/N] ")
+        return answer.strip().lower() in ("y", "yes")
+
+    return ask
+
+
+def run(args: argparse.Namespace) -> int:
+    from aanexo.runtime.rig import Rig
+    from aanexo.runtime.session import Fault, Session, prepare
+    from aanexo.scenario import Scenario
+
+    sc = Scenario.load(args.scenario)
+    if args.set:
+        sc = sc.with_overrides(_overrides(args.set))
+    rig = Rig.load(args.rig)
+    prep = prepare(sc, rig, rate=args.rate, duration=args.duration)
+    faults = [Fault.parse(f) for f in args.fault]
+    log = args.log
+    if log is None:
+        log = Path("sessions") / f"{sc.name}-{time.strftime('%Y%m%d-%H%M%S')}.mcap"
+    for b, load in zip(rig.buses, prep.loads, strict=True):
+        motors, peak, fps, nominal, worst = load
+        print(
+            f"bus {b.interface}:{b.channel}: {motors} motors, {peak} frames in the busiest tick, "
+            f"{fps:.0f} frames/s, load {100 * nominal:.0f} % ({100 * worst:.0f} % worst case) "
+            f"at {b.bitrate / 1e3:.0f} kbit/s",
+            file=sys.stderr,
+        )
+    confirm = None if (args.motors == "sim" or args.yes) else _confirm(prep)
+    session = Session(
+        prep,
+        motors=args.motors,
+        emg=args.emg,
+        log=None if args.log == "none" else log,
+        faults=faults,
+        realtime=not args.no_rt,
+        confirm=confirm,
+    )
+    summary = session.run()
+    for line in summary.lines():
+        print(line)
+    return summary.exit_status
+
+
+def scan(args: argparse.Namespace) -> int:
+    import can
+
+    from aanexo import _core
+    from aanexo.runtime.bus import Frames, open_bus
+    from aanexo.runtime.rig import Rig
+
+    rig = Rig.load(args.rig)
+    frames = Frames([open_bus(b, f"{rig.source}: bus {i + 1}") for i, b in enumerate(rig.buses)])
+    try:
+        for i in range(len(rig.buses)):
+            for mid in range(1, 33):
+                for cmd in (0x9A, 0x92, 0xB5):
+                    can_id, data = _core.rmd_request(mid, cmd)
+                    try:
+                        frames.request(can_id, i, data)
+                    except can.CanError:
+                        pass
+        got = frames.collect(args.wait)
+    finally:
+        frames.close()
+    found: dict[tuple[int, int], dict] = {}
+    for can_id, bus, data in got:
+        d = _core.rmd_decode(can_id, data)
+        if d is None:
+            continue
+        row = found.setdefault((bus, d[1]), {"protocol": "V3"})
+        if d[0] == "old":
+            row["protocol"] = "old (V1.6x): not supported"
+        elif d[2] == "status":
+            temp, brake, volts, errors = d[3]
+            row.update(temperature=temp, voltage=volts, errors=errors, brake=brake)
+        elif d[2] == "angle":
+            row["angle"] = d[3]
+        elif d[2] == "echo" and data[0] == 0xB5:
+            row["model"] = data[1:8].decode("ascii", "replace").strip("\0 ")
+    expected = {(m.bus - 1, m.can_id): m for m in rig.motors}
+    print(f"{'bus':>3} {'id':>3}  {'protocol':10} {'model':8} {'volts':>6} {'angle':>9}  errors")
+    for (bus, mid), r in sorted(found.items()):
+        errs = _core.rmd_error_names(r.get("errors", 0))
+        angle = f"{r['angle']:.2f}" if "angle" in r else "-"
+        volts = f"{r['voltage']:.1f}" if "voltage" in r else "-"
+        rig_note = "" if (bus, mid) in expected else "  (not in the rig)"
+        print(
+            f"{bus + 1:>3} {mid:>3}  {r['protocol']:10} {r.get('model', '-'):8} {volts:>6} "
+            f"{angle:>9}  {', '.join(errs) or 'none'}{rig_note}"
+        )
+    missing = [m for k, m in expected.items() if k not in found]
+    for m in missing:
+        print(f"joint {m.joint}: no answer from CAN id {m.can_id} on bus {m.bus}", file=sys.stderr)
+    return 2 if missing else 0
+
+
+def simulate_motors(args: argparse.Namespace) -> int:
+    import numpy as np
+
+    from aanexo import _core
+    from aanexo.runtime.bus import MotorServer, open_bus
+    from aanexo.runtime.rig import Bus, Rig, RigError
+    from aanexo.runtime.session import Fault
+    from aanexo.scenario import Scenario
+    from aanexo.sim import build
+
+    rig = Rig.load(args.rig)
+    sc = Scenario.load(args.scenario)
+    b = build(sc)
+    rig.check_model(b.model.dof)
+    channels = args.channel or [x.channel for x in rig.buses]
+    if len(channels) != len(rig.buses):
+        raise RigError(f"--channel: the rig has {len(rig.buses)} buses, got {len(channels)}")
+    options = {}
+    for item in args.option:
+        k, _, v = item.partition("=")
+        options[k] = int(v) if v.lstrip("-").isdigit() else v
+    buses = [
+        open_bus(Bus(args.interface or x.interface, ch, x.bitrate, options or x.options))
+        for x, ch in zip(rig.buses, channels, strict=True)
+    ]
+    motors = sorted(rig.motors, key=lambda m: m.joint)
+    q0 = np.deg2rad(np.asarray(args.pose, dtype=float)) if args.pose else np.zeros(b.model.dof)
+    sim = _core.SimMotors(b.plant, b.disturbances, [m.as_tuple() for m in motors], q0.tolist())
+    for f in (Fault.parse(x) for x in args.fault):
+        if f.kind in ("silent", "error", "stuck"):
+            kw = {"silent": "silent_at", "error": "error_at", "stuck": "stuck_at"}[f.kind]
+            extra = {"error_bits": f.bits} if f.kind == "error" else {}
+            sim.set_fault(f.motor - 1, **{kw: f.at}, **extra)
+    t0 = time.perf_counter()
+
+    def say(text: str) -> None:
+        print(text, flush=True)
+
+    server = MotorServer(sim, len(motors), buses, lambda: time.perf_counter() - t0, say)
+    server.start()
+    say(
+        f"simulating {len(motors)} motors of {sc.name} on {args.interface or 'the rig'}; "
+        "Ctrl-C to stop"
+    )
+    try:
+        end = t0 + args.duration if args.duration else float("inf")
+        while time.perf_counter() < end:
+            time.sleep(0.05)
+    except KeyboardInterrupt:
+        pass
+    finally:
+        server.stop()
+        for x in buses:
+            x.shutdown()
+    say(f"handled {server.handled} frames")
+    return 0
+
+
+def register(sub) -> None:
+    run_p = sub.add_parser(
+        "run",
+        help="run a scenario on real or simulated motors in real time",
+        description=RUN_DESCRIPTION,
+    )
+    run_p.add_argument("scenario", metavar="SCENARIO", help="a scenario .toml or a bundled name")
+    run_p.add_argument("--rig", required=True, metavar="RIG.toml", help="the rig file")
+    run_p.add_argument(
+        "--motors",
+        choices=("can", "sim"),
+        default="can",
+        help="the rig's real motors (default) or simulated ones",
+    )
+    run_p.add_argument(
+        "--emg",
+        metavar="SOURCE",
+        help="synthetic:N, file:PATH or none (default: the scenario's [emg])",
+    )
+    run_p.add_argument("--rate", type=float, metavar="HZ", help="tick rate (default: the rig's)")
+    run_p.add_argument(
+        "--duration",
+        type=float,
+        metavar="S",
+        help="seconds after the lead-in (default: the scenario's)",
+    )
+    run_p.add_argument(
+        "--log",
+        metavar="FILE.mcap",
+        help="session log (default: sessions/NAME-DATE.mcap; 'none' for no log)",
+    )
+    run_p.add_argument("--yes", action="store_true", help="no confirmation before torque")
+    run_p.add_argument(
+        "--set",
+        action="append",
+        default=[],
+        metavar="KEY=VALUE",
+        help="override a scenario key, e.g. controller.theta=3.7 (repeatable)",
+    )
+    run_p.add_argument(
+        "--fault",
+        action="append",
+        default=[],
+        metavar="SPEC",
+        help="with --motors sim: silent:M@T, error:M@T[:BITS], stuck:M@T, nan@T, "
+        "exception@T (repeatable)",
+    )
+    run_p.add_argument(
+        "--no-rt", action="store_true", help="no SCHED_FIFO, CPU pinning or memory locking"
+    )
+    run_p.set_defaults(func=run)
+
+    motors = sub.add_parser("motors", help="find RMD-X8 motors on a bus, or simulate them")
+    msub = motors.add_subparsers(dest="action", metavar="ACTION", required=True)
+    sc = msub.add_parser(
+        "scan", help="who answers on the rig's buses: id, protocol, model, voltage, errors, angle"
+    )
+    sc.add_argument("rig", metavar="RIG.toml")
+    sc.add_argument("--wait", type=float, default=0.3, metavar="S", help="listen this long")
+    sc.set_defaults(func=scan)
+    sm = msub.add_parser(
+        "simulate",
+        help="simulated RMD-X8 motors of a rig on any python-can bus",
+        description="Answer as the rig's motors (V3 frames, real quantisation, comm-loss "
+        "protection) on a python-can bus, driven by a scenario's plant.",
+    )
+    sm.add_argument("rig", metavar="RIG.toml")
+    sm.add_argument("--interface", metavar="IFACE", help="python-can interface (default: rig's)")
+    sm.add_argument(
+        "--channel",
+        action="append",
+        metavar="CH",
+        help="channel, once per rig bus (default: the rig's)",
+    )
+    sm.add_argument(
+        "--option",
+        action="append",
+        default=[],
+        metavar="KEY=VALUE",
+        help="python-can Bus() option, e.g. hop_limit=0 (repeatable)",
+    )
+    sm.add_argument("--scenario", default="paper-smc", help="whose plant (default: paper-smc)")
+    sm.add_argument("--pose", nargs="+", type=float, metavar="DEG", help="start pose, degrees")
+    sm.add_argument(
+        "--fault",
+        action="append",
+        default=[],
+        metavar="SPEC",
+        help="silent:M@T, error:M@T[:BITS], stuck:M@T",
+    )
+    sm.add_argument("--duration", type=float, metavar="S", help="stop after this long")
+    sm.set_defaults(func=simulate_motors)
