@@ -126,3 +126,76 @@ fn controller_tick_allocates_nothing_after_warm_up() {
         ctrl.out.lambda
     );
 }
+
+#[test]
+fn a_runtime_tick_allocates_nothing() {
+    use aanexo_core::control::{AanConfig, AanController, SlidingMode, SmcParams, Trajectory};
+    use aanexo_core::hw::{
+        Frame, MotorConfig, Runtime, RuntimeConfig, SafetyConfig, Schedule, SimMotors,
+    };
+    use aanexo_core::sim::Plant;
+    let model = Model::from_toml_str(PAPER_MODEL_TOML).unwrap();
+    let law = SlidingMode::new(model.clone(), SmcParams::paper()).unwrap();
+    let z = vec![0.0; 4];
+    let up = vec![0.0, 0.0, 0.0, 2.0];
+    let traj = Trajectory::new(&[z.clone(), up, z], &[0.24; 4], &[1.0; 4], 0.0, 1).unwrap();
+    let ctrl = AanController::new(law, traj, None, None, AanConfig::paper()).unwrap();
+    let motors: Vec<MotorConfig> = (0..4)
+        .map(|j| MotorConfig {
+            joint: j,
+            can_id: j as u8 + 1,
+            bus: 0,
+            kt: 2.09,
+            rated_torque: 9.0,
+            direction: 1.0,
+            zero_deg: 0.0,
+            brake: false,
+        })
+        .collect();
+    let cfg = RuntimeConfig {
+        motors: motors.clone(),
+        n_buses: 1,
+        safety: SafetyConfig {
+            watchdog_s: 0.02,
+            comm_loss_ms: 50,
+            stop_ramp_s: 1.0,
+            soft_margin: 0.05,
+            max_following_error: 0.3,
+            overrun_streak: 25,
+            hold_kp: 20.0,
+            hold_kd: 2.0,
+        },
+        schedule: Schedule {
+            rate_hz: 250.0,
+            fine_every: 1,
+            status_every: 1,
+        },
+        velocity_bandwidth_hz: 25.0,
+    };
+    let mut rt = Runtime::new(ctrl, cfg).unwrap();
+    rt.start(&[0.0; 4], &[0.24; 4], &[1.0; 4], 10.0).unwrap();
+    let plant = Plant::new(model, vec![], None).unwrap();
+    let mut sim = SimMotors::new(plant, motors, &[0.0; 4]).unwrap();
+    let mut rx: Vec<Frame> = Vec::with_capacity(64);
+    let mut tx: Vec<Frame> = Vec::with_capacity(64);
+    let mut allocs = 0;
+    for k in 0..1000 {
+        let t = k as f64 / 250.0;
+        let n = count(|| {
+            let out = rt.tick(t, &rx, &[], false);
+            tx.clear();
+            tx.extend_from_slice(out);
+        });
+        if k >= 10 {
+            allocs += n;
+        }
+        rx.clear();
+        for f in &tx {
+            if let Some(r) = sim.handle(t + 3e-4, f) {
+                rx.push(r);
+            }
+        }
+    }
+    assert_eq!(allocs, 0, "runtime ticks allocated {allocs} times");
+    assert!(rt.row()[0] > 3.9, "the ticks ran");
+}

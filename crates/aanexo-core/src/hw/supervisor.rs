@@ -5,7 +5,8 @@
 //!  Enable    the controller, following the lead-in move   Run (lead-in done), Stopping, Off
 //!  Run       the controller                               Stopping, Off
 //!  Stopping  hold the pose (gravity + spring + damping),  Off (torque reached 0), Off (category 0)
-//!            the torque ramped to 0 over stop_ramp_s
+//!            the torque ramped to 0 over stop_ramp_s,
+//!            starting from the last torque (no step)
 //!  Off       0x80 to every motor once, then nothing       —
 //!
 //!  category 0 (Off at once)                 category 1 (Stopping)
@@ -266,6 +267,8 @@ pub struct Supervisor {
     q_hold: Vec<f64>,
     last_tau: Vec<f64>,
     last_t: f64,
+    offset: Vec<f64>,
+    stop_fresh: bool,
 }
 
 impl Supervisor {
@@ -288,6 +291,8 @@ impl Supervisor {
             q_hold: vec![0.0; n],
             last_tau: vec![0.0; n],
             last_t: f64::NAN,
+            offset: vec![0.0; n],
+            stop_fresh: false,
         })
     }
 
@@ -329,6 +334,7 @@ impl Supervisor {
             self.state = State::Stopping;
             self.cause = cause;
             self.stop_t0 = o.t;
+            self.stop_fresh = true;
             self.q_hold.copy_from_slice(o.q);
         }
     }
@@ -414,19 +420,27 @@ impl Supervisor {
             }
             State::Stopping => {
                 let s = (1.0 - (o.t - self.stop_t0) / self.cfg.stop_ramp_s).clamp(0.0, 1.0);
-                let mut all_zero = true;
+                let fresh = self.stop_fresh;
+                self.stop_fresh = false;
+                let mut done = s == 0.0;
                 for j in 0..n {
                     let lim = self.tau_limit[j];
-                    let hold = gravity[j] + self.cfg.hold_kp * (self.q_hold[j] - o.q[j])
-                        - self.cfg.hold_kd * o.qd[j];
+                    let hold = self.cfg.hold_kp * (self.q_hold[j] - o.q[j])
+                        - self.cfg.hold_kd * o.qd[j]
+                        + gravity[j];
                     let target = (s * hold).clamp(-s * lim, s * lim);
-                    // No step larger than the ramp's own slope.
+                    // No step at the switch: start from the last torque sent, and let the
+                    // difference fade at the ramp's own slope.
+                    if fresh {
+                        self.offset[j] = self.last_tau[j] - target;
+                    }
                     let slew = lim * dt / self.cfg.stop_ramp_s;
-                    let prev = self.last_tau[j];
-                    out[j] = prev + (target - prev).clamp(-slew, slew);
-                    all_zero &= out[j] == 0.0;
+                    self.offset[j] -= self.offset[j].clamp(-slew, slew);
+                    out[j] = target + self.offset[j];
+                    done &= self.offset[j] == 0.0;
                 }
-                if s == 0.0 && all_zero {
+                if done {
+                    out.fill(0.0);
                     self.state = State::Off;
                 }
             }
