@@ -18,6 +18,7 @@ from aanexo.runtime.rig import Bus, RigError
 
 RECORD = struct.Struct("<HBx8s")
 MAX_RX = 256
+REQUESTS = (0x141, 0x160)  # 0x140 + id: where requests go
 
 
 def open_bus(b: Bus, where: str = "bus") -> can.BusABC:
@@ -60,6 +61,8 @@ class Frames:
                     break
                 if msg.is_extended_id or msg.is_remote_frame or msg.is_error_frame:
                     continue
+                if REQUESTS[0] <= msg.arbitration_id <= REQUESTS[1]:
+                    continue  # requests (our own, on buses that echo them): not feedback
                 RECORD.pack_into(self.buf, n * RECORD.size, msg.arbitration_id, i, bytes(msg.data))
                 n += 1
         self.received += n
@@ -105,20 +108,22 @@ class Frames:
 class MotorServer:
     """Simulated motors (a :class:`aanexo._core.SimMotors`) answering on python-can buses, one
     thread per bus, on the session clock ``clock()``. ``on_event`` hears what the motors did
-    (a comm-loss trip)."""
+    (a comm-loss trip). With ``clock=None`` the motors' time starts at the first torque command
+    they receive (the arm stands still, disturbances included, until a session begins)."""
 
     def __init__(
         self,
         sim,
         n_motors: int,
         buses: Sequence[can.BusABC],
-        clock: Callable[[], float],
+        clock: Callable[[], float] | None,
         on_event: Callable[[str], None] | None = None,
     ):
         self.sim = sim
         self.n_motors = n_motors
         self.buses = list(buses)
-        self.clock = clock
+        self.first_torque: float | None = None
+        self.clock = clock or self._from_first_torque
         self.on_event = on_event
         self.lock = threading.Lock()
         self.stop_evt = threading.Event()
@@ -129,6 +134,10 @@ class MotorServer:
         self.handled = 0
         self._tripped: set[int] = set()
 
+    def _from_first_torque(self) -> float:
+        t0 = self.first_torque
+        return 0.0 if t0 is None else time.perf_counter() - t0
+
     def start(self) -> MotorServer:
         for t in self.threads:
             t.start()
@@ -138,6 +147,8 @@ class MotorServer:
         bus = self.buses[i]
         while not self.stop_evt.is_set():
             msg = bus.recv(timeout=0.005)
+            if self.first_torque is None and msg is not None and msg.data[:1] == b"\xa1":
+                self.first_torque = time.perf_counter()
             with self.lock:
                 now = self.clock()
                 if msg is None or msg.is_extended_id:

@@ -99,16 +99,18 @@ def scan(args: argparse.Namespace) -> int:
 
     rig = Rig.load(args.rig)
     frames = Frames([open_bus(b, f"{rig.source}: bus {i + 1}") for i, b in enumerate(rig.buses)])
+    sent = set()
     try:
         for i in range(len(rig.buses)):
             for mid in range(1, 33):
                 for cmd in (0x9A, 0x92, 0xB5):
                     can_id, data = _core.rmd_request(mid, cmd)
+                    sent.add((can_id, i, data))
                     try:
                         frames.request(can_id, i, data)
                     except can.CanError:
                         pass
-        got = frames.collect(args.wait)
+        got = [f for f in frames.collect(args.wait) if f not in sent]
     finally:
         frames.close()
     found: dict[tuple[int, int], dict] = {}
@@ -181,7 +183,7 @@ def simulate_motors(args: argparse.Namespace) -> int:
     def say(text: str) -> None:
         print(text, flush=True)
 
-    server = MotorServer(sim, len(motors), buses, lambda: time.perf_counter() - t0, say)
+    server = MotorServer(sim, len(motors), buses, None, say)
     server.start()
     say(
         f"simulating {len(motors)} motors of {sc.name} on {args.interface or 'the rig'}; "

@@ -26,6 +26,7 @@ def motor_models() -> dict[str, dict[str, Any]]:
     return tomllib.loads(text)
 
 
+BUNDLED_RIGS = ("paper-x8",)
 NUM = (int, float)
 BUS_KEYS = {"interface": str, "channel": (str, int), "bitrate": int, "options": dict}
 MOTOR_KEYS = {
@@ -104,6 +105,10 @@ class Rig:
 
     @classmethod
     def load(cls, path: str | os.PathLike) -> Rig:
+        """A rig file, or a bundled rig by name (``paper-x8``)."""
+        if str(path) in BUNDLED_RIGS:
+            res = resources.files("aanexo.data").joinpath("rigs", f"{path}.toml")
+            return cls.from_text(res.read_text("utf-8"), source=str(path))
         p = Path(path)
         if p.suffix.lower() != ".toml":
             raise RigError(f"{p}: expected a .toml rig file")

@@ -309,11 +309,15 @@ class Session:
     def _probe(self, frames: Frames) -> list[float]:
         """0x9A and 0x92 to every motor; the supervisor's start checks; the pose (degrees)."""
         motors = sorted(self.p.rig.motors, key=lambda m: m.joint)
+        sent = set()
         for m in motors:
             for cmd in (0x9A, 0x92):
                 can_id, data = _core.rmd_request(m.can_id, cmd)
                 frames.request(can_id, m.bus - 1, data)
-        got = frames.collect(PROBE_S)
+                sent.add((can_id, m.bus - 1, data))
+        # A bus that echoes our own requests shows them on 0x140 + id too: those are not an
+        # old-protocol motor's replies (which carry temperature, voltage, angle).
+        got = [f for f in frames.collect(PROBE_S) if f not in sent]
         probes = []
         for m in motors:
             old, status, angle = False, None, None
@@ -579,3 +583,29 @@ def _scenario_text(sc: Scenario) -> str:
     from aanexo.scenario import to_toml
 
     return to_toml(sc.raw)
+
+
+def lockstep(prep: Prepared, latency: float = 3e-4, q0=None, faults=()) -> dict[str, np.ndarray]:
+    """The runtime against simulated motors in lock-step (no wall clock, no bus): the same ticks
+    and frames as a session, each request answered ``latency`` s after its tick, as fast as the
+    machine goes. Returns the log's columns by name (``t``, ``q4``, ``tau4``, ...)."""
+    b = prep.built
+    rt = prep.runtime
+    motors = sorted(prep.rig.motors, key=lambda m: m.joint)
+    start = np.zeros(b.model.dof) if q0 is None else np.asarray(q0, dtype=float)
+    sim = _core.SimMotors(b.plant, b.disturbances, [m.as_tuple() for m in motors], start.tolist())
+    for f in faults:
+        kw = {"silent": "silent_at", "error": "error_at", "stuck": "stuck_at"}[f.kind]
+        extra = {"error_bits": f.bits} if f.kind == "error" else {}
+        sim.set_fault(f.motor - 1, **{kw: f.at}, **extra)
+    sc = prep.scenario
+    n = b.model.dof
+    rt.start(
+        start.tolist(),
+        sc.vector("trajectory", "v_max", n).tolist(),
+        sc.vector("trajectory", "a_max", n).tolist(),
+        prep.duration,
+    )
+    ticks = int((rt.end_time + 3 * prep.rig.safety["stop_ramp_s"]) * prep.rate) + 2
+    rows = _core.lockstep_run(rt, sim, b.emg.tolist(), b.emg_fs, latency, ticks)
+    return {name: rows[:, i] for i, name in enumerate(prep.names)}

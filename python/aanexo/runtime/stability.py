@@ -9,9 +9,11 @@ discrete loop per joint — plant ``(e, ė)``, filter ``(q̂, v̂)``, the delaye
 reports its poles. The worst case takes the smallest ``M_jj`` along the trajectory and the gain
 ``K ≥ η + d + ρ|g|``.
 
-A loop with poles outside the unit circle is unstable; one whose slowest oscillating pole has a
-damping ratio under 0.3 rings (chatter, in practice). :func:`theta_for` finds the boundary layer
-that restores a damping ratio of 0.5.
+A loop with poles outside the unit circle is unstable; one whose least damped oscillating pole
+has a damping ratio under 0.2 rings (chatter, in practice). :func:`theta_for` finds the boundary
+layer that restores a damping ratio of 0.3. On the paper model at 250 Hz with the 25 Hz velocity
+filter, joint 4 (the elbow) is unstable with the paper's θ = 0.5, rings at θ = 1 (damping 0.04)
+and is damped 0.26 at θ = 2; see ``docs/runtime.md`` for what that does to the tracking.
 """
 
 from __future__ import annotations
@@ -21,8 +23,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
-MIN_DAMPING = 0.3
-TARGET_DAMPING = 0.5
+MIN_DAMPING = 0.2
+TARGET_DAMPING = 0.3
 
 
 def loop_matrix(a: float, lam: float, dt: float, bandwidth_hz: float) -> np.ndarray:

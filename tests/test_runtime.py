@@ -1,0 +1,259 @@
+"""The real-time runtime: rig files, the bus schedule, the rate check, sessions on simulated
+motors (lock-step and in real time over python-can's virtual bus) and every fault's stop."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from aanexo import _core
+from aanexo.cli import main
+from aanexo.runtime import stability
+from aanexo.runtime.log import read_log
+from aanexo.runtime.rig import Rig, RigError
+from aanexo.runtime.session import Fault, Session, lockstep, prepare
+from aanexo.scenario import Scenario
+
+RIG = """
+[bus]
+interface = "virtual"
+channel = "unused"
+bitrate = 1000000
+
+[[motors]]
+joint = 1
+can_id = 1
+model = "rmd-x8-v2"
+
+[[motors]]
+joint = 2
+can_id = 2
+model = "rmd-x8-v2"
+direction = -1
+zero_deg = -30.0
+
+[[motors]]
+joint = 3
+can_id = 3
+model = "rmd-x8-v2"
+
+[[motors]]
+joint = 4
+can_id = 4
+model = "rmd-x8-v2"
+zero_deg = 12.5
+"""
+THETA = 2.0  # the boundary layer the runtime needs at 250 Hz (docs/runtime.md)
+
+
+def rig(extra: str = "") -> Rig:
+    return Rig.from_text(RIG + extra, source="rig.toml")
+
+
+def scenario(name: str = "paper-smc", **over) -> Scenario:
+    return Scenario.load(name).with_overrides({"controller.theta": THETA, **over})
+
+
+# --- rig files ---------------------------------------------------------------------------
+
+
+@pytest.mark.parametrize(
+    "text, where",
+    [
+        ("[bus\n", "invalid TOML"),
+        (RIG + "\n[extra]\n", "unknown table [extra]"),
+        (RIG.replace('model = "rmd-x8-v2"\n', 'model = "rmd-x8-v2"\ncolour = 1\n', 1),
+         "motors[0]: unknown key 'colour'"),
+        (RIG.replace("can_id = 2", "can_id = 1"), "motors[1].can_id: duplicate CAN id 1"),
+        (RIG.replace('joint = 4\ncan_id = 4\nmodel = "rmd-x8-v2"', "joint = 4\ncan_id = 4"),
+         "motors[3]: missing kt"),
+        (RIG.replace('model = "rmd-x8-v2"', 'model = "rmd-x9"', 1), "motors[0].model"),
+        (RIG.replace("direction = -1", "direction = 2"), "motors[1].direction"),
+        (RIG.replace("can_id = 3", "can_id = 40"), "motors[2].can_id: expected 1..32"),
+        (RIG.replace("bitrate = 1000000", 'bitrate = "fast"'), "bus.bitrate: expected"),
+        (RIG + "[safety]\nwatchdog_ms = -1\n", "safety.watchdog_ms: must be > 0"),
+        (RIG.replace("joint = 2", "joint = 1"), "motors[1].joint: joint 1 already"),
+    ],
+)
+def test_bad_rig_files_name_the_field(text, where):
+    with pytest.raises(RigError, match="^rig.toml: ") as e:
+        Rig.from_text(text, source="rig.toml")
+    assert where in str(e.value) and "\n" not in str(e.value)
+
+
+def test_the_motor_table_sets_kt_and_a_rig_may_give_its_own():
+    r = rig()
+    assert r.motors[0].kt == 2.09 and r.motors[0].rated_torque == 9.0
+    own = Rig.from_text(RIG.replace('model = "rmd-x8-v2"', "kt = 2.6\nrated_torque = 13.0", 1))
+    assert own.motors[0].kt == 2.6
+    with pytest.raises(RigError, match="no motor for joint"):
+        Rig.from_text(RIG.split("[[motors]]\njoint = 4")[0]).check_model(4)
+    assert Rig.load("paper-x8").buses[0].interface == "socketcan"
+
+
+def test_bad_rig_on_the_command_line_is_exit_2_in_one_line(tmp_path, capsys):
+    p = tmp_path / "rig.toml"
+    p.write_text(RIG.replace("can_id = 2", "can_id = 1"))
+    assert main(["run", "paper-smc", "--rig", str(p), "--motors", "sim"]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and str(p) in err[0] and "motors[1].can_id" in err[0]
+    q = tmp_path / "joint9.toml"
+    q.write_text(RIG.replace("joint = 4", "joint = 9"))
+    assert main(["run", "paper-smc", "--rig", str(q), "--motors", "sim"]) == 2
+    assert "joints 1..4, got 9" in capsys.readouterr().err
+
+
+def test_a_schedule_over_80_percent_is_refused_with_the_numbers():
+    with pytest.raises(RigError, match=r"94 % of 1000 kbit/s .*the limit is 80 %"):
+        prepare(scenario(), rig("[runtime]\nfine_every = 2\n"), rate=500)
+    with pytest.raises(RigError, match=r"1000 Hz"):
+        prepare(scenario(), rig(), rate=1000)
+    # Two buses carry 500 Hz.
+    two = RIG.replace("[bus]", "[[buses]]").replace(
+        'bitrate = 1000000\n', 'bitrate = 1000000\n\n[[buses]]\ninterface = "virtual"\n'
+        'channel = "other"\n', 1)
+    two = two.replace("can_id = 3\n", "can_id = 3\nbus = 2\n").replace(
+        "can_id = 4\n", "can_id = 4\nbus = 2\n")
+    p = prepare(scenario(), Rig.from_text(two), rate=500)
+    assert [load[0] for load in p.loads] == [2, 2] and max(x[4] for x in p.loads) < 0.8
+
+
+# --- the rate check ---------------------------------------------------------------------
+
+
+def test_the_rate_check_flags_the_paper_gains_at_250_hz():
+    p = prepare(Scenario.load("paper-smc"), rig())
+    assert any(w.startswith("joint 4:") and "unstable" in w for w in p.warnings)
+    assert not prepare(scenario(), rig()).warnings
+    # The theta it proposes does give the damping it promises.
+    k, m, dt = 4.6, 0.03, 1 / 250
+    theta = stability.theta_for(k, m, 15.0, dt, 25.0)
+    radius, zeta = stability.damping(k / (theta * m), 15.0, dt, 25.0)
+    assert radius < 1 and zeta == pytest.approx(stability.TARGET_DAMPING, abs=1e-3)
+    radius, _ = stability.damping(k / (0.5 * theta * m), 15.0, dt, 25.0)
+    assert stability.damping(k / (0.5 * theta * m), 15.0, dt, 25.0)[1] < zeta
+
+
+# --- lock-step: the whole scenario, with the bus's quantisation, rate and delay ------------
+
+
+@pytest.mark.parametrize("name", ["paper-smc", "paper-aan-s2"])
+def test_paper_scenarios_on_simulated_motors_stay_within_the_paper_bounds(name):
+    p = prepare(scenario(name), rig())
+    log = lockstep(p)
+    run = log["state"] <= 1
+    assert run.sum() >= int(90 * 250)
+    for j in range(1, 5):
+        e = (log[f"q{j}"] - log[f"q_d{j}"])[run]
+        assert np.abs(e).max() < 5e-2, f"joint {j}: {np.abs(e).max()}"
+        assert np.abs(log[f"tau{j}"][run]).max() < 5.0
+    # The current sent is the torque through Kt, in 0.01 A steps.
+    cur = log["current4"][run]
+    assert np.allclose(cur * 100, np.round(cur * 100), atol=1e-9)
+    assert np.abs(cur * 2.09 - log["tau4"][run]).max() <= 0.5 * 0.01 * 2.09 + 1e-12
+    assert log["state"][-1] == 3 and log["cause"][-1] == 1  # off, end of the trajectory
+    if name == "paper-aan-s2":
+        assert log["lambda"][run].min() < 5 and (log["assist"][run] == 0).mean() > 0.8
+
+
+def test_the_paper_gains_chatter_at_the_runtime_rate():
+    log = lockstep(prepare(Scenario.load("paper-smc"), rig(), duration=20.0))
+    run = log["state"] <= 1
+    steps = np.abs(np.diff(log["tau4"][run]))
+    smooth = lockstep(prepare(scenario(), rig(), duration=20.0))
+    steps_ok = np.abs(np.diff(smooth["tau4"][smooth["state"] <= 1]))
+    assert steps.max() > 3.0 and steps_ok.max() < 0.3
+
+
+def test_the_lead_in_joins_from_the_measured_pose():
+    q0 = [0.05, -0.05, 0.02, 0.4]
+    log = lockstep(prepare(scenario(), rig(), duration=10.0), q0=q0)
+    assert log["q_d4"][0] == pytest.approx(0.4) and log["q4"][0] == pytest.approx(0.4)
+    dq = np.abs(np.diff(log["q_d4"]))
+    assert dq.max() <= 0.24 / 250 + 1e-9  # within v_max, no jump at enable
+    lead = (0.4 / 0.24 + 0.24)
+    k = int(math.ceil(lead * 250)) + 1
+    assert abs(log["q_d4"][k]) < 1e-3 and log["state"][k] == 1
+
+
+# --- real time, over python-can's virtual bus ------------------------------------------------
+
+
+def session(tmp_path, name="paper-smc", duration=2.0, faults=(), emg=None, **over):
+    p = prepare(scenario(name, **over), rig(), duration=duration)
+    s = Session(p, motors="sim", emg=emg, log=tmp_path / "s.mcap", faults=list(faults),
+                status=None)
+    summary = s.run()
+    return summary, read_log(tmp_path / "s.mcap"), s
+
+
+def ticks(log):
+    rows = log["topics"]["/tick"]
+    return {k: np.array([r[k] if r[k] is not None else np.nan for r in rows]) for k in rows[0]}
+
+
+def test_a_real_time_session_logs_every_tick_and_every_sample(tmp_path):
+    summary, log, s = session(tmp_path, "paper-aan-s2", duration=3.0)
+    assert log["complete"] and summary.exit_status == 0
+    t = ticks(log)
+    assert np.array_equal(t["tick"], np.arange(len(t["tick"])))  # every tick, in order
+    assert len(t["tick"]) == summary.ticks
+    emg = log["topics"]["/emg"]
+    n = sum(len(m["samples"]) for m in emg)
+    # Every sample the source handed over up to the last tick, once, in order.
+    assert n == s.emg.pos == int(np.floor(t["t"][-1] * 2000 + 1e-9)) + 1
+    times = np.concatenate([m["times"] for m in emg])
+    assert np.allclose(np.diff(times), 1 / 2000)
+    assert set(log["attachments"]) == {"scenario.toml", "rig.toml", "model.toml"}
+    assert Scenario.from_text(log["attachments"]["scenario.toml"]).raw["controller"]["theta"] == 2
+    assert log["metadata"]["session"]["rate_hz"] == "250"
+    run = t["state"] <= 1
+    assert np.abs((t["q4"] - t["q_d4"])[run]).max() < 5e-2
+    assert summary.misses < 0.01 * summary.ticks
+    kinds = [e["kind"] for e in log["topics"]["/events"]]
+    assert kinds[0] == "start" and "summary" in kinds
+
+
+@pytest.mark.parametrize(
+    "fault, cause, within",
+    [
+        ("silent:3@1.0", 10, 0.020 + 0.004 + 1e-9),
+        ("error:2@1.0:0x1000", 11, 4 * 0.004 + 0.004 + 1e-9),  # read round-robin, 1 motor a tick
+        ("nan@1.0", 13, 0.004 + 1e-9),
+    ],
+)
+def test_each_fault_cuts_torque_at_once(tmp_path, fault, cause, within):
+    summary, log, s = session(tmp_path, faults=[Fault.parse(fault)], duration=3.0)
+    t = ticks(log)
+    assert summary.exit_status == 4 and summary.category == 0
+    off = np.flatnonzero(t["state"] == 3)[0]
+    assert t["cause"][off] == cause
+    assert 1.0 <= t["t"][off] <= 1.0 + within + 0.004, t["t"][off]
+    assert t["tau4"][off] == 0 and t["current4"][off] == 0
+    # The motors got 0x80; a silent one's comm-loss protection turns it off within 50 ms.
+    s.sim.advance(s.sim.time + 0.06)
+    motors_off = [s.sim.motor_on(m) for m in range(4)]
+    assert not any(on for on, _ in motors_off)
+    silent = [fault.startswith("silent:3") and m == 2 for m in range(4)]
+    assert [tripped for _, tripped in motors_off] == silent
+
+
+def test_an_exception_in_the_loop_is_category0(tmp_path):
+    summary, log, s = session(tmp_path, faults=[Fault.parse("exception@0.5")])
+    assert summary.exit_status == 4 and "InjectedFault" in summary.exception
+    assert any(e["kind"] == "exception" for e in log["topics"]["/events"])
+    assert not any(s.sim.motor_on(m)[0] for m in range(4))
+    assert log["complete"]
+
+
+def test_a_soft_limit_is_a_controlled_stop(tmp_path):
+    over = {"trajectory.waypoints_deg": [[0, 0, 0, 0], [0, 0, 0, 150]]}
+    summary, log, s = session(tmp_path, duration=12.0, **over)
+    t = ticks(log)
+    assert summary.exit_status == 3 and "soft position limit" in summary.cause
+    stop = np.flatnonzero(t["state"] == 2)[0]
+    assert np.rad2deg(t["q4"][stop]) > 145 - 0.5
+    assert np.rad2deg(t["q4"]).max() < 150  # never at the hard limit
+    assert t["state"][-1] == 3
