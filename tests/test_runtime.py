@@ -8,7 +8,6 @@ import math
 import numpy as np
 import pytest
 
-from aanexo import _core
 from aanexo.cli import main
 from aanexo.runtime import stability
 from aanexo.runtime.log import read_log
@@ -64,11 +63,15 @@ def scenario(name: str = "paper-smc", **over) -> Scenario:
     [
         ("[bus\n", "invalid TOML"),
         (RIG + "\n[extra]\n", "unknown table [extra]"),
-        (RIG.replace('model = "rmd-x8-v2"\n', 'model = "rmd-x8-v2"\ncolour = 1\n', 1),
-         "motors[0]: unknown key 'colour'"),
+        (
+            RIG.replace('model = "rmd-x8-v2"\n', 'model = "rmd-x8-v2"\ncolour = 1\n', 1),
+            "motors[0]: unknown key 'colour'",
+        ),
         (RIG.replace("can_id = 2", "can_id = 1"), "motors[1].can_id: duplicate CAN id 1"),
-        (RIG.replace('joint = 4\ncan_id = 4\nmodel = "rmd-x8-v2"', "joint = 4\ncan_id = 4"),
-         "motors[3]: missing kt"),
+        (
+            RIG.replace('joint = 4\ncan_id = 4\nmodel = "rmd-x8-v2"', "joint = 4\ncan_id = 4"),
+            "motors[3]: missing kt",
+        ),
         (RIG.replace('model = "rmd-x8-v2"', 'model = "rmd-x9"', 1), "motors[0].model"),
         (RIG.replace("direction = -1", "direction = 2"), "motors[1].direction"),
         (RIG.replace("can_id = 3", "can_id = 40"), "motors[2].can_id: expected 1..32"),
@@ -112,10 +115,13 @@ def test_a_schedule_over_80_percent_is_refused_with_the_numbers():
         prepare(scenario(), rig(), rate=1000)
     # Two buses carry 500 Hz.
     two = RIG.replace("[bus]", "[[buses]]").replace(
-        'bitrate = 1000000\n', 'bitrate = 1000000\n\n[[buses]]\ninterface = "virtual"\n'
-        'channel = "other"\n', 1)
+        "bitrate = 1000000\n",
+        'bitrate = 1000000\n\n[[buses]]\ninterface = "virtual"\nchannel = "other"\n',
+        1,
+    )
     two = two.replace("can_id = 3\n", "can_id = 3\nbus = 2\n").replace(
-        "can_id = 4\n", "can_id = 4\nbus = 2\n")
+        "can_id = 4\n", "can_id = 4\nbus = 2\n"
+    )
     p = prepare(scenario(), Rig.from_text(two), rate=500)
     assert [load[0] for load in p.loads] == [2, 2] and max(x[4] for x in p.loads) < 0.8
 
@@ -173,7 +179,7 @@ def test_the_lead_in_joins_from_the_measured_pose():
     assert log["q_d4"][0] == pytest.approx(0.4) and log["q4"][0] == pytest.approx(0.4)
     dq = np.abs(np.diff(log["q_d4"]))
     assert dq.max() <= 0.24 / 250 + 1e-9  # within v_max, no jump at enable
-    lead = (0.4 / 0.24 + 0.24)
+    lead = 0.4 / 0.24 + 0.24
     k = int(math.ceil(lead * 250)) + 1
     assert abs(log["q_d4"][k]) < 1e-3 and log["state"][k] == 1
 
@@ -183,8 +189,7 @@ def test_the_lead_in_joins_from_the_measured_pose():
 
 def session(tmp_path, name="paper-smc", duration=2.0, faults=(), emg=None, **over):
     p = prepare(scenario(name, **over), rig(), duration=duration)
-    s = Session(p, motors="sim", emg=emg, log=tmp_path / "s.mcap", faults=list(faults),
-                status=None)
+    s = Session(p, motors="sim", emg=emg, log=tmp_path / "s.mcap", faults=list(faults), status=None)
     summary = s.run()
     return summary, read_log(tmp_path / "s.mcap"), s
 

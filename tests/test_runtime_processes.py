@@ -14,10 +14,9 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from test_runtime import RIG
 
 from aanexo.runtime.log import read_log
-
-from test_runtime import RIG
 
 AANEXO = [sys.executable, "-m", "aanexo.cli"]
 
@@ -25,10 +24,23 @@ AANEXO = [sys.executable, "-m", "aanexo.cli"]
 def start_run(tmp_path: Path, rig_text: str, *extra: str) -> subprocess.Popen:
     rig = tmp_path / "rig.toml"
     rig.write_text(rig_text)
-    cmd = [*AANEXO, "run", "paper-smc", "--rig", str(rig), "--duration", "60",
-           "--set", "controller.theta=2.0", "--log", str(tmp_path / "s.mcap"), *extra]
-    return subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
-                            stdin=subprocess.DEVNULL)
+    cmd = [
+        *AANEXO,
+        "run",
+        "paper-smc",
+        "--rig",
+        str(rig),
+        "--duration",
+        "60",
+        "--set",
+        "controller.theta=2.0",
+        "--log",
+        str(tmp_path / "s.mcap"),
+        *extra,
+    ]
+    return subprocess.Popen(
+        cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, stdin=subprocess.DEVNULL
+    )
 
 
 def wait_for(proc: subprocess.Popen, stream, needle: str, timeout: float = 30.0) -> list[str]:
@@ -81,21 +93,26 @@ def test_signals_stop_the_way_the_supervisor_says(tmp_path, signals, status, cau
         # Category 1: a hold and a ramp, no torque step larger than the ramp allows.
         stop = np.flatnonzero(t["state"] == 2)
         assert len(stop) > 200  # about 1 s of ramp at 250 Hz
-        steps = np.abs(np.diff(t["tau4"][stop[0] - 1:]))
+        steps = np.abs(np.diff(t["tau4"][stop[0] - 1 :]))
         assert steps.max() <= 2 * 9.0 / 250 + 0.01
         assert t["tau4"][-1] == 0
 
 
 def test_sigkill_leaves_a_readable_log_and_the_motors_turn_themselves_off(tmp_path):
     group = f"239.74.{random.randint(1, 254)}.{random.randint(1, 254)}"
-    udp = RIG.replace('interface = "virtual"\nchannel = "unused"',
-                      f'interface = "udp_multicast"\nchannel = "{group}"\n'
-                      'options = {{ hop_limit = 0 }}'.replace("{{", "{").replace("}}", "}"))
+    udp = RIG.replace(
+        'interface = "virtual"\nchannel = "unused"',
+        f'interface = "udp_multicast"\nchannel = "{group}"\n'
+        "options = {{ hop_limit = 0 }}".replace("{{", "{").replace("}}", "}"),
+    )
     rig = tmp_path / "rig.toml"
     rig.write_text(udp)
     motors = subprocess.Popen(
         [*AANEXO, "motors", "simulate", str(rig), "--duration", "40"],
-        stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, stdin=subprocess.DEVNULL,
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+        stdin=subprocess.DEVNULL,
     )
     run = None
     try:

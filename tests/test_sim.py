@@ -293,8 +293,14 @@ def test_report_has_every_figure_and_claim(tmp_path, paper_runs):
     assert sorted(figs, key=int) == ["3", "4", "5", "7", "8", "9", "10", "11", "12", "13"]
     for rel in figs.values():
         assert (tmp_path / rel).stat().st_size > 10_000
-    text = report.report_text(paper_runs, figs, 1.0, report.heavier_plant_check())
+    rt = report.runtime_check(tmp_path / "figures")
+    assert (tmp_path / rt["figure"]).stat().st_size > 10_000
+    text = report.report_text(paper_runs, figs, 1.0, report.heavier_plant_check(), rt)
     assert "| claim | paper | aanexo | agreement and explanation |" in text
+    assert "## On the real-time runtime" in text and "![The runtime beside" in text
+    for name in paper_runs:
+        assert rt["runs"][f"{name}@theta=2"]["within_paper_bounds"], name
+        assert not rt["runs"][f"{name}@theta=0.5"]["within_paper_bounds"], name
     for k in figs:
         assert f"### Figure {k}." in text and f"![Figure {k}]({figs[k]})" in text
     assert "[−20e−3, 4e−3]" in text and "[−0.5, 1.5]" in text and "1.69 … 13.31" in text

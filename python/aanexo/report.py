@@ -93,8 +93,110 @@ def heavier_plant_check() -> dict:
     }
 
 
+RUNTIME_THETA = 2.0  # the boundary layer the 250 Hz runtime needs (docs/runtime.md)
+
+
+def runtime_check(fig_dir: Path | None = None) -> dict:
+    """Every paper scenario through the real-time runtime's tick on simulated RMD-X8 motors
+    (the bundled rig ``paper-x8``: 250 Hz, 0.01° fine angles, 0.01 A currents, one tick of
+    delay, 0.3 ms reply latency), in lock-step, with the paper's θ and with ``RUNTIME_THETA``."""
+    from aanexo.runtime.rig import Rig
+    from aanexo.runtime.session import lockstep, prepare
+
+    out: dict = {"rate_hz": None, "runs": {}}
+    traces = {}
+    for name in BUNDLED_SCENARIOS:
+        for theta in (0.5, RUNTIME_THETA):
+            sc = Scenario.load(name).with_overrides({"controller.theta": theta})
+            p = prepare(sc, Rig.load("paper-x8"))
+            log = lockstep(p)
+            run = log["state"] <= 1
+            e = np.column_stack([log[f"q{j}"] - log[f"q_d{j}"] for j in range(1, 5)])[run]
+            tau = np.column_stack([log[f"tau{j}"] for j in range(1, 5)])[run]
+            out["rate_hz"] = p.rate
+            out["runs"][f"{name}@theta={theta:g}"] = {
+                "scenario": name,
+                "theta": theta,
+                "error_min": e.min(axis=0).tolist(),
+                "error_max": e.max(axis=0).tolist(),
+                "torque_min": tau.min(axis=0).tolist(),
+                "torque_max": tau.max(axis=0).tolist(),
+                "max_torque_step": float(np.abs(np.diff(tau, axis=0)).max()),
+                "within_paper_bounds": bool(np.abs(e).max() < 5e-2 and np.abs(tau).max() < 5),
+                "warnings": p.warnings,
+                "stop": int(log["cause"][-1]),
+            }
+            if name == "paper-smc":
+                traces[theta] = (log["t"][run], e[:, 3], tau[:, 3])
+    if fig_dir is not None:
+        out["figure"] = _runtime_figure(traces, fig_dir)
+    return out
+
+
+def _runtime_figure(traces: dict, fig_dir: Path) -> str:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig_dir.mkdir(parents=True, exist_ok=True)
+    off = sim.simulate(Scenario.load("paper-smc"))
+    fig, ax = plt.subplots(2, 1, figsize=(9, 5.5), sharex=True)
+    k = off.t <= 20
+    ax[0].plot(off.t[k], 1e3 * off.e[k, 3], "k", lw=1, label="offline, 1 kHz, θ = 0.5")
+    ax[1].plot(off.t[k], off.tau[k, 3], "k", lw=1)
+    for theta, style in ((0.5, "C3"), (RUNTIME_THETA, "C0")):
+        t, e, tau = traces[theta]
+        k = t <= 20
+        ax[0].plot(t[k], 1e3 * e[k], style, lw=0.8, label=f"runtime, 250 Hz, θ = {theta:g}")
+        ax[1].plot(t[k], tau[k], style, lw=0.8)
+    ax[0].set_ylabel("joint-4 error (mrad)")
+    ax[1].set_ylabel("joint-4 torque (N·m)")
+    ax[1].set_xlabel("time (s)")
+    ax[0].legend(loc="upper right", fontsize=8)
+    ax[0].set_title("paper-smc on simulated RMD-X8 motors: the paper's θ chatters at 250 Hz")
+    fig.tight_layout()
+    path = fig_dir / "runtime_paper_smc.png"
+    fig.savefig(path, dpi=120)
+    plt.close(fig)
+    return f"figures/{path.name}"
+
+
+def runtime_lines(rt: dict, results: dict[str, sim.Result]) -> list[str]:
+    lines = [
+        "## On the real-time runtime (simulated RMD-X8 motors)",
+        "",
+        "Separate from the paper's runs above: each scenario through `aanexo run`'s tick on "
+        f"simulated motors at {rt['rate_hz']:g} Hz (the bundled rig `paper-x8`; docs/runtime.md "
+        "says why that rate): 1° and 1 dps in the torque replies, 0.01° fine angles, 0.01 A "
+        "currents, one tick of delay and a 0.3 ms reply latency, velocity from the α-β filter. "
+        "Ranges are over the tracking (the lead-in and the run, not the final stop). The "
+        f"paper's θ = 0.5 is unstable at this rate (the runtime warns); θ = {RUNTIME_THETA:g} "
+        "is what the runtime needs.",
+        "",
+        "| scenario | θ | e₄ range (rad) | τ₄ range (N·m) | largest τ step (N·m) | all "
+        "joints within ±5e−2 rad and ±5 N·m | offline e₄ (1 kHz, θ = 0.5) |",
+        "| --- | --- | --- | --- | --- | --- | --- |",
+    ]
+    for r in rt["runs"].values():
+        m = results[r["scenario"]].metrics
+        lines.append(
+            f"| {r['scenario']} | {r['theta']:g} | {_rng(r['error_min'][3], r['error_max'][3])}"
+            f" | {_rng(r['torque_min'][3], r['torque_max'][3])} | {r['max_torque_step']:.3g} | "
+            f"{'yes' if r['within_paper_bounds'] else 'no'} | "
+            f"{_rng(m['error_min'][3], m['error_max'][3])} |"
+        )
+    if "figure" in rt:
+        lines += ["", f"![The runtime beside the offline run]({rt['figure']})"]
+    return lines + [""]
+
+
 def report_text(
-    results: dict[str, sim.Result], figs: dict[str, str], wall: float, heavy: dict | None = None
+    results: dict[str, sim.Result],
+    figs: dict[str, str],
+    wall: float,
+    heavy: dict | None = None,
+    runtime: dict | None = None,
 ) -> str:
     smc = results["paper-smc"].metrics
     j = 3
@@ -257,6 +359,7 @@ def report_text(
         "- The chattering index is the RMS of the torque above 10 Hz (the torque minus its "
         "zero-phase 2nd-order Butterworth low-pass at 10 Hz), per joint, in N·m.",
         "",
+        *(runtime_lines(runtime, results) if runtime else []),
         "## Figures",
         "",
     ]
@@ -285,8 +388,12 @@ def reproduce(out: str | Path = "results", progress: bool = True) -> Path:
     results = run_all(out, progress)
     heavy = heavier_plant_check()
     figs = figures(results, out / "figures")
-    metrics = {"scenarios": {name: r.metrics for name, r in results.items()}}
+    runtime = runtime_check(out / "figures")
+    metrics = {
+        "scenarios": {name: r.metrics for name, r in results.items()},
+        "runtime": runtime["runs"],
+    }
     (out / "metrics.json").write_text(json.dumps(metrics, indent=2))
     wall = time.perf_counter() - t0
-    (out / "report.md").write_text(report_text(results, figs, wall, heavy))
+    (out / "report.md").write_text(report_text(results, figs, wall, heavy, runtime))
     return out / "report.md"

@@ -59,6 +59,11 @@ fn pack<'py>(py: Python<'py>, frames: &[Frame]) -> Bound<'py, PyBytes> {
 /// `(joint, can_id, bus, kt, rated_torque, direction, zero_deg, brake)`, joint 0-based.
 type MotorTuple = (usize, u8, u8, f64, f64, f64, f64, bool);
 
+/// `(old_protocol, (temperature, brake_released, voltage 0.1 V, errors) or None, angle or None)`.
+type ProbeTuple = (bool, Option<(i8, bool, u16, u16)>, Option<i32>);
+/// `(motors, peak_frames, frames_per_s, nominal, worst)`.
+type LoadTuple = (usize, usize, f64, f64, f64);
+
 fn motors(v: Vec<MotorTuple>) -> Vec<MotorConfig> {
     v.into_iter()
         .map(
@@ -101,8 +106,16 @@ impl PyRuntime {
         schedule: (f64, usize, usize),
         velocity_bandwidth_hz: f64,
     ) -> PyResult<Self> {
-        let (watchdog_s, comm_loss_ms, stop_ramp_s, soft_margin, max_following_error, streak, kp, kd) =
-            safety;
+        let (
+            watchdog_s,
+            comm_loss_ms,
+            stop_ramp_s,
+            soft_margin,
+            max_following_error,
+            streak,
+            kp,
+            kd,
+        ) = safety;
         let cfg = RuntimeConfig {
             motors: motors(motors_),
             n_buses,
@@ -123,8 +136,7 @@ impl PyRuntime {
             },
             velocity_bandwidth_hz,
         };
-        let inner =
-            Runtime::new(controller.inner.clone(), cfg).map_err(PyValueError::new_err)?;
+        let inner = Runtime::new(controller.inner.clone(), cfg).map_err(PyValueError::new_err)?;
         Ok(PyRuntime {
             inner,
             rx: Vec::with_capacity(MAX_FRAMES),
@@ -132,12 +144,19 @@ impl PyRuntime {
     }
 
     /// Begin at the measured pose; returns the lead-in's duration (s).
-    fn start(&mut self, q0: Vec<f64>, v_max: Vec<f64>, a_max: Vec<f64>, duration: f64) -> PyResult<f64> {
+    fn start(
+        &mut self,
+        q0: Vec<f64>,
+        v_max: Vec<f64>,
+        a_max: Vec<f64>,
+        duration: f64,
+    ) -> PyResult<f64> {
         self.inner
             .start(&q0, &v_max, &a_max, duration)
             .map_err(PyValueError::new_err)
     }
 
+    #[allow(clippy::too_many_arguments)]
     /// One tick: `rx` holds `n_rx` packed frames; `row` (float64, the row's width) is filled
     /// with the log row. Returns the frames to send, packed.
     fn tick<'py>(
@@ -223,10 +242,7 @@ impl PyRuntime {
 
     /// The supervisor's start checks: `probes[m] = (old_protocol, status, angle)` with `status =
     /// (temperature, brake_released, voltage, errors)` or None, `angle` (0.01°) or None.
-    fn start_problems(
-        &self,
-        probes: Vec<(bool, Option<(i8, bool, u16, u16)>, Option<i32>)>,
-    ) -> Vec<String> {
+    fn start_problems(&self, probes: Vec<ProbeTuple>) -> Vec<String> {
         let motors = &self.inner.config().motors;
         let model = self.inner.controller().smc().model();
         let limits: Vec<_> = model.links.iter().map(|l| l.limits).collect();
@@ -234,12 +250,14 @@ impl PyRuntime {
             .into_iter()
             .map(|(old, s, a)| Probe {
                 old_protocol: old,
-                status: s.map(|(temperature, brake_released, voltage, errors)| rmd::Status1 {
-                    temperature,
-                    brake_released,
-                    voltage,
-                    errors,
-                }),
+                status: s.map(
+                    |(temperature, brake_released, voltage, errors)| rmd::Status1 {
+                        temperature,
+                        brake_released,
+                        voltage,
+                        errors,
+                    },
+                ),
                 angle: a,
             })
             .collect();
@@ -309,7 +327,14 @@ impl PySimMotors {
 
     /// Inject faults on motor `m` (0-based) from the given times (inf: never).
     #[pyo3(signature = (m, silent_at = f64::INFINITY, error_at = f64::INFINITY, error_bits = 0, stuck_at = f64::INFINITY))]
-    fn set_fault(&mut self, m: usize, silent_at: f64, error_at: f64, error_bits: u16, stuck_at: f64) -> PyResult<()> {
+    fn set_fault(
+        &mut self,
+        m: usize,
+        silent_at: f64,
+        error_at: f64,
+        error_bits: u16,
+        stuck_at: f64,
+    ) -> PyResult<()> {
         if m >= self.inner.state().0.len() {
             return Err(PyValueError::new_err(format!("set_fault: no motor {m}")));
         }
@@ -331,7 +356,10 @@ impl PySimMotors {
     }
 
     /// The true joint state `(q, qd)`.
-    fn state<'py>(&self, py: Python<'py>) -> (Bound<'py, PyArray1<f64>>, Bound<'py, PyArray1<f64>>) {
+    fn state<'py>(
+        &self,
+        py: Python<'py>,
+    ) -> (Bound<'py, PyArray1<f64>>, Bound<'py, PyArray1<f64>>) {
         let (q, qd) = self.inner.state();
         (PyArray1::from_slice(py, q), PyArray1::from_slice(py, qd))
     }
@@ -383,13 +411,26 @@ fn runtime_row_names(n: usize) -> Vec<String> {
 /// (ms): the 8 data bytes and the CAN id.
 #[pyfunction]
 #[pyo3(signature = (can_id, cmd, value = 0))]
-fn rmd_request<'py>(py: Python<'py>, can_id: u8, cmd: u8, value: i64) -> PyResult<(u16, Bound<'py, PyBytes>)> {
+fn rmd_request<'py>(
+    py: Python<'py>,
+    can_id: u8,
+    cmd: u8,
+    value: i64,
+) -> PyResult<(u16, Bound<'py, PyBytes>)> {
     if !(1..=rmd::MAX_ID).contains(&can_id) {
-        return Err(PyValueError::new_err(format!("can_id: must be 1..32, got {can_id}")));
+        return Err(PyValueError::new_err(format!(
+            "can_id: must be 1..32, got {can_id}"
+        )));
     }
     let f = match cmd {
-        rmd::CMD_TORQUE => rmd::torque_request(0, can_id, value.clamp(i16::MIN as i64, i16::MAX as i64) as i16),
-        rmd::CMD_COMM_LOSS => rmd::comm_loss_request(0, can_id, value.clamp(0, u32::MAX as i64) as u32),
+        rmd::CMD_TORQUE => rmd::torque_request(
+            0,
+            can_id,
+            value.clamp(i16::MIN as i64, i16::MAX as i64) as i16,
+        ),
+        rmd::CMD_COMM_LOSS => {
+            rmd::comm_loss_request(0, can_id, value.clamp(0, u32::MAX as i64) as u32)
+        }
         c => rmd::request(0, can_id, c),
     };
     Ok((f.id, PyBytes::new(py, &f.data)))
@@ -403,9 +444,18 @@ fn rmd_decode(py: Python<'_>, can_id: u16, data: &[u8]) -> PyResult<Option<Py<Py
     let mut d = [0u8; 8];
     let k = data.len().min(8);
     d[..k].copy_from_slice(&data[..k]);
-    let f = Frame { bus: 0, id: can_id, data: d };
+    let f = Frame {
+        bus: 0,
+        id: can_id,
+        data: d,
+    };
     let out = match rmd::protocol_of(can_id) {
-        rmd::Protocol::Old(id) => Some(("old", id, d[0] as u32, py.None()).into_pyobject(py)?.into_any().unbind()),
+        rmd::Protocol::Old(id) => Some(
+            ("old", id, d[0] as u32, py.None())
+                .into_pyobject(py)?
+                .into_any()
+                .unbind(),
+        ),
         rmd::Protocol::V3(_) => match rmd::decode(&f) {
             Some((id, r)) => {
                 let (kind, fields): (&str, Py<PyAny>) = match r {
@@ -423,18 +473,31 @@ fn rmd_decode(py: Python<'_>, can_id: u16, data: &[u8]) -> PyResult<Option<Py<Py
                     ),
                     Reply::MultiTurnAngle(a) => (
                         "angle",
-                        (a as f64 * rmd::FINE_ANGLE_LSB_DEG).into_pyobject(py)?.into_any().unbind(),
+                        (a as f64 * rmd::FINE_ANGLE_LSB_DEG)
+                            .into_pyobject(py)?
+                            .into_any()
+                            .unbind(),
                     ),
                     Reply::Status1(s) => (
                         "status",
-                        (s.temperature, s.brake_released, s.voltage as f64 * rmd::VOLTAGE_LSB_V, s.errors)
+                        (
+                            s.temperature,
+                            s.brake_released,
+                            s.voltage as f64 * rmd::VOLTAGE_LSB_V,
+                            s.errors,
+                        )
                             .into_pyobject(py)?
                             .into_any()
                             .unbind(),
                     ),
                     Reply::Echo(c) => ("echo", (c as u32).into_pyobject(py)?.into_any().unbind()),
                 };
-                Some((("v3", id, kind, fields)).into_pyobject(py)?.into_any().unbind())
+                Some(
+                    ("v3", id, kind, fields)
+                        .into_pyobject(py)?
+                        .into_any()
+                        .unbind(),
+                )
             }
             None => None,
         },
@@ -464,7 +527,7 @@ fn schedule_load(
     status_every: usize,
     bus_of: Vec<u8>,
     bitrates: Vec<f64>,
-) -> PyResult<Vec<(usize, usize, f64, f64, f64)>> {
+) -> PyResult<Vec<LoadTuple>> {
     let s = Schedule {
         rate_hz,
         fine_every,
