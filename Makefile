@@ -47,6 +47,7 @@ bench: build
 	$(PY) benchmarks/fuzzy_vs_skfuzzy.py
 	$(PY) benchmarks/emg_vs_scipy.py
 	$(PY) benchmarks/peer_pinocchio.py
+	$(PY) benchmarks/runtime_soak.py
 
 fmt: $(STAMP)
 	cargo fmt --all
