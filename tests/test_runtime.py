@@ -8,6 +8,7 @@ import math
 import numpy as np
 import pytest
 
+from aanexo import _core
 from aanexo.cli import main
 from aanexo.runtime import stability
 from aanexo.runtime.log import read_log
@@ -43,6 +44,9 @@ joint = 4
 can_id = 4
 model = "rmd-x8-v2"
 zero_deg = 12.5
+
+[safety]
+watchdog_ms = 50  # the simulated motors share this process's GIL: allow for its stalls
 """
 THETA = 2.0  # the boundary layer the runtime needs at 250 Hz (docs/runtime.md)
 
@@ -76,7 +80,7 @@ def scenario(name: str = "paper-smc", **over) -> Scenario:
         (RIG.replace("direction = -1", "direction = 2"), "motors[1].direction"),
         (RIG.replace("can_id = 3", "can_id = 40"), "motors[2].can_id: expected 1..32"),
         (RIG.replace("bitrate = 1000000", 'bitrate = "fast"'), "bus.bitrate: expected"),
-        (RIG + "[safety]\nwatchdog_ms = -1\n", "safety.watchdog_ms: must be > 0"),
+        (RIG.replace("watchdog_ms = 50", "watchdog_ms = -1"), "safety.watchdog_ms: must be > 0"),
         (RIG.replace("joint = 2", "joint = 1"), "motors[1].joint: joint 1 already"),
     ],
 )
@@ -224,8 +228,8 @@ def test_a_real_time_session_logs_every_tick_and_every_sample(tmp_path):
 @pytest.mark.parametrize(
     "fault, cause, within",
     [
-        ("silent:3@1.0", 10, 0.020 + 0.004 + 1e-9),
-        ("error:2@1.0:0x1000", 11, 4 * 0.004 + 0.004 + 1e-9),  # read round-robin, 1 motor a tick
+        ("silent:3@1.0", 10, 0.050 + 0.004 + 1e-9),
+        ("error:2@1.0:0x1000", 11, 16 * 0.004 + 0.004 + 1e-9),  # each motor read every 16 ticks
         ("nan@1.0", 13, 0.004 + 1e-9),
     ],
 )
@@ -262,3 +266,17 @@ def test_a_soft_limit_is_a_controlled_stop(tmp_path):
     assert np.rad2deg(t["q4"][stop]) > 145 - 0.5
     assert np.rad2deg(t["q4"]).max() < 150  # never at the hard limit
     assert t["state"][-1] == 3
+
+
+def test_the_codec_from_python_matches_the_manual():
+    assert _core.rmd_request(1, 0xA1, 100) == (0x141, bytes([0xA1, 0, 0, 0, 0x64, 0, 0, 0]))
+    assert _core.rmd_request(2, 0xB3, 50) == (0x142, bytes([0xB3, 0, 0, 0, 0x32, 0, 0, 0]))
+    reply = bytes([0xA1, 0x32, 0x64, 0x00, 0xF4, 0x01, 0x2D, 0x00])
+    assert _core.rmd_decode(0x241, reply) == ("v3", 1, "feedback", (50, 1.0, 500.0, 45.0))
+    status = bytes([0x9A, 0x32, 0x00, 0x01, 0xE5, 0x01, 0x04, 0x00])
+    kind, mid, what, (temp, released, volts, errors) = _core.rmd_decode(0x241, status)
+    assert (temp, released, errors) == (50, True, 4) and volts == pytest.approx(48.5)
+    assert _core.rmd_error_names(errors) == ["low voltage"]
+    assert _core.rmd_decode(0x141, status)[0] == "old"
+    with pytest.raises(ValueError, match="can_id"):
+        _core.rmd_request(33, 0x9A)

@@ -94,7 +94,7 @@ def test_signals_stop_the_way_the_supervisor_says(tmp_path, signals, status, cau
         stop = np.flatnonzero(t["state"] == 2)
         assert len(stop) > 200  # about 1 s of ramp at 250 Hz
         steps = np.abs(np.diff(t["tau4"][stop[0] - 1 :]))
-        assert steps.max() <= 2 * 9.0 / 250 + 0.01
+        assert steps.max() <= 2 * 9.0 / 250 + 1e-9
         assert t["tau4"][-1] == 0
 
 

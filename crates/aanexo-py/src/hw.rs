@@ -512,12 +512,6 @@ fn rmd_error_names(bits: u16) -> Vec<String> {
     rmd::error_names(bits)
 }
 
-/// The output-side current (0.01 A) for an output torque through `kt`.
-#[pyfunction]
-fn rmd_current_for_torque(torque: f64, kt: f64) -> i16 {
-    rmd::current_for_torque(torque, kt)
-}
-
 /// Bus loads of a schedule: per bus `(motors, peak_frames, frames_per_s, nominal, worst)`;
 /// ValueError naming the numbers above the limit.
 #[pyfunction]
@@ -540,14 +534,6 @@ fn schedule_load(
         .collect())
 }
 
-/// `(code, index, category, text)` of a logged stop cause.
-#[pyfunction]
-fn cause_info(code: u32, index: i64) -> PyResult<(u32, i64, u8, String)> {
-    Cause::from_code(code, index)
-        .map(cause_tuple)
-        .ok_or_else(|| PyValueError::new_err(format!("unknown cause {code}")))
-}
-
 pub fn register(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_class::<PyRuntime>()?;
     m.add_class::<PySimMotors>()?;
@@ -556,9 +542,7 @@ pub fn register(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_function(wrap_pyfunction!(rmd_request, m)?)?;
     m.add_function(wrap_pyfunction!(rmd_decode, m)?)?;
     m.add_function(wrap_pyfunction!(rmd_error_names, m)?)?;
-    m.add_function(wrap_pyfunction!(rmd_current_for_torque, m)?)?;
     m.add_function(wrap_pyfunction!(schedule_load, m)?)?;
-    m.add_function(wrap_pyfunction!(cause_info, m)?)?;
     m.add("RUNTIME_FRAME_RECORD", RECORD)?;
     Ok(())
 }

@@ -53,7 +53,7 @@ SAFETY_DEFAULTS: dict[str, float] = {
 RUNTIME_DEFAULTS: dict[str, float] = {
     "rate_hz": 250.0,
     "fine_every": 1,
-    "status_every": 1,
+    "status_every": 4,
     "velocity_bandwidth_hz": 25.0,
 }
 INTEGER_KEYS = {"comm_loss_ms", "overrun_streak", "fine_every", "status_every"}

@@ -454,7 +454,7 @@ class Session:
                 if now < deadline - SPIN_S:
                     time.sleep(deadline - SPIN_S - now)
                 while self.clock() < deadline:
-                    pass
+                    time.sleep(0)  # spin, but let other threads take the GIL
                 begin = self.clock()
                 t = k * period
                 if self.stop_requests:

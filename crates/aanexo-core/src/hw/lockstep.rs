@@ -170,15 +170,14 @@ mod tests {
         assert!(worst < 0.05, "joint-4 error {worst}");
         assert_eq!(rt.cause(), Cause::EndOfTrajectory);
         assert_eq!(rt.state(), State::Off);
-        // The stop: no torque step larger than the ramp's slope (twice: the hold fading and the
-        // switch's difference fading), plus what the hold's damping does on a still arm.
+        // The stop: no torque step larger than twice the ramp's slope.
         let tau = col(&rows, width, base + 4 * n + 3);
         let stop_k = (rt.end_time() * 250.0) as usize;
         let worst = tau[stop_k - 1..]
             .windows(2)
             .map(|w| (w[1] - w[0]).abs())
             .fold(0.0, f64::max);
-        assert!(worst <= 2.0 * 9.0 / 250.0 + 0.01, "step {worst}");
+        assert!(worst <= 2.0 * 9.0 / 250.0 + 1e-9, "step {worst}");
         assert_eq!(*tau.last().unwrap(), 0.0);
     }
 

@@ -330,7 +330,6 @@ impl Runtime {
         if t >= self.lead_in_s {
             self.sup.enabled();
         }
-        let g = gravity(&self.model, &mut self.data, &self.q, None);
         let obs = Observation {
             t,
             q: &self.q,
@@ -342,7 +341,13 @@ impl Runtime {
             late,
             end: t >= self.end_s,
         };
-        let state = self.sup.step(&obs, g, &mut self.tau);
+        // The hold of a controlled stop needs g(q); the rest of the time it is not computed.
+        let g: &[f64] = if self.sup.update(&obs) == State::Stopping {
+            gravity(&self.model, &mut self.data, &self.q, None)
+        } else {
+            &[]
+        };
+        let state = self.sup.command(&obs, g, &mut self.tau);
         if state == State::Off {
             self.iq_cmd.fill(0);
             if !self.off_sent {
@@ -362,7 +367,7 @@ impl Runtime {
                 let iq = rmd::current_for_torque(mc.direction * self.tau[mc.joint], mc.kt);
                 self.iq_cmd[mc.joint] = iq;
                 self.tx.push(rmd::torque_request(mc.bus, mc.can_id, iq));
-                if sched.fine(self.tick, m) {
+                if sched.fine(self.tick, m, n) {
                     self.tx
                         .push(rmd::request(mc.bus, mc.can_id, rmd::CMD_MULTI_TURN_ANGLE));
                 }

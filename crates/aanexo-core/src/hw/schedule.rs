@@ -3,7 +3,9 @@
 //! Every tick each motor gets its torque command (0xA1, whose reply carries the current, the 1 dps
 //! speed and the 1° angle). The fine angle (0x92, 0.01°) is polled every `fine_every` ticks per
 //! motor, spread round-robin over the motors; the status (0x9A, the error bits) of one motor every
-//! `status_every` ticks, round-robin. Each request has one reply.
+//! `status_every` ticks, round-robin, in the place of that motor's fine poll (so a status read
+//! never adds a frame to a tick; the joint-state filter predicts over the skipped angle). Each
+//! request has one reply.
 //!
 //! A standard frame with 8 data bytes is 111 bits on the wire with its interframe space, and up to
 //! 135 with worst-case bit stuffing (HARDWARE.md). The load of a bus is the bits of its busiest
@@ -56,10 +58,10 @@ impl Schedule {
         Ok(())
     }
 
-    /// Poll motor `m`'s fine angle at tick `k`?
+    /// Poll motor `m`'s fine angle (of `n` motors) at tick `k`?
     #[inline]
-    pub fn fine(&self, k: u64, m: usize) -> bool {
-        (k + m as u64) % self.fine_every as u64 == 0
+    pub fn fine(&self, k: u64, m: usize, n: usize) -> bool {
+        (k + m as u64) % self.fine_every as u64 == 0 && !self.status(k, m, n)
     }
 
     /// Read motor `m`'s status (of `n` motors) at tick `k`?
@@ -71,7 +73,7 @@ impl Schedule {
 
     /// Requests to motor `m` at tick `k`, counting the torque command.
     fn requests(&self, k: u64, m: usize, n: usize) -> usize {
-        1 + self.fine(k, m) as usize + self.status(k, m, n) as usize
+        1 + self.fine(k, m, n) as usize + self.status(k, m, n) as usize
     }
 
     /// The load of each bus, for motors on the buses `bus_of[m]` and a bitrate per bus.
@@ -168,19 +170,25 @@ mod tests {
         let l = s.load(&four, &mbit)[0];
         assert!((l.frames_per_s - 8000.0).abs() < 1.0, "{l:?}");
         assert!(s.check(&four, &mbit).is_err());
-        // The default: 250 Hz, fine angle every tick, one status read a tick.
+        // The default: 250 Hz, a fine angle or a status read for every motor every tick.
         let d = Schedule {
             rate_hz: 250.0,
             fine_every: 1,
             status_every: 1,
         };
         let l = d.check(&four, &mbit).unwrap()[0];
-        assert_eq!(l.peak_frames, 18);
-        assert!((l.worst - 18.0 * 135.0 / 4000.0).abs() < 1e-12, "{l:?}");
-        // Two buses: two motors each, and the status read in the busiest tick.
+        assert_eq!(l.peak_frames, 16);
+        assert!((l.worst - 16.0 * 135.0 / 4000.0).abs() < 1e-12, "{l:?}");
+        // Two buses: two motors each.
         let l = d.check(&[0, 0, 1, 1], &[1e6, 1e6]).unwrap();
-        assert_eq!((l[0].peak_frames, l[1].peak_frames), (10, 10));
-        assert!((l[0].frames_per_s + l[1].frames_per_s - 18.0 * 250.0).abs() < 1e-9);
+        assert_eq!((l[0].peak_frames, l[1].peak_frames), (8, 8));
+        // 1 kHz with one motor a bus: 0xA1 and 0x92 (or 0x9A) every tick, 54 %.
+        let k = Schedule {
+            rate_hz: 1000.0,
+            ..d
+        };
+        let l = k.check(&[0, 1, 2, 3], &[1e6; 4]).unwrap();
+        assert!(l.iter().all(|b| b.peak_frames == 4));
     }
 
     #[test]
@@ -191,12 +199,15 @@ mod tests {
             status_every: 2,
         };
         for m in 0..4 {
-            assert_eq!((0..40).filter(|&k| s.fine(k, m)).count(), 10);
-            assert_eq!((0..40).filter(|&k| s.status(k, m, 4)).count(), 5);
-        }
-        // One fine poll per tick with 4 motors and fine_every = 4.
-        for k in 0..40 {
-            assert_eq!((0..4).filter(|&m| s.fine(k, m)).count(), 1);
+            let fine = (0..80).filter(|&k| s.fine(k, m, 4)).count();
+            let status = (0..80).filter(|&k| s.status(k, m, 4)).count();
+            assert_eq!(status, 10);
+            // A status read takes the place of a fine poll that falls on the same tick.
+            let both = (0..80)
+                .filter(|&k| (k + m as u64) % 4 == 0 && s.status(k, m, 4))
+                .count();
+            assert_eq!(fine + both, 20);
+            assert!((0..80).all(|k| !(s.fine(k, m, 4) && s.status(k, m, 4))));
         }
     }
 }

@@ -6,7 +6,8 @@
 //!  Run       the controller                               Stopping, Off
 //!  Stopping  hold the pose (gravity + spring + damping),  Off (torque reached 0), Off (category 0)
 //!            the torque ramped to 0 over stop_ramp_s,
-//!            starting from the last torque (no step)
+//!            starting from the last torque, changing by
+//!            at most twice the ramp's slope a second
 //!  Off       0x80 to every motor once, then nothing       —
 //!
 //!  category 0 (Off at once)                 category 1 (Stopping)
@@ -389,7 +390,12 @@ impl Supervisor {
     /// Check this tick and write the torque the motors get into `out`. `gravity` is the
     /// controller model's `g(q)` (for the hold of a controlled stop).
     pub fn step(&mut self, o: &Observation, gravity: &[f64], out: &mut [f64]) -> State {
-        let n = out.len();
+        self.update(o);
+        self.command(o, gravity, out)
+    }
+
+    /// The state transitions of this tick (the first half of [`Supervisor::step`]).
+    pub fn update(&mut self, o: &Observation) -> State {
         if self.state != State::Off {
             let requested = std::mem::replace(&mut self.requested, Cause::None);
             if requested != Cause::None {
@@ -406,6 +412,13 @@ impl Supervisor {
                 self.trip(c, o);
             }
         }
+        self.state
+    }
+
+    /// The torque the motors get in the present state (the second half of
+    /// [`Supervisor::step`]); `gravity` is used only while stopping.
+    pub fn command(&mut self, o: &Observation, gravity: &[f64], out: &mut [f64]) -> State {
+        let n = out.len();
         let dt = if self.last_t.is_finite() {
             (o.t - self.last_t).max(0.0)
         } else {
@@ -436,8 +449,10 @@ impl Supervisor {
                     }
                     let slew = lim * dt / self.cfg.stop_ramp_s;
                     self.offset[j] -= self.offset[j].clamp(-slew, slew);
-                    out[j] = target + self.offset[j];
-                    done &= self.offset[j] == 0.0;
+                    // And no step larger than twice the ramp's slope, whatever the arm does.
+                    let prev = self.last_tau[j];
+                    out[j] = prev + (target + self.offset[j] - prev).clamp(-2.0 * slew, 2.0 * slew);
+                    done &= self.offset[j] == 0.0 && out[j] == 0.0;
                 }
                 if done {
                     out.fill(0.0);
