@@ -48,12 +48,17 @@ def soak(rate: float, buses: int, seconds: float) -> None:
         cpu1, wall1 = resource.getrusage(resource.RUSAGE_SELF), time.perf_counter()
     cpu = (cpu1.ru_utime + cpu1.ru_stime - cpu0.ru_utime - cpu0.ru_stime) / (wall1 - wall0)
     print(f"\n{rate:g} Hz, {buses} bus(es), {summary.ticks} ticks:")
-    for name, d in (("period jitter", summary.period_us), ("wake-up", summary.wake_us),
-                    ("tick compute", summary.compute_us)):
+    for name, d in (
+        ("period jitter", summary.period_us),
+        ("wake-up", summary.wake_us),
+        ("tick compute", summary.compute_us),
+    ):
         print(f"  {name:14s} us: " + "  ".join(f"{k} {v:.0f}" for k, v in d.items()))
-    print(f"  deadline misses {summary.misses} ({100 * summary.misses / summary.ticks:.3f} %), "
-          f"late replies {summary.late_replies}, CPU {100 * cpu:.0f} % of one core, "
-          f"stop: {summary.cause}")
+    print(
+        f"  deadline misses {summary.misses} ({100 * summary.misses / summary.ticks:.3f} %), "
+        f"late replies {summary.late_replies}, CPU {100 * cpu:.0f} % of one core, "
+        f"stop: {summary.cause}"
+    )
 
 
 def main() -> None:

@@ -130,9 +130,7 @@ fn controller_tick_allocates_nothing_after_warm_up() {
 #[test]
 fn a_runtime_tick_allocates_nothing() {
     use aanexo_core::control::{AanConfig, AanController, SlidingMode, SmcParams, Trajectory};
-    use aanexo_core::hw::{
-        Frame, MotorConfig, Runtime, RuntimeConfig, SafetyConfig, Schedule, SimMotors,
-    };
+    use aanexo_core::hw::{Frame, Runtime, RuntimeConfig, SimMotors};
     use aanexo_core::sim::Plant;
     let model = Model::from_toml_str(PAPER_MODEL_TOML).unwrap();
     let law = SlidingMode::new(model.clone(), SmcParams::paper()).unwrap();
@@ -140,38 +138,8 @@ fn a_runtime_tick_allocates_nothing() {
     let up = vec![0.0, 0.0, 0.0, 2.0];
     let traj = Trajectory::new(&[z.clone(), up, z], &[0.24; 4], &[1.0; 4], 0.0, 1).unwrap();
     let ctrl = AanController::new(law, traj, None, None, AanConfig::paper()).unwrap();
-    let motors: Vec<MotorConfig> = (0..4)
-        .map(|j| MotorConfig {
-            joint: j,
-            can_id: j as u8 + 1,
-            bus: 0,
-            kt: 2.09,
-            rated_torque: 9.0,
-            direction: 1.0,
-            zero_deg: 0.0,
-            brake: false,
-        })
-        .collect();
-    let cfg = RuntimeConfig {
-        motors: motors.clone(),
-        n_buses: 1,
-        safety: SafetyConfig {
-            watchdog_s: 0.02,
-            comm_loss_ms: 50,
-            stop_ramp_s: 1.0,
-            soft_margin: 0.05,
-            max_following_error: 0.3,
-            overrun_streak: 25,
-            hold_kp: 20.0,
-            hold_kd: 2.0,
-        },
-        schedule: Schedule {
-            rate_hz: 250.0,
-            fine_every: 1,
-            status_every: 1,
-        },
-        velocity_bandwidth_hz: 25.0,
-    };
+    let cfg = RuntimeConfig::paper();
+    let motors = cfg.motors.clone();
     let mut rt = Runtime::new(ctrl, cfg).unwrap();
     rt.start(&[0.0; 4], &[0.24; 4], &[1.0; 4], 10.0).unwrap();
     let plant = Plant::new(model, vec![], None).unwrap();

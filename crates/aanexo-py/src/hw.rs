@@ -4,7 +4,7 @@
 //! Frames cross as packed records of 12 bytes (`<HBB8s`: CAN id, bus index, pad, 8 data bytes),
 //! so a tick's frames are one `bytes` each way.
 
-use super::{PyController, PyModel};
+use super::{disturbance_list, PyController, PyModel};
 use aanexo_core::hw::rmd::{self, Reply};
 use aanexo_core::hw::runtime::{ROW_JOINT, ROW_SCALARS};
 use aanexo_core::hw::supervisor::{start_problems, Probe};
@@ -12,7 +12,7 @@ use aanexo_core::hw::{
     lockstep, Cause, Frame, MotorConfig, MotorFault, Runtime, RuntimeConfig, SafetyConfig,
     Schedule, SimMotors, State,
 };
-use aanexo_core::sim::{Disturbance, Plant};
+use aanexo_core::sim::Plant;
 use numpy::ndarray::Array2;
 use numpy::{IntoPyArray, PyArray1, PyArray2, PyArrayMethods, PyUntypedArrayMethods};
 use pyo3::exceptions::PyValueError;
@@ -289,16 +289,8 @@ impl PySimMotors {
         motors_: Vec<MotorTuple>,
         q0: Vec<f64>,
     ) -> PyResult<Self> {
-        let dist = disturbances
-            .into_iter()
-            .map(|(joint, amplitude, period, phase)| Disturbance {
-                joint,
-                amplitude,
-                period,
-                phase,
-            })
-            .collect();
-        let plant = Plant::new(plant.model.clone(), dist, None).map_err(PyValueError::new_err)?;
+        let plant = Plant::new(plant.model.clone(), disturbance_list(disturbances), None)
+            .map_err(PyValueError::new_err)?;
         let inner = SimMotors::new(plant, motors(motors_), &q0).map_err(PyValueError::new_err)?;
         Ok(PySimMotors { inner })
     }

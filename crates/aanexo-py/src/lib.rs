@@ -891,6 +891,18 @@ impl PyController {
     }
 }
 
+/// `[(joint, amplitude, period, phase)]` as the plant's disturbances.
+fn disturbance_list(v: Vec<(usize, f64, f64, f64)>) -> Vec<Disturbance> {
+    v.into_iter()
+        .map(|(joint, amplitude, period, phase)| Disturbance {
+            joint,
+            amplitude,
+            period,
+            phase,
+        })
+        .collect()
+}
+
 /// A closed-loop simulation (aanexo-core `sim::ClosedLoop`), run in chunks of ticks.
 #[pyclass(module = "aanexo._core", name = "Simulation")]
 struct PySimulation {
@@ -915,17 +927,9 @@ impl PySimulation {
         emg: Vec<f64>,
         emg_fs: f64,
     ) -> PyResult<Self> {
-        let dist = disturbances
-            .into_iter()
-            .map(|(joint, amplitude, period, phase)| Disturbance {
-                joint,
-                amplitude,
-                period,
-                phase,
-            })
-            .collect();
         let human = human.map(|(joint, gain)| HumanTorque { joint, gain });
-        let plant = Plant::new(plant.model.clone(), dist, human).map_err(PyValueError::new_err)?;
+        let plant = Plant::new(plant.model.clone(), disturbance_list(disturbances), human)
+            .map_err(PyValueError::new_err)?;
         let n = plant.model().dof();
         let inner = ClosedLoop::new(
             controller.inner.clone(),

@@ -174,10 +174,9 @@ def simulate_motors(args: argparse.Namespace) -> int:
     q0 = np.deg2rad(np.asarray(args.pose, dtype=float)) if args.pose else np.zeros(b.model.dof)
     sim = _core.SimMotors(b.plant, b.disturbances, [m.as_tuple() for m in motors], q0.tolist())
     for f in (Fault.parse(x) for x in args.fault):
-        if f.kind in ("silent", "error", "stuck"):
-            kw = {"silent": "silent_at", "error": "error_at", "stuck": "stuck_at"}[f.kind]
-            extra = {"error_bits": f.bits} if f.kind == "error" else {}
-            sim.set_fault(f.motor - 1, **{kw: f.at}, **extra)
+        if not f.on_motor:
+            raise RigError(f"--fault {f.kind}: only for aanexo run (it is the loop's own fault)")
+        f.apply(sim, len(motors))
     t0 = time.perf_counter()
 
     def say(text: str) -> None:

@@ -71,6 +71,20 @@ class Fault:
             f"got '{spec}'"
         )
 
+    @property
+    def on_motor(self) -> bool:
+        return self.kind in ("silent", "error", "stuck")
+
+    def apply(self, sim, n_motors: int) -> None:
+        """Inject a motor fault into simulated motors (the loop's own faults are not theirs)."""
+        if not self.on_motor:
+            return
+        if not 1 <= self.motor <= n_motors:
+            raise ScenarioError(f"--fault: no motor {self.motor} (1..{n_motors})")
+        kw = {"silent": "silent_at", "error": "error_at", "stuck": "stuck_at"}[self.kind]
+        extra = {"error_bits": self.bits} if self.kind == "error" else {}
+        sim.set_fault(self.motor - 1, **{kw: self.at}, **extra)
+
 
 class InjectedFault(RuntimeError):
     """The exception ``--fault exception@T`` raises inside the loop."""
@@ -255,6 +269,7 @@ class Session:
         self.server: MotorServer | None = None
         self.t0 = 0.0
         self.loop_start = math.inf
+        self.logw: SessionLog | None = None
 
     # --- events ---------------------------------------------------------------------------
     def event(self, t: float, kind: str, text: str) -> None:
@@ -288,14 +303,7 @@ class Session:
         q0 = np.zeros(b.model.dof)
         sim = _core.SimMotors(b.plant, b.disturbances, [m.as_tuple() for m in motors], q0.tolist())
         for f in self.faults:
-            if f.kind in ("silent", "error", "stuck"):
-                if not 1 <= f.motor <= len(motors):
-                    raise ScenarioError(f"--fault: no motor {f.motor} (1..{len(motors)})")
-                kw = {"silent": "silent_at", "error": "error_at", "stuck": "stuck_at"}[f.kind]
-                args = {kw: f.at}
-                if f.kind == "error":
-                    args["error_bits"] = f.bits
-                sim.set_fault(f.motor - 1, **args)
+            f.apply(sim, len(motors))
         self.server = MotorServer(
             sim,
             len(motors),
@@ -356,7 +364,6 @@ class Session:
         rt = p.runtime
         n = p.built.model.dof
         summary = Summary(warnings=list(p.warnings))
-        self.logw = None
         frames = None
         old_handlers = {}
         self.t0 = time.perf_counter()
@@ -595,9 +602,7 @@ def lockstep(prep: Prepared, latency: float = 3e-4, q0=None, faults=()) -> dict[
     start = np.zeros(b.model.dof) if q0 is None else np.asarray(q0, dtype=float)
     sim = _core.SimMotors(b.plant, b.disturbances, [m.as_tuple() for m in motors], start.tolist())
     for f in faults:
-        kw = {"silent": "silent_at", "error": "error_at", "stuck": "stuck_at"}[f.kind]
-        extra = {"error_bits": f.bits} if f.kind == "error" else {}
-        sim.set_fault(f.motor - 1, **{kw: f.at}, **extra)
+        f.apply(sim, len(motors))
     sc = prep.scenario
     n = b.model.dof
     rt.start(

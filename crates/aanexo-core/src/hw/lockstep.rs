@@ -67,9 +67,8 @@ pub fn run(
 #[cfg(test)]
 mod tests {
     use super::super::runtime::{RuntimeConfig, ROW_SCALARS};
-    use super::super::schedule::Schedule;
     use super::super::sim_motor::MotorFault;
-    use super::super::supervisor::{Cause, SafetyConfig};
+    use super::super::supervisor::Cause;
     use super::super::MotorConfig;
     use super::*;
     use crate::control::{AanConfig, AanController, SlidingMode, SmcParams, Trajectory};
@@ -81,14 +80,9 @@ mod tests {
     fn motors() -> Vec<MotorConfig> {
         (0..4)
             .map(|j| MotorConfig {
-                joint: j,
-                can_id: j as u8 + 1,
-                bus: 0,
-                kt: 2.09,
-                rated_torque: 9.0,
                 direction: if j % 2 == 0 { 1.0 } else { -1.0 },
                 zero_deg: 10.0 * j as f64,
-                brake: false,
+                ..MotorConfig::x8_v2(j)
             })
             .collect()
     }
@@ -112,23 +106,7 @@ mod tests {
         let ctrl = AanController::new(smc, tr, None, None, AanConfig::paper()).unwrap();
         let cfg = RuntimeConfig {
             motors: motors(),
-            n_buses: 1,
-            safety: SafetyConfig {
-                watchdog_s: 0.02,
-                comm_loss_ms: 50,
-                stop_ramp_s: 1.0,
-                soft_margin: 5f64.to_radians(),
-                max_following_error: 15f64.to_radians(),
-                overrun_streak: 50,
-                hold_kp: 20.0,
-                hold_kd: 2.0,
-            },
-            schedule: Schedule {
-                rate_hz: 250.0,
-                fine_every: 1,
-                status_every: 1,
-            },
-            velocity_bandwidth_hz: 25.0,
+            ..RuntimeConfig::paper()
         };
         let mut rt = Runtime::new(ctrl, cfg).unwrap();
         let f = [1.0 / 1.2; 4];

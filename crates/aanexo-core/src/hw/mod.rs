@@ -51,6 +51,22 @@ pub struct MotorConfig {
 }
 
 impl MotorConfig {
+    /// The paper's motor, an RMD-X8 1:9 V2 (Kt 2.09 N·m/A, rated 9 N·m), on `joint` with CAN id
+    /// `joint + 1`, bus 0, no offset (for Rust callers, tests and benchmarks; rig files say it
+    /// as data).
+    pub fn x8_v2(joint: usize) -> MotorConfig {
+        MotorConfig {
+            joint,
+            can_id: joint as u8 + 1,
+            bus: 0,
+            kt: 2.09,
+            rated_torque: 9.0,
+            direction: 1.0,
+            zero_deg: 0.0,
+            brake: false,
+        }
+    }
+
     pub fn validate(&self, what: &str) -> Result<(), String> {
         if !(1..=rmd::MAX_ID).contains(&self.can_id) {
             return Err(format!("{what}.can_id: must be 1..32, got {}", self.can_id));

@@ -27,6 +27,24 @@ pub struct RuntimeConfig {
     pub velocity_bandwidth_hz: f64,
 }
 
+impl RuntimeConfig {
+    /// The paper's four RMD-X8 1:9 V2 on one bus at the default 250 Hz, fine angles every tick,
+    /// one status read every 4 ticks, the rig file's safety defaults.
+    pub fn paper() -> RuntimeConfig {
+        RuntimeConfig {
+            motors: (0..4).map(MotorConfig::x8_v2).collect(),
+            n_buses: 1,
+            safety: SafetyConfig::defaults(),
+            schedule: Schedule {
+                rate_hz: 250.0,
+                fine_every: 1,
+                status_every: 4,
+            },
+            velocity_bandwidth_hz: 25.0,
+        }
+    }
+}
+
 /// The per-tick scalars of the log row; then, per joint, [`ROW_JOINT`].
 pub const ROW_SCALARS: [&str; 14] = [
     "t",

@@ -156,6 +156,21 @@ pub struct SafetyConfig {
 }
 
 impl SafetyConfig {
+    /// The rig file's defaults (docs/runtime.md): a 20 ms watchdog, a 50 ms comm-loss timeout,
+    /// a 1 s stop ramp, soft limits 5° inside, a 15° following-error bound, 25 misses in a row.
+    pub fn defaults() -> SafetyConfig {
+        SafetyConfig {
+            watchdog_s: 0.02,
+            comm_loss_ms: 50,
+            stop_ramp_s: 1.0,
+            soft_margin: 5f64.to_radians(),
+            max_following_error: 15f64.to_radians(),
+            overrun_streak: 25,
+            hold_kp: 20.0,
+            hold_kd: 2.0,
+        }
+    }
+
     pub fn validate(&self) -> Result<(), String> {
         let pos = |name: &str, v: f64| {
             if v.is_finite() && v > 0.0 {
@@ -483,14 +498,10 @@ mod tests {
             effort: 9.0,
         };
         let cfg = SafetyConfig {
-            watchdog_s: 0.02,
-            comm_loss_ms: 50,
-            stop_ramp_s: 1.0,
             soft_margin: 0.1,
             max_following_error: 0.3,
             overrun_streak: 3,
-            hold_kp: 20.0,
-            hold_kd: 2.0,
+            ..SafetyConfig::defaults()
         };
         Supervisor::new(cfg, vec![lim; 2], vec![9.0; 2]).unwrap()
     }
@@ -632,16 +643,7 @@ mod tests {
             velocity: 1.0,
             effort: 9.0,
         };
-        let motor = |joint| MotorConfig {
-            joint,
-            can_id: joint as u8 + 1,
-            bus: 0,
-            kt: 2.09,
-            rated_torque: 9.0,
-            direction: 1.0,
-            zero_deg: 0.0,
-            brake: false,
-        };
+        let motor = MotorConfig::x8_v2;
         let ok = Status1 {
             temperature: 30,
             brake_released: false,
