@@ -1,8 +1,12 @@
-"""The real-time loop on this machine: sessions on simulated RMD-X8 motors over python-can's
-virtual bus, at the default rate (250 Hz, one bus) and at 1 kHz (one motor a bus, four buses).
-Reports period jitter, wake-up latency and the tick's Python-side compute time (p50/p99/p99.9/
-max), deadline misses, late replies and CPU use (the whole process: loop, log writer and the
-simulated motors' threads).
+"""The real-time loop on this machine: sessions of ``paper-aan-s2`` (θ = 2.0) on simulated RMD-X8
+motors, at the default rate (250 Hz, one bus) and at 1 kHz (one motor a bus, four buses).
+
+The simulated motors run either in the session's own process on python-can's ``virtual`` bus
+(``aanexo run --motors sim``), or in a second process (``aanexo motors simulate``) on
+``udp_multicast`` buses with ``hop_limit = 0`` (nothing leaves this machine), as real motors would
+answer from outside the process. Reports period jitter, wake-up latency and the loop's Python-side
+time per tick (p50/p99/p99.9/max), deadline misses, late replies and the session process's CPU
+use (loop, log writer and, in-process, the motors' threads).
 
 Run: ``python benchmarks/runtime_soak.py [--seconds 60]``. Results go in benchmarks/RESULTS.md.
 """
@@ -11,7 +15,11 @@ from __future__ import annotations
 
 import argparse
 import os
+import random
 import resource
+import signal
+import subprocess
+import sys
 import tempfile
 import time
 
@@ -19,45 +27,80 @@ from aanexo.runtime.rig import Rig
 from aanexo.runtime.session import Session, prepare
 from aanexo.scenario import Scenario
 
-MOTORS = "".join(
-    f'[[motors]]\njoint = {j}\ncan_id = {j}\nmodel = "rmd-x8-v2"\nbus = {{bus{j}}}\n\n'
-    for j in range(1, 5)
-)
+
+def rig_text(buses: int, rate: float, interface: str) -> str:
+    text = ""
+    base = random.randint(20000, 40000)
+    for k in range(buses):
+        if interface == "virtual":
+            text += f'[[buses]]\ninterface = "virtual"\nchannel = "soak{k}"\n\n'
+        else:
+            text += (
+                f'[[buses]]\ninterface = "udp_multicast"\nchannel = "239.74.163.{10 + k}"\n'
+                f"options = {{ hop_limit = 0, port = {base + k} }}\n\n"
+            )
+    for j in range(1, 5):
+        text += f'[[motors]]\njoint = {j}\ncan_id = {j}\nmodel = "rmd-x8-v2"\n'
+        text += f"bus = {1 + (j - 1) % buses}\n\n"
+    return text + f"[runtime]\nrate_hz = {rate}\n"
 
 
-def rig(buses: int, rate: float) -> Rig:
-    text = "".join(
-        f'[[buses]]\ninterface = "virtual"\nchannel = "soak{k}"\nbitrate = 1000000\n\n'
-        for k in range(buses)
-    )
-    text += MOTORS.format(**{f"bus{j}": 1 + (j - 1) % buses for j in range(1, 5)})
-    status = 1 if buses == 1 else 4
-    text += f"[runtime]\nrate_hz = {rate}\nstatus_every = {status}\n"
-    return Rig.from_text(text, source=f"soak-{buses}-buses")
-
-
-def soak(rate: float, buses: int, seconds: float) -> None:
+def soak(rate: float, buses: int, seconds: float, interface: str) -> None:
     sc = Scenario.load("paper-aan-s2").with_overrides(
         {"controller.theta": 2.0, "trajectory.repeats": 1000}
     )
-    p = prepare(sc, rig(buses, rate), duration=seconds)
     with tempfile.TemporaryDirectory() as d:
-        s = Session(p, motors="sim", log=os.path.join(d, "soak.mcap"), status=None)
-        cpu0, wall0 = resource.getrusage(resource.RUSAGE_SELF), time.perf_counter()
-        summary = s.run()
-        cpu1, wall1 = resource.getrusage(resource.RUSAGE_SELF), time.perf_counter()
+        path = os.path.join(d, "rig.toml")
+        with open(path, "w") as f:
+            f.write(rig_text(buses, rate, interface))
+        p = prepare(sc, Rig.load(path), duration=seconds)
+        motors = None
+        if interface != "virtual":
+            motors = subprocess.Popen(
+                [
+                    sys.executable,
+                    "-m",
+                    "aanexo.cli",
+                    "motors",
+                    "simulate",
+                    path,
+                    "--scenario",
+                    "paper-aan-s2",
+                    "--duration",
+                    str(seconds + 30),
+                ],
+                stdout=subprocess.DEVNULL,
+                stdin=subprocess.DEVNULL,
+            )
+            time.sleep(3.0)
+        try:
+            s = Session(
+                p,
+                motors="sim" if motors is None else "can",
+                log=os.path.join(d, "soak.mcap"),
+                status=None,
+            )
+            cpu0, wall0 = resource.getrusage(resource.RUSAGE_SELF), time.perf_counter()
+            summary = s.run()
+            cpu1, wall1 = resource.getrusage(resource.RUSAGE_SELF), time.perf_counter()
+        finally:
+            if motors is not None:
+                motors.send_signal(signal.SIGINT)
+                motors.wait(timeout=10)
     cpu = (cpu1.ru_utime + cpu1.ru_stime - cpu0.ru_utime - cpu0.ru_stime) / (wall1 - wall0)
-    print(f"\n{rate:g} Hz, {buses} bus(es), {summary.ticks} ticks:")
+    where = "in-process, virtual" if motors is None else "another process, udp_multicast"
+    print(f"\n{rate:g} Hz, {buses} bus(es), motors {where}: {summary.ticks} ticks")
     for name, d in (
         ("period jitter", summary.period_us),
         ("wake-up", summary.wake_us),
-        ("tick compute", summary.compute_us),
+        ("loop per tick", summary.compute_us),
     ):
         print(f"  {name:14s} us: " + "  ".join(f"{k} {v:.0f}" for k, v in d.items()))
     print(
         f"  deadline misses {summary.misses} ({100 * summary.misses / summary.ticks:.3f} %), "
         f"late replies {summary.late_replies}, CPU {100 * cpu:.0f} % of one core, "
-        f"stop: {summary.cause}"
+        f"stop: {summary.cause}",
+        flush=True,
     )
 
 
@@ -65,8 +108,10 @@ def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--seconds", type=float, default=60.0)
     args = ap.parse_args()
-    soak(250.0, 1, args.seconds)
-    soak(1000.0, 4, args.seconds)
+    soak(250.0, 1, args.seconds, "virtual")
+    soak(250.0, 1, args.seconds, "udp_multicast")
+    soak(1000.0, 4, args.seconds, "udp_multicast")
+    soak(1000.0, 4, args.seconds, "virtual")
 
 
 if __name__ == "__main__":

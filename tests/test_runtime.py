@@ -280,3 +280,30 @@ def test_the_codec_from_python_matches_the_manual():
     assert _core.rmd_decode(0x141, status)[0] == "old"
     with pytest.raises(ValueError, match="can_id"):
         _core.rmd_request(33, 0x9A)
+
+
+def test_motors_scan_lists_who_answers(tmp_path, capsys):
+    from aanexo.runtime.bus import MotorServer, open_bus
+    from aanexo.runtime.rig import Bus
+    from aanexo.sim import build
+
+    channel = f"scan-{tmp_path.name}"
+    r = rig()
+    b = build(scenario())
+    motors = [m.as_tuple() for m in r.motors[:3]]  # joint 4's motor is missing
+    sim = _core.SimMotors(b.plant, b.disturbances, motors + [(3, 9, 0, 2.09, 9.0, 1, 0, False)],
+                          [0.0, 0.0, 0.0, 0.1])
+    server = MotorServer(sim, 4, [open_bus(Bus("virtual", channel))], None).start()
+    try:
+        path = tmp_path / "rig.toml"
+        path.write_text(RIG.replace('channel = "unused"', f'channel = "{channel}"'))
+        status = main(["motors", "scan", str(path)])
+    finally:
+        server.stop()
+    out, err = capsys.readouterr()
+    rows = [line.split() for line in out.splitlines()[1:]]
+    assert [row[1] for row in rows] == ["1", "2", "3", "9"]
+    assert rows[0][2:4] == ["V3", "X8-sim"] and rows[0][4] == "48.0"
+    assert float(rows[1][5]) == pytest.approx(-30.0)  # joint 2 at 0: its zero_deg
+    assert "(not in the rig)" in out.splitlines()[-1]
+    assert status == 2 and "joint 4: no answer from CAN id 4" in err

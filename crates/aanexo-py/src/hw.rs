@@ -89,8 +89,8 @@ fn cause_tuple(c: Cause) -> (u32, i64, u8, String) {
 /// The runtime's numeric core (aanexo-core `hw::Runtime`).
 #[pyclass(module = "aanexo._core", name = "Runtime")]
 pub struct PyRuntime {
-    inner: Runtime,
-    rx: Vec<Frame>,
+    pub(crate) inner: Runtime,
+    pub(crate) rx: Vec<Frame>,
 }
 
 #[pymethods]
@@ -277,7 +277,7 @@ fn state_name(s: State) -> &'static str {
 /// Simulated RMD-X8 motors on the engine's plant (aanexo-core `hw::SimMotors`).
 #[pyclass(module = "aanexo._core", name = "SimMotors")]
 pub struct PySimMotors {
-    inner: SimMotors,
+    pub(crate) inner: SimMotors,
 }
 
 #[pymethods]
@@ -430,7 +430,8 @@ fn rmd_request<'py>(
 
 /// Decode a frame: `("v3", id, kind, fields)` for a V3 reply, `("old", id, cmd, None)` for a frame
 /// on 0x140+id, None otherwise. Kinds: "feedback" (temperature °C, current A, speed dps, angle °),
-/// "angle" (degrees), "status" (temperature, brake released, voltage V, errors), "echo".
+/// "angle" (degrees), "status" (temperature, brake released, voltage V, errors), "model" (text),
+/// "echo" (the command).
 #[pyfunction]
 fn rmd_decode(py: Python<'_>, can_id: u16, data: &[u8]) -> PyResult<Option<Py<PyAny>>> {
     let mut d = [0u8; 8];
@@ -482,6 +483,11 @@ fn rmd_decode(py: Python<'_>, can_id: u16, data: &[u8]) -> PyResult<Option<Py<Py
                             .into_any()
                             .unbind(),
                     ),
+                    Reply::Model(m) => {
+                        let text = String::from_utf8_lossy(&m);
+                        let text = text.trim_end_matches(['\0', ' ']).to_string();
+                        ("model", text.into_pyobject(py)?.into_any().unbind())
+                    }
                     Reply::Echo(c) => ("echo", (c as u32).into_pyobject(py)?.into_any().unbind()),
                 };
                 Some(

@@ -126,8 +126,8 @@ def scan(args: argparse.Namespace) -> int:
             row.update(temperature=temp, voltage=volts, errors=errors, brake=brake)
         elif d[2] == "angle":
             row["angle"] = d[3]
-        elif d[2] == "echo" and data[0] == 0xB5:
-            row["model"] = data[1:8].decode("ascii", "replace").strip("\0 ")
+        elif d[2] == "model":
+            row["model"] = d[3]
     expected = {(m.bus - 1, m.can_id): m for m in rig.motors}
     print(f"{'bus':>3} {'id':>3}  {'protocol':10} {'model':8} {'volts':>6} {'angle':>9}  errors")
     for (bus, mid), r in sorted(found.items()):

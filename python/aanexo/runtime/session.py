@@ -436,6 +436,8 @@ class Session:
         wake = np.zeros(cap)
         compute = np.zeros(cap)
         starts = np.zeros(cap)
+        numbers = np.zeros(cap, dtype=np.int64)
+        i = 0  # ticks that ran (k counts deadlines, skipped ones too)
         col = {name: i for i, name in enumerate(p.names)}
         ie = [col[f"q{j + 1}"] for j in range(n)], [col[f"q_d{j + 1}"] for j in range(n)]
         it = [col[f"tau{j + 1}"] for j in range(n)]
@@ -477,8 +479,14 @@ class Session:
                 tx = rt.tick(t, frames.buf, n_rx, samples, late, row)
                 frames.send(tx)
                 end = self.clock()
-                if k < cap:
-                    wake[k], compute[k], starts[k] = begin - deadline, end - begin, begin
+                if i < cap:
+                    wake[i], compute[i], starts[i], numbers[i] = (
+                        begin - deadline,
+                        end - begin,
+                        begin,
+                        k,
+                    )
+                i += 1
                 miss_now = int(end > deadline + period)
                 miss = miss_now
                 summary.misses += miss_now
@@ -487,7 +495,7 @@ class Session:
                     np.maximum(max_err, np.abs(row[ie[0]] - row[ie[1]]), out=max_err)
                     np.maximum(max_tau, np.abs(row[it]), out=max_tau)
                 if self.logw is not None:
-                    per = (begin - starts[k - 1]) * 1e6 if 0 < k < cap else period * 1e6
+                    per = (begin - starts[i - 2]) * 1e6 if 1 < i <= cap else period * 1e6
                     self.logw.tick(
                         row.copy(), (per, (begin - deadline) * 1e6, (end - begin) * 1e6, miss_now)
                     )
@@ -527,11 +535,13 @@ class Session:
             sys.setswitchinterval(old_switch)
             if gc_was:
                 gc.enable()
-        m = min(k, cap)
-        summary.ticks = k
+        m = min(i, cap)
+        summary.ticks = i
         summary.duration_s = k * period
         w, c = wake[:m] * 1e6, compute[:m] * 1e6
-        per = np.abs(np.diff(starts[:m]) - period) * 1e6
+        # The period between ticks that ran one after the other (a skipped tick is a miss).
+        next_one = np.diff(numbers[:m]) == 1
+        per = np.abs(np.diff(starts[:m])[next_one] - period) * 1e6
         summary.period_us, summary.wake_us, summary.compute_us = (
             percentiles(per),
             percentiles(w),

@@ -4,7 +4,8 @@
 //!
 //! Only what a torque-controlled exoskeleton needs: torque (0xA1) and its feedback, the fine
 //! multi-turn angle (0x92), the two status reads (0x9A, 0x9C), shutdown (0x80) and stop (0x81),
-//! brake release and lock (0x77, 0x78) and the communication-loss timeout (0xB3). A motor that
+//! brake release and lock (0x77, 0x78), the communication-loss timeout (0xB3) and the model
+//! string (0xB5). A motor that
 //! answers a request on `0x140 + id` speaks the old protocol (V1.6x) and is refused.
 
 use super::Frame;
@@ -25,6 +26,7 @@ pub const CMD_STOP: u8 = 0x81;
 pub const CMD_BRAKE_RELEASE: u8 = 0x77;
 pub const CMD_BRAKE_LOCK: u8 = 0x78;
 pub const CMD_COMM_LOSS: u8 = 0xB3;
+pub const CMD_MODEL: u8 = 0xB5;
 
 /// Current resolution of 0xA1 and its feedback, A per LSB.
 pub const CURRENT_LSB_A: f64 = 0.01;
@@ -124,6 +126,8 @@ pub enum Reply {
     /// 0x92: output-shaft multi-turn angle, 0.01°.
     MultiTurnAngle(i32),
     Status1(Status1),
+    /// 0xB5: the motor's model, ASCII in DATA[1..7].
+    Model([u8; 7]),
     /// 0x80, 0x81, 0x77, 0x78, 0xB3 and anything else the runtime only needs acknowledged.
     Echo(u8),
 }
@@ -181,6 +185,11 @@ pub fn decode(frame: &Frame) -> Option<(u8, Reply)> {
             voltage: u16::from_le_bytes([d[4], d[5]]),
             errors: u16::from_le_bytes([d[6], d[7]]),
         }),
+        CMD_MODEL => {
+            let mut m = [0u8; 7];
+            m.copy_from_slice(&d[1..8]);
+            Reply::Model(m)
+        }
         c => Reply::Echo(c),
     };
     Some((id, reply))
@@ -207,6 +216,10 @@ pub fn encode_reply(bus: u8, id: u8, reply: &Reply) -> Frame {
             data[3] = s.brake_released as u8;
             data[4..6].copy_from_slice(&s.voltage.to_le_bytes());
             data[6..8].copy_from_slice(&s.errors.to_le_bytes());
+        }
+        Reply::Model(m) => {
+            data[0] = CMD_MODEL;
+            data[1..8].copy_from_slice(&m);
         }
         Reply::Echo(c) => data[0] = c,
     }
@@ -303,6 +316,10 @@ mod tests {
             let echo = frame(0x243, [b, 0, 0, 0, 0, 0, 0, 0]);
             assert_eq!(decode(&echo), Some((3, Reply::Echo(b))));
         }
+        // 0xB5: the model string.
+        let r = frame(0x241, [0xB5, b'X', b'8', b'-', b'V', b'2', 0, 0]);
+        assert_eq!(decode(&r), Some((1, Reply::Model(*b"X8-V2\0\0"))));
+        assert_eq!(encode_reply(0, 1, &Reply::Model(*b"X8-V2\0\0")), r);
         // 0xB3 with 50 ms: the u32 in DATA[4..7].
         assert_eq!(
             comm_loss_request(0, 1, 50).data,

@@ -318,7 +318,7 @@ impl Runtime {
                     self.fresh[m] = Some(mc.joint_angle(a as f64 * rmd::FINE_ANGLE_LSB_DEG));
                 }
                 Reply::Status1(s) => self.errors[m] = s.errors,
-                Reply::Echo(_) => {}
+                Reply::Model(_) | Reply::Echo(_) => {}
             }
         }
     }

@@ -8,7 +8,7 @@
 //! a time on it goes silent (no reply, commands lost), reports error bits (and stops executing
 //! 0xA1, as a faulted motor does), or its encoder sticks at the angle it had.
 //!
-//! Not modelled: the holding brake's mechanics (0x77/0x78 change only the reported state), 0x81's
+//! They call themselves `X8-sim` (0xB5). Not modelled: the holding brake's mechanics (0x77/0x78 change only the reported state), 0x81's
 //! speed loop (it is acknowledged and holds zero current), temperature and voltage (constant).
 
 use super::rmd::{self, Feedback, Reply, Status1};
@@ -265,6 +265,7 @@ impl SimMotors {
                 self.motors[m].comm_loss_ms = u32::from_le_bytes([d[4], d[5], d[6], d[7]]);
                 Reply::Echo(cmd)
             }
+            rmd::CMD_MODEL => Reply::Model(*b"X8-sim\0"),
             // 0x76 (reset) has no reply.
             0x76 => return None,
             c => Reply::Echo(c),

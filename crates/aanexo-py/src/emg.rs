@@ -1,0 +1,166 @@
+//! Bindings of the sEMG effort pipeline (aanexo-core `emg`).
+
+use super::{f64_slice, Pair};
+use aanexo_core::emg::{EffortConfig, EffortEstimator, EffortSample, MuscleEffort, QualityMonitor};
+use numpy::{IntoPyArray, PyArray1, PyArrayMethods};
+use pyo3::exceptions::PyValueError;
+use pyo3::prelude::*;
+
+/// The causal sEMG effort pipeline of one channel (aanexo-core `emg::MuscleEffort`).
+#[pyclass(module = "aanexo._core", name = "EffortPipeline")]
+pub(crate) struct PyEffort {
+    pub(crate) inner: MuscleEffort,
+}
+
+type EffortArrays<'py> = (
+    Bound<'py, PyArray1<f64>>,
+    Bound<'py, PyArray1<f64>>,
+    Bound<'py, PyArray1<f64>>,
+    Bound<'py, PyArray1<f64>>,
+    Bound<'py, PyArray1<bool>>,
+    Bound<'py, PyArray1<u32>>,
+);
+
+fn sos_rows(sos: Vec<Vec<f64>>) -> PyResult<Vec<[f64; 6]>> {
+    sos.into_iter()
+        .map(|r| {
+            <[f64; 6]>::try_from(r.as_slice())
+                .map_err(|_| PyValueError::new_err("sos: each section needs 6 coefficients"))
+        })
+        .collect()
+}
+
+/// Run `step` over the samples, writing the pipeline's arrays.
+fn collect_effort<'py>(
+    py: Python<'py>,
+    n: usize,
+    mut step: impl FnMut(usize) -> EffortSample,
+) -> EffortArrays<'py> {
+    // SAFETY: new C-contiguous arrays, every element written below before Python sees them.
+    unsafe {
+        let new = || PyArray1::<f64>::new(py, [n], false);
+        let (f, r, b, a) = (new(), new(), new(), new());
+        let c = PyArray1::<bool>::new(py, [n], false);
+        let q = PyArray1::<u32>::new(py, [n], false);
+        {
+            let (fs, rs) = (f.as_slice_mut().unwrap(), r.as_slice_mut().unwrap());
+            let (bs, als) = (b.as_slice_mut().unwrap(), a.as_slice_mut().unwrap());
+            let (cs, qs) = (c.as_slice_mut().unwrap(), q.as_slice_mut().unwrap());
+            for k in 0..n {
+                let s = step(k);
+                fs[k] = s.filtered;
+                rs[k] = s.rms;
+                bs[k] = s.beta;
+                als[k] = s.alpha;
+                cs[k] = s.calibrating;
+                qs[k] = s.quality;
+            }
+        }
+        (f, r, b, a, c, q)
+    }
+}
+
+#[pymethods]
+impl PyEffort {
+    #[new]
+    #[allow(clippy::too_many_arguments)]
+    #[pyo3(signature = (fs, sos, window, calibration, rails, flat_samples, flat_tol, gap_factor, holdoff))]
+    fn new(
+        fs: f64,
+        sos: Vec<Vec<f64>>,
+        window: usize,
+        calibration: usize,
+        rails: Option<(f64, f64)>,
+        flat_samples: usize,
+        flat_tol: f64,
+        gap_factor: f64,
+        holdoff: usize,
+    ) -> PyResult<Self> {
+        let cfg = EffortConfig {
+            fs,
+            window,
+            calibration,
+            rails,
+            flat_samples,
+            flat_tol,
+            gap_factor,
+            holdoff,
+        };
+        cfg.validate().map_err(PyValueError::new_err)?;
+        let inner = MuscleEffort::new(cfg, &sos_rows(sos)?).map_err(PyValueError::new_err)?;
+        Ok(PyEffort { inner })
+    }
+
+    fn reset(&mut self) {
+        self.inner.reset();
+    }
+
+    /// Push raw samples (and optional timestamps): (filtered, rms, beta, alpha, calibrating,
+    /// quality) for each.
+    #[pyo3(signature = (x, t = None))]
+    fn push<'py>(
+        &mut self,
+        py: Python<'py>,
+        x: &Bound<'py, PyArray1<f64>>,
+        t: Option<&Bound<'py, PyArray1<f64>>>,
+    ) -> PyResult<EffortArrays<'py>> {
+        let xs = f64_slice(x, "samples")?;
+        let ts = match t {
+            Some(t) => Some(f64_slice(t, "timestamps")?),
+            None => None,
+        };
+        if let Some(ts) = ts {
+            if ts.len() != xs.len() {
+                return Err(PyValueError::new_err(format!(
+                    "timestamps: expected {} values, got {}",
+                    xs.len(),
+                    ts.len()
+                )));
+            }
+        }
+        let inner = &mut self.inner;
+        Ok(collect_effort(py, xs.len(), |k| {
+            inner.push(xs[k], ts.map(|t| t[k]))
+        }))
+    }
+
+    /// The checks alone, from a fresh state: (values to filter, quality bits).
+    #[pyo3(signature = (x, t = None))]
+    fn check<'py>(
+        &self,
+        py: Python<'py>,
+        x: &Bound<'py, PyArray1<f64>>,
+        t: Option<&Bound<'py, PyArray1<f64>>>,
+    ) -> PyResult<Pair<'py, PyArray1<f64>, PyArray1<u32>>> {
+        let xs = f64_slice(x, "samples")?;
+        let ts = match t {
+            Some(t) => Some(f64_slice(t, "timestamps")?),
+            None => None,
+        };
+        let mut mon = QualityMonitor::new(self.inner.config());
+        let (mut c, mut q) = (Vec::with_capacity(xs.len()), Vec::with_capacity(xs.len()));
+        for k in 0..xs.len() {
+            let (v, f) = mon.step(xs[k], ts.map(|t| t[k]));
+            c.push(v);
+            q.push(f);
+        }
+        Ok((c.into_pyarray(py), q.into_pyarray(py)))
+    }
+
+    /// RMS, β and α from an already filtered signal and its raw quality bits, from a fresh state.
+    fn estimate<'py>(
+        &self,
+        py: Python<'py>,
+        filtered: &Bound<'py, PyArray1<f64>>,
+        quality: Vec<u32>,
+    ) -> PyResult<EffortArrays<'py>> {
+        let xs = f64_slice(filtered, "filtered")?;
+        if quality.len() != xs.len() {
+            return Err(PyValueError::new_err("quality: one value per sample"));
+        }
+        let mut est = EffortEstimator::new(self.inner.config());
+        Ok(collect_effort(py, xs.len(), |k| {
+            est.step(xs[k], quality[k])
+        }))
+    }
+}
