@@ -222,7 +222,7 @@ def test_a_real_time_session_logs_every_tick_and_every_sample(tmp_path):
     assert np.abs((t["q4"] - t["q_d4"])[run]).max() < 5e-2
     assert summary.misses < 0.01 * summary.ticks
     kinds = [e["kind"] for e in log["topics"]["/events"]]
-    assert kinds[0] == "start" and "summary" in kinds
+    assert kinds[0] == "start" and kinds[-1] == "summary"
 
 
 @pytest.mark.parametrize(
@@ -291,8 +291,9 @@ def test_motors_scan_lists_who_answers(tmp_path, capsys):
     r = rig()
     b = build(scenario())
     motors = [m.as_tuple() for m in r.motors[:3]]  # joint 4's motor is missing
-    sim = _core.SimMotors(b.plant, b.disturbances, motors + [(3, 9, 0, 2.09, 9.0, 1, 0, False)],
-                          [0.0, 0.0, 0.0, 0.1])
+    sim = _core.SimMotors(
+        b.plant, b.disturbances, motors + [(3, 9, 0, 2.09, 9.0, 1, 0, False)], [0.0, 0.0, 0.0, 0.1]
+    )
     server = MotorServer(sim, 4, [open_bus(Bus("virtual", channel))], None).start()
     try:
         path = tmp_path / "rig.toml"

@@ -345,7 +345,9 @@ class Session:
             probes.append((old, status, angle))
         problems = self.p.runtime.start_problems(probes)
         if problems:
-            raise SessionError("; ".join(problems))
+            raise SessionError(
+                "refusing to start (no torque was sent):\n  " + "\n  ".join(problems)
+            )
         return [a / 100.0 for (_, _, a) in probes]
 
     # --- the loop ---------------------------------------------------------------------------
@@ -416,13 +418,16 @@ class Session:
             if frames is not None:
                 frames.close()
             self.emg.close()
-        code, index, cat, text = rt.cause
-        summary.cause, summary.category, summary.state = text, cat, rt.state
-        summary.exit_status = EXIT_FAULT if cat == 0 else EXIT_END if code == 1 else EXIT_STOPPED
+            code, _, cat, text = rt.cause
+            summary.cause, summary.category, summary.state = text, cat, rt.state
+            summary.exit_status = (
+                EXIT_FAULT if cat == 0 else EXIT_END if code == 1 else EXIT_STOPPED
+            )
+            if self.logw is not None:
+                self.logw.event(summary.duration_s, "summary", " | ".join(summary.lines()))
+                self.logw.close()
         summary.events = self.events
         if self.logw is not None:
-            self.logw.event(summary.duration_s, "summary", " | ".join(summary.lines()))
-            self.logw.close()
             summary.log = str(self.log_path)
             summary.emg_samples = self.logw.counts["emg_samples"]
         return summary

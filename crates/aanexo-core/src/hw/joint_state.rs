@@ -13,6 +13,9 @@
 
 use std::f64::consts::TAU;
 
+/// Velocities below this (rad/s) are zero.
+pub const VELOCITY_FLOOR: f64 = 1e-12;
+
 #[derive(Clone, Debug)]
 pub struct JointEstimator {
     alpha: f64,
@@ -74,6 +77,11 @@ impl JointEstimator {
                     let r = y - self.q;
                     self.q += self.alpha * r;
                     self.v += self.beta / self.dt * r;
+                }
+                // At rest with a steady angle the velocity decays geometrically; flush it to zero
+                // long before it is subnormal (subnormal arithmetic is ~100x slower).
+                if self.v.abs() < VELOCITY_FLOOR {
+                    self.v = 0.0;
                 }
             }
         }
@@ -137,6 +145,17 @@ mod tests {
         assert!((q2 - (q + 0.004 * v)).abs() < 1e-15 && v2 == v);
         assert!(JointEstimator::new(0.004, 0.0).is_err());
         assert!(JointEstimator::new(0.004, 1000.0).is_err());
+    }
+
+    #[test]
+    fn a_joint_at_rest_reads_zero_velocity_not_subnormals() {
+        let mut est = JointEstimator::new(0.004, 25.0).unwrap();
+        est.step(Some(0.0));
+        est.step(Some(1e-4));
+        for _ in 0..5000 {
+            est.step(Some(1e-4));
+        }
+        assert_eq!(est.state().1, 0.0);
     }
 
     #[test]
