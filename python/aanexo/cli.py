@@ -139,6 +139,42 @@ def _emg_source(spec: str, channel, fs, duration: float, seed: int):
     return load(spec, channel=channel, fs=fs)
 
 
+def _emg_stream(args: argparse.Namespace) -> int:
+    import signal
+    import threading
+
+    from aanexo.emg.lsl import StreamFault, play
+
+    faults = [StreamFault.parse(f) for f in args.fault]
+    rec = _emg_source(args.source, None, args.fs, args.duration, args.seed)
+    if args.channel is not None:
+        rec = rec.channel(args.channel)
+    stop = threading.Event()
+    signal.signal(signal.SIGTERM, lambda *_: stop.set())
+    print(
+        f"streaming {rec.samples.shape[1]} channel(s) of {args.source} at {rec.fs:g} Hz as "
+        f"LSL '{args.name}' (type {args.type}){', looping' if args.loop else ''}; Ctrl-C stops",
+        flush=True,
+    )
+    try:
+        n = play(
+            rec.samples,
+            rec.fs,
+            args.name,
+            args.type,
+            args.chunk_ms,
+            args.loop,
+            faults,
+            rec.channels,
+            stop,
+        )
+    except KeyboardInterrupt:
+        stop.set()
+        n = None
+    print("stopped" if n is None else f"sent {n} samples", flush=True)
+    return 0
+
+
 def _emg_effort(args: argparse.Namespace) -> int:
     from aanexo.emg import NO_REFERENCE, MuscleEffort, describe_quality
 
@@ -301,8 +337,39 @@ def build_parser() -> argparse.ArgumentParser:
     )
     surf.set_defaults(func=_fis_surface)
 
-    emg = sub.add_parser("emg", help="muscle effort from sEMG recordings")
+    emg = sub.add_parser("emg", help="muscle effort from sEMG recordings; LSL streams")
     esub = emg.add_subparsers(dest="action", metavar="ACTION", required=True)
+    st = esub.add_parser(
+        "stream",
+        help="play a recording or synthetic:N as a live LSL stream (demos, tests, lab checks)",
+        description="An LSL outlet that plays SOURCE (any recording emg.load reads, or "
+        "synthetic:N) in real time, a chunk every --chunk-ms, with faults on request: "
+        "gap@T:S drops S seconds of samples, pause@T:S stops sending for S seconds and then "
+        "catches up, nan@T:S and flat@T:S corrupt them.",
+    )
+    st.add_argument("source", metavar="SOURCE", help="FILE or synthetic:N")
+    st.add_argument("--name", required=True, help="the LSL stream's name")
+    st.add_argument("--type", default="EMG", help="the LSL stream's type (default: EMG)")
+    st.add_argument("--chunk-ms", type=float, default=10.0, metavar="MS", help="default: 10")
+    st.add_argument("--loop", action="store_true", help="start again at the end")
+    st.add_argument("--channel", metavar="C", help="one channel only (index or name)")
+    st.add_argument("--fs", type=float, metavar="HZ", help="rate of a CSV without time column")
+    st.add_argument(
+        "--duration",
+        type=float,
+        default=90.0,
+        metavar="S",
+        help="length of a synthetic recording, s (default: 90)",
+    )
+    st.add_argument("--seed", type=int, default=0, help="seed of a synthetic recording")
+    st.add_argument(
+        "--fault",
+        action="append",
+        default=[],
+        metavar="KIND@T:S",
+        help="gap, pause, nan or flat from T s for S s (repeatable)",
+    )
+    st.set_defaults(func=_emg_stream)
     eff = esub.add_parser(
         "effort",
         help="effort alpha from a recording or a synthetic subject (Figure 3)",

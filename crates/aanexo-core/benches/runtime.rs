@@ -39,7 +39,7 @@ fn bench(c: &mut Criterion) {
         if k >= 1000 {
             ticks.push((t, rx.clone()));
         }
-        let tx = rt.tick(t, &rx, &[], false).to_vec();
+        let tx = rt.tick(t, &rx, &[], &[], false).to_vec();
         rx.clear();
         for f in &tx {
             rx.extend(sim.handle(t + 3e-4, f));
@@ -53,7 +53,7 @@ fn bench(c: &mut Criterion) {
             || start.clone(),
             |mut rt| {
                 for (t, rx) in &ticks {
-                    std::hint::black_box(rt.tick(*t, rx, &[], false).len());
+                    std::hint::black_box(rt.tick(*t, rx, &[], &[], false).len());
                 }
                 assert_eq!(rt.row()[2], 1.0, "still running");
             },

@@ -150,7 +150,7 @@ fn a_runtime_tick_allocates_nothing() {
     for k in 0..1000 {
         let t = k as f64 / 250.0;
         let n = count(|| {
-            let out = rt.tick(t, &rx, &[], false);
+            let out = rt.tick(t, &rx, &[], &[], false);
             tx.clear();
             tx.extend_from_slice(out);
         });

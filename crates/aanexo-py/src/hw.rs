@@ -157,8 +157,9 @@ impl PyRuntime {
     }
 
     #[allow(clippy::too_many_arguments)]
-    /// One tick: `rx` holds `n_rx` packed frames; `row` (float64, the row's width) is filled
-    /// with the log row. Returns the frames to send, packed.
+    /// One tick: `rx` holds `n_rx` packed frames; `emg` the sEMG samples that arrived and
+    /// `emg_t` their time stamps (or nothing); `row` (float64, the row's width) is filled with
+    /// the log row. Returns the frames to send, packed.
     fn tick<'py>(
         &mut self,
         py: Python<'py>,
@@ -166,6 +167,7 @@ impl PyRuntime {
         rx: &Bound<'py, PyByteArray>,
         n_rx: usize,
         emg: &Bound<'py, PyArray1<f64>>,
+        emg_t: &Bound<'py, PyArray1<f64>>,
         late: bool,
         row: &Bound<'py, PyArray1<f64>>,
     ) -> PyResult<Bound<'py, PyBytes>> {
@@ -182,7 +184,18 @@ impl PyRuntime {
         let samples = emg
             .as_slice()
             .map_err(|_| PyValueError::new_err("emg: must be contiguous"))?;
-        let tx = self.inner.tick(t, &self.rx, samples, late);
+        let emg_t = emg_t.readonly();
+        let times = emg_t
+            .as_slice()
+            .map_err(|_| PyValueError::new_err("emg_t: must be contiguous"))?;
+        if !times.is_empty() && times.len() != samples.len() {
+            return Err(PyValueError::new_err(format!(
+                "emg_t: {} time stamps for {} samples",
+                times.len(),
+                samples.len()
+            )));
+        }
+        let tx = self.inner.tick(t, &self.rx, samples, times, late);
         let out = pack(py, tx);
         let mut row = row.readwrite();
         row.as_slice_mut()

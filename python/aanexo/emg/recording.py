@@ -15,6 +15,25 @@ class RecordingError(ValueError):
     """A recording that cannot be loaded: the message names the file and what is wrong."""
 
 
+def channel_index(channels: list[str], which: str | int, source: str) -> int:
+    """The index of a channel given by index, exact name, or a unique part of its name
+    (case-insensitive); a :class:`RecordingError` naming ``source`` otherwise."""
+    if isinstance(which, int | np.integer):
+        if not 0 <= which < len(channels):
+            raise RecordingError(f"{source}: channel {which} out of range (0..{len(channels) - 1})")
+        return int(which)
+    s = str(which)
+    if s.isdigit() and s not in channels:
+        return channel_index(channels, int(s), source)
+    if s in channels:
+        return channels.index(s)
+    hits = [k for k, c in enumerate(channels) if s.lower() in c.lower()]
+    if len(hits) == 1:
+        return hits[0]
+    what = "matches several channels" if hits else "is not a channel"
+    raise RecordingError(f"{source}: '{s}' {what} (channels: {', '.join(channels)})")
+
+
 @dataclass
 class Recording:
     """Samples of shape ``(n, channels)`` at ``fs`` Hz, with channel names and units."""
@@ -43,22 +62,7 @@ class Recording:
 
     def channel_index(self, which: str | int) -> int:
         """A channel by index, exact name, or a unique part of its name (case-insensitive)."""
-        if isinstance(which, int | np.integer):
-            if not 0 <= which < len(self.channels):
-                raise RecordingError(
-                    f"{self.source}: channel {which} out of range (0..{len(self.channels) - 1})"
-                )
-            return int(which)
-        s = str(which)
-        if s.isdigit() and s not in self.channels:
-            return self.channel_index(int(s))
-        if s in self.channels:
-            return self.channels.index(s)
-        hits = [k for k, c in enumerate(self.channels) if s.lower() in c.lower()]
-        if len(hits) == 1:
-            return hits[0]
-        what = "matches several channels" if hits else "is not a channel"
-        raise RecordingError(f"{self.source}: '{s}' {what} (channels: {', '.join(self.channels)})")
+        return channel_index(self.channels, which, self.source)
 
     def select(self, which: str | int) -> Recording:
         """The recording of one channel."""

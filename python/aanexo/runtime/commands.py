@@ -79,6 +79,7 @@ def run(args: argparse.Namespace) -> int:
         prep,
         motors=args.motors,
         emg=args.emg,
+        emg_channel=args.emg_channel,
         log=None if args.log == "none" else log,
         faults=faults,
         realtime=not args.no_rt,
@@ -219,7 +220,13 @@ def register(sub) -> None:
     run_p.add_argument(
         "--emg",
         metavar="SOURCE",
-        help="synthetic:N, file:PATH or none (default: the scenario's [emg])",
+        help="synthetic:N, file:PATH, lsl:NAME (lsl:type=EMG, lsl:source_id=ID) or none "
+        "(default: the scenario's [emg])",
+    )
+    run_p.add_argument(
+        "--emg-channel",
+        metavar="C",
+        help="the sEMG channel of a live stream: index (0-based) or label (default: 0)",
     )
     run_p.add_argument("--rate", type=float, metavar="HZ", help="tick rate (default: the rig's)")
     run_p.add_argument(

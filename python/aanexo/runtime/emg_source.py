@@ -15,9 +15,13 @@ class EmgSource:
     name = "none"
     fs = 0.0
 
-    def take(self, t: float) -> tuple[np.ndarray, np.ndarray]:
-        """``(samples, session times)`` of the samples that arrived since the last call."""
-        return _EMPTY, _EMPTY
+    def start(self, origin: float) -> None:
+        """The session's time 0 is ``origin`` on ``time.perf_counter``'s clock."""
+
+    def take(self, t: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """``(samples, session times, stream time stamps)`` of the samples that arrived since
+        the last call; the stamps are empty for a source without its own clock."""
+        return _EMPTY, _EMPTY, _EMPTY
 
     def close(self) -> None:
         pass
@@ -35,18 +39,50 @@ class Played(EmgSource):
         self.name = name
         self.pos = 0
 
-    def take(self, t: float) -> tuple[np.ndarray, np.ndarray]:
+    def take(self, t: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         upto = min(len(self.x), int(np.floor(t * self.fs + 1e-9)) + 1)
         if upto <= self.pos:
-            return _EMPTY, _EMPTY
+            return _EMPTY, _EMPTY, _EMPTY
         k0, self.pos = self.pos, upto
-        return self.x[k0:upto], np.arange(k0, upto) / self.fs
+        return self.x[k0:upto], np.arange(k0, upto) / self.fs, _EMPTY
 
 
-def open_source(spec: str | None, sc: Scenario, built, duration: float) -> EmgSource:
-    """``none``, ``synthetic:N``, ``file:PATH``, or None for the scenario's own ``[emg]``."""
+class Live(EmgSource):
+    """A live stream (Lab Streaming Layer): :class:`aanexo.emg.lsl.LslInlet`."""
+
+    def __init__(self, spec: str, fs: float, channel):
+        from aanexo.emg.lsl import LslInlet
+
+        self.inlet = LslInlet(spec, fs, channel)
+        self.name, self.fs = self.inlet.name, self.inlet.fs
+
+    @property
+    def received(self) -> int:
+        return self.inlet.received
+
+    def start(self, origin: float) -> None:
+        self.inlet.start(origin)
+
+    def take(self, t: float):
+        return self.inlet.take(t)
+
+    def close(self) -> None:
+        self.inlet.close()
+
+
+def open_source(spec: str | None, sc: Scenario, built, duration: float, channel=None) -> EmgSource:
+    """``none``, ``synthetic:N``, ``file:PATH``, ``lsl:NAME`` (``lsl:type=EMG``,
+    ``lsl:source_id=ID``), or None for the scenario's own ``[emg]``."""
+    from aanexo.emg.recording import RecordingError
     from aanexo.sim import emg_recording
 
+    if spec is not None and spec.startswith("lsl:"):
+        if not sc.has_emg:
+            raise ScenarioError(f"--emg {spec}: the scenario has no [emg] table")
+        try:
+            return Live(spec, float(sc.raw["emg"]["fs"]), channel)
+        except RecordingError as e:
+            raise ScenarioError(f"--emg {e}") from None
     if spec is None:
         if not sc.has_emg:
             return EmgSource()
@@ -69,4 +105,4 @@ def open_source(spec: str | None, sc: Scenario, built, duration: float) -> EmgSo
                 f"{built.emg_fs:g} Hz (set emg.fs to match)"
             )
         return Played(rec.samples[:, 0].astype(float), rec.fs, spec)
-    raise ScenarioError(f"--emg: expected none, synthetic:N or file:PATH, got '{spec}'")
+    raise ScenarioError(f"--emg: expected none, synthetic:N, file:PATH or lsl:NAME, got '{spec}'")

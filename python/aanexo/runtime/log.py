@@ -6,7 +6,8 @@ Channels (JSON messages with a JSON schema, so Foxglove plots every field):
 - ``/tick``: one message per tick: the runtime's log row (``t``, ``state``, ``lambda``,
   ``alpha``, ``q1``…, ``tau1``…, ``current1``…) plus the loop's timing (``period_us``,
   ``wake_us``, ``compute_us``, ``miss``);
-- ``/emg``: per tick, the sEMG samples that arrived and their session times;
+- ``/emg``: per tick, the sEMG samples that arrived, their session times and (live streams) their
+  LSL time stamps;
 - ``/events``: the session's events (start, stops and their causes, faults, warnings).
 
 Attachments: ``scenario.toml``, ``rig.toml``, ``model.toml``; metadata ``session``: versions,
@@ -27,6 +28,23 @@ from typing import Any
 from mcap.writer import CompressionType, Writer
 
 FLUSH_S = 0.5
+# The /tick fields that are counts, codes or bit words (integers in the JSON).
+INTEGER_FIELDS = frozenset(
+    {
+        "tick",
+        "state",
+        "cause",
+        "cause_index",
+        "assist",
+        "emg_quality",
+        "fis_flags",
+        "calibrating",
+        "late",
+        "late_replies",
+        "rx_frames",
+        "miss",
+    }
+)
 
 
 def _schema(title: str, props: dict[str, str]) -> bytes:
@@ -52,24 +70,13 @@ class SessionLog:
         self.w = Writer(self.file, compression=CompressionType.ZSTD, chunk_size=4 << 20)
         self.w.start(profile="", library="aanexo")
         self.names = list(tick_names) + ["period_us", "wake_us", "compute_us", "miss"]
-        ints = {
-            "tick",
-            "state",
-            "cause",
-            "cause_index",
-            "assist",
-            "emg_quality",
-            "fis_flags",
-            "calibrating",
-            "late",
-            "late_replies",
-            "rx_frames",
-            "miss",
-        }
+        ints = INTEGER_FIELDS
         props = {n: ("integer" if n in ints else "number") for n in self.names}
         self.ch_tick = self._channel("/tick", "aanexo.Tick", props)
         self.ch_emg = self._channel(
-            "/emg", "aanexo.Emg", {"t": "number", "times": "array", "samples": "array"}
+            "/emg",
+            "aanexo.Emg",
+            {"t": "number", "times": "array", "stamps": "array", "samples": "array"},
         )
         self.ch_event = self._channel(
             "/events", "aanexo.Event", {"t": "number", "kind": "string", "text": "string"}
@@ -92,8 +99,8 @@ class SessionLog:
     def tick(self, row, timing: tuple[float, float, float, int]) -> None:
         self.q.put(("tick", row, timing))
 
-    def emg(self, t: float, times, samples) -> None:
-        self.q.put(("emg", t, times, samples))
+    def emg(self, t: float, times, stamps, samples) -> None:
+        self.q.put(("emg", t, times, stamps, samples))
 
     def event(self, t: float, kind: str, text: str) -> None:
         self.q.put(("event", t, kind, text))
@@ -108,18 +115,15 @@ class SessionLog:
             vals = [float(v) for v in row] + [timing[0], timing[1], timing[2], timing[3]]
             rec = {}
             for n, v in zip(self.names, vals, strict=True):
-                rec[n] = (
-                    int(v)
-                    if n in ("tick", "state", "cause", "assist", "miss")
-                    else (v if v == v else None)
-                )
+                rec[n] = int(v) if n in INTEGER_FIELDS else (v if v == v else None)
             stamp = self._stamp(vals[0])
             self.w.add_message(self.ch_tick, stamp, json.dumps(rec).encode(), stamp)
         elif kind == "emg":
-            _, t, times, samples = item
+            _, t, times, stamps, samples = item
             rec = {
                 "t": t,
                 "times": [float(x) for x in times],
+                "stamps": [float(x) for x in stamps],
                 "samples": [float(x) if x == x else None for x in samples],
             }
             self.counts["emg_samples"] += len(rec["samples"])

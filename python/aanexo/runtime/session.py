@@ -246,6 +246,7 @@ class Session:
         prep: Prepared,
         motors: str = "sim",
         emg: str | None = None,
+        emg_channel=None,
         log: str | Path | None = None,
         faults: list[Fault] | None = None,
         realtime: bool = True,
@@ -259,7 +260,9 @@ class Session:
         self.faults = faults or []
         if self.faults and motors != "sim":
             raise ScenarioError("--fault: only with --motors sim")
-        self.emg: EmgSource = open_source(emg, prep.scenario, prep.built, prep.duration + 60.0)
+        self.emg: EmgSource = open_source(
+            emg, prep.scenario, prep.built, prep.duration + 60.0, emg_channel
+        )
         self.log_path = Path(log) if log else None
         self.realtime = realtime
         self.status = status
@@ -461,6 +464,10 @@ class Session:
             self.event(0.0, "warning", note)
         t_start = self.clock() + 2 * SPIN_S
         self.loop_start = t_start
+        self.emg.start(self.t0 + t_start)
+        stale = float(p.scenario.raw["emg"]["stale_s"]) if p.scenario.has_emg else math.inf
+        last_sample = 0.0
+        silent = False
         try:
             while True:
                 deadline = t_start + k * period
@@ -479,9 +486,25 @@ class Session:
                     exception_at = math.inf
                     raise InjectedFault(f"fault injected at t = {t:.3f} s")
                 n_rx = frames.drain()
-                samples, times = self.emg.take(t)
+                samples, times, stamps = self.emg.take(t)
+                if len(samples):
+                    last_sample = t
+                    if silent:
+                        silent = False
+                        self.event(t, "emg", f"{self.emg.name}: samples again")
+                elif not silent and self.emg.fs and t - last_sample > stale:
+                    silent = True
+                    self.event(
+                        t,
+                        "emg",
+                        f"{self.emg.name}: no samples for {stale:g} s: "
+                        "full assistance until they come back",
+                    )
                 late = miss > 0
-                tx = rt.tick(t, frames.buf, n_rx, samples, late, row)
+                # A live stream's session times (on its sample count) let the pipeline flag
+                # lost samples; a recording's are regular and need no check.
+                timed = times if len(stamps) else stamps
+                tx = rt.tick(t, frames.buf, n_rx, samples, timed, late, row)
                 frames.send(tx)
                 end = self.clock()
                 if i < cap:
@@ -505,7 +528,7 @@ class Session:
                         row.copy(), (per, (begin - deadline) * 1e6, (end - begin) * 1e6, miss_now)
                     )
                     if len(samples):
-                        self.logw.emg(t, times, samples)
+                        self.logw.emg(t, times, stamps, samples)
                 state = rt.state
                 if state != state_prev:
                     code, index, cat, text = rt.cause
@@ -532,7 +555,7 @@ class Session:
             rt.request_stop(CAUSE_EXCEPTION)
             summary.exception = f"{type(e).__name__}: {e}"
             self.event(k * period, "exception", summary.exception)
-            tx = rt.tick(k * period, frames.buf, 0, np.zeros(0), False, row)
+            tx = rt.tick(k * period, frames.buf, 0, np.zeros(0), np.zeros(0), False, row)
             frames.send(tx)
         finally:
             if self.realtime:

@@ -64,6 +64,9 @@ pub struct TickOutput {
     pub fis_flags: u32,
     /// Why full assistance was used (0 if the fuzzy `λ` was).
     pub assist: u32,
+    /// The quality bits of every sEMG sample of this tick, or-ed (`effort.quality` is the
+    /// last sample's only).
+    pub emg_quality_seen: u32,
 }
 
 /// The controller.
@@ -184,7 +187,22 @@ impl AanController {
     /// One control tick at time `t` with the measured state and the sEMG samples received since
     /// the last tick. Returns the decision; `emg_filtered` holds the filtered samples.
     pub fn tick(&mut self, t: f64, q: &[f64], qd: &[f64], emg: &[f64]) -> &TickOutput {
+        self.tick_timed(t, q, qd, emg, &[])
+    }
+
+    /// As [`AanController::tick`], with each sEMG sample's time stamp (s, any clock) in
+    /// `emg_t` when it has one per sample: steps between them larger than the pipeline's gap
+    /// factor over its rate, or backwards, are flagged (a live stream that dropped samples).
+    pub fn tick_timed(
+        &mut self,
+        t: f64,
+        q: &[f64],
+        qd: &[f64],
+        emg: &[f64],
+        emg_t: &[f64],
+    ) -> &TickOutput {
         let n = self.dof();
+        let timed = emg_t.len() == emg.len();
         self.trajectory.sample(
             t,
             &mut self.out.q_des,
@@ -192,10 +210,12 @@ impl AanController {
             &mut self.out.qdd_des,
         );
         self.emg_filtered.clear();
+        self.out.emg_quality_seen = 0;
         if let Some(est) = self.effort.as_mut() {
-            for &x in emg {
-                let s = est.push(x, None);
+            for (i, &x) in emg.iter().enumerate() {
+                let s = est.push(x, if timed { Some(emg_t[i]) } else { None });
                 self.emg_filtered.push(s.filtered);
+                self.out.emg_quality_seen |= s.quality;
                 self.out.effort = Some(s);
             }
             if !emg.is_empty() {

@@ -47,7 +47,7 @@ pub fn run(
         };
         let from = emg_pos.min(upto);
         emg_pos = upto;
-        let tx = rt.tick(t, &rx, &emg[from..upto], false);
+        let tx = rt.tick(t, &rx, &emg[from..upto], &[], false);
         let arrive = t + latency;
         for f in tx {
             if let Some(r) = sim.handle(arrive, f) {

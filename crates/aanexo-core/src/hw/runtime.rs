@@ -324,9 +324,16 @@ impl Runtime {
     }
 
     /// One tick at session time `t` with the frames received since the last one, the sEMG
-    /// samples that arrived, and whether this tick missed its deadline. Returns the frames to
-    /// send now; [`Runtime::row`] holds the log row.
-    pub fn tick(&mut self, t: f64, rx: &[Frame], emg: &[f64], late: bool) -> &[Frame] {
+    /// samples that arrived (with their time stamps in `emg_t`, or none), and whether this tick
+    /// missed its deadline. Returns the frames to send now; [`Runtime::row`] holds the log row.
+    pub fn tick(
+        &mut self,
+        t: f64,
+        rx: &[Frame],
+        emg: &[f64],
+        emg_t: &[f64],
+        late: bool,
+    ) -> &[Frame] {
         self.tx.clear();
         self.decode(rx);
         let n = self.dof();
@@ -340,7 +347,7 @@ impl Runtime {
             self.q[j] = q;
             self.qd[j] = v;
         }
-        let out = self.ctrl.tick(t, &self.q, &self.qd, emg);
+        let out = self.ctrl.tick_timed(t, &self.q, &self.qd, emg, emg_t);
         self.tau_ctrl.copy_from_slice(&out.tau);
         if t >= self.nan_at {
             self.tau_ctrl[0] = f64::NAN;
@@ -405,8 +412,13 @@ impl Runtime {
         }
         let (cause, index) = self.sup.cause().code();
         let out = &self.ctrl.out;
+        // The row's quality word: every sample of this tick's bits (a gap flags one sample).
         let (alpha, quality, cal) = match out.effort {
-            Some(s) => (s.alpha, s.quality as f64, s.calibrating as u8 as f64),
+            Some(s) => (
+                s.alpha,
+                (s.quality | out.emg_quality_seen) as f64,
+                s.calibrating as u8 as f64,
+            ),
             None => (f64::NAN, 0.0, 0.0),
         };
         let r = &mut self.row;

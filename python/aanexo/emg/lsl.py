@@ -1,0 +1,282 @@
+"""Live sEMG over Lab Streaming Layer (pylsl): an inlet the runtime reads, and an outlet that
+plays a recording in real time (``aanexo emg stream``).
+
+Delsys Trigno, Noraxon, Cometa, OpenBCI, BITalino and most research amplifiers publish over LSL.
+The inlet resolves a stream by name, type or source id, picks one channel by index or label,
+refuses a nominal rate other than the pipeline's, and pulls chunks in a thread. Each sample keeps
+its LSL time stamp (clock-synchronised by liblsl, kept monotonic) and gets a session time from
+the sample count: ``1/fs`` after the one before it, unless its stamp jumped more than
+``GAP_TOLERANCE_S`` past that (samples were lost), where the session time jumps with it — so the
+pipeline flags the gap. (liblsl's de-jittering is off: it smooths a lost stretch away.) Session
+times are the stamps minus the offset between LSL's clock and the session's, measured at start.
+Tests keep discovery on this machine with an ``LSLAPICFG`` file (``tests/data/lsl_api.cfg``).
+"""
+
+from __future__ import annotations
+
+import threading
+import time
+from collections import deque
+from dataclasses import dataclass
+
+import numpy as np
+
+from aanexo.emg.recording import RecordingError, channel_index
+
+KEYS = ("name", "type", "source_id")
+# Larger steps between two samples' stamps than 1/fs plus this are lost samples (a gap); smaller
+# ones are the outlet's push jitter.
+GAP_TOLERANCE_S = 0.02
+
+
+def parse_spec(spec: str) -> tuple[str, str]:
+    """``lsl:NAME``, ``lsl:type=EMG``, ``lsl:source_id=ID`` → (property, value)."""
+    body = spec.split(":", 1)[1] if spec.startswith("lsl:") else spec
+    key, eq, value = body.partition("=")
+    if not eq:
+        key, value = "name", body
+    if key not in KEYS or not value:
+        raise RecordingError(f"{spec}: expected lsl:NAME, lsl:type=TYPE or lsl:source_id=ID")
+    return key, value
+
+
+def _describe(info) -> str:
+    return (
+        f"{info.name()} (type {info.type()}, {info.channel_count()} ch, "
+        f"{info.nominal_srate():g} Hz, source_id '{info.source_id()}')"
+    )
+
+
+def channel_labels(info) -> list[str]:
+    """The stream's channel labels from its metadata, or ``ch1``… when it has none."""
+    labels = []
+    ch = info.desc().child("channels").child("channel")
+    while not ch.empty() and len(labels) < info.channel_count():
+        labels.append(ch.child_value("label") or f"ch{len(labels) + 1}")
+        ch = ch.next_sibling()
+    return (
+        labels
+        if len(labels) == info.channel_count()
+        else [f"ch{k + 1}" for k in range(info.channel_count())]
+    )
+
+
+def resolve(spec: str, timeout: float = 5.0):
+    """The stream a spec names; a :class:`RecordingError` naming what was looked for and what
+    streams exist when there is none."""
+    import pylsl
+
+    key, value = parse_spec(spec)
+    found = pylsl.resolve_byprop(key, value, minimum=1, timeout=timeout)
+    if not found:
+        seen = pylsl.resolve_streams(wait_time=min(1.0, timeout))
+        names = ", ".join(_describe(s) for s in seen) or "none"
+        raise RecordingError(
+            f"{spec}: no LSL stream with {key} = '{value}' within {timeout:g} s "
+            f"(streams seen: {names})"
+        )
+    return found[0]
+
+
+class LslInlet:
+    """One channel of an LSL stream, pulled in a background thread.
+
+    :meth:`take` returns ``(samples, session_times, lsl_stamps)`` of the samples due by a session
+    time, in order, each once; the session times are the ones the pipeline checks for gaps.
+    ``fs`` is checked against the stream's nominal rate."""
+
+    def __init__(self, spec: str, fs: float, channel=None, timeout: float = 5.0):
+        import pylsl
+
+        info = resolve(spec, timeout)
+        rate = info.nominal_srate()
+        if rate <= 0:
+            raise RecordingError(f"{spec}: {_describe(info)} has an irregular rate; need {fs:g} Hz")
+        if abs(rate - fs) > 1e-6 * fs:
+            raise RecordingError(
+                f"{spec}: the stream runs at {rate:g} Hz but the sEMG pipeline at {fs:g} Hz "
+                f"(set emg.fs = {rate:g} in the scenario; aanexo does not resample)"
+            )
+        self.name = f"lsl:{info.name()}"
+        self.fs = float(rate)
+        self.labels = channel_labels(info)
+        self.channel = 0 if channel is None else channel_index(self.labels, channel, spec)
+        flags = pylsl.proc_clocksync | pylsl.proc_monotonize
+        self.inlet = pylsl.StreamInlet(info, max_buflen=60, processing_flags=flags)
+        self.inlet.open_stream(timeout=timeout)
+        self.clock = pylsl.local_clock
+        self.offset = self._offset()
+        self.origin = 0.0
+        self.pending: deque = deque()
+        self.lock = threading.Lock()
+        self.stop_evt = threading.Event()
+        self.received = 0
+        self.last_stamp = -np.inf
+        self.regular = 0.0
+        self.thread = threading.Thread(target=self._pull, daemon=True, name="lsl-inlet")
+        self.thread.start()
+
+    def _offset(self) -> float:
+        """LSL's clock minus the monotonic clock (the smallest of a few tight readings)."""
+        best, off = np.inf, 0.0
+        for _ in range(15):
+            a = time.perf_counter()
+            lsl = self.clock()
+            b = time.perf_counter()
+            if b - a < best:
+                best, off = b - a, lsl - 0.5 * (a + b)
+        return off
+
+    def start(self, origin: float) -> None:
+        """Session time 0 is ``origin`` on the monotonic clock (``time.perf_counter``)."""
+        self.origin = origin
+        self.offset = 0.9 * self.offset + 0.1 * self._offset()
+
+    def _pull(self) -> None:
+        while not self.stop_evt.is_set():
+            try:
+                chunk, stamps = self.inlet.pull_chunk(timeout=0.02)
+            except Exception:  # noqa: BLE001 - a lost stream: liblsl recovers, we keep trying
+                time.sleep(0.05)
+                continue
+            if stamps:
+                x = np.asarray(chunk, dtype=float)[:, self.channel]
+                raw = np.asarray(stamps, dtype=float)
+                with self.lock:
+                    self.pending.append((x, raw, self._regular(raw)))
+                    self.received += len(stamps)
+
+    def _regular(self, raw: np.ndarray) -> np.ndarray:
+        """Stamps on the sample count: 1/fs apart, jumping only where the raw stamps jump by
+        more than the tolerance (a gap) — or the first sample."""
+        out = np.empty_like(raw)
+        period = 1.0 / self.fs
+        for i, s in enumerate(raw):
+            if s - self.last_stamp > period + GAP_TOLERANCE_S:
+                self.regular = s
+            else:
+                self.regular += period
+            self.last_stamp = s
+            out[i] = self.regular
+        return out
+
+    def take(self, t: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        with self.lock:
+            parts = list(self.pending)
+            self.pending.clear()
+        if not parts:
+            return _EMPTY, _EMPTY, _EMPTY
+        x, raw, regular = (np.concatenate([p[k] for p in parts]) for k in range(3))
+        session = regular - self.offset - self.origin
+        due = session <= t + 1e-9
+        if not due.all():  # a sample stamped in the future waits for its tick
+            with self.lock:
+                self.pending.appendleft((x[~due], raw[~due], regular[~due]))
+            x, raw, session = x[due], raw[due], session[due]
+        return x, session, raw
+
+    def close(self) -> None:
+        self.stop_evt.set()
+        self.thread.join(timeout=1.0)
+        self.inlet.close_stream()
+
+
+_EMPTY = np.zeros(0)
+
+
+@dataclass
+class StreamFault:
+    """A fault an outlet plays (``--fault``): ``gap`` drops the samples (a hole in the time
+    stamps), ``pause`` sends nothing and then goes on where it stopped, ``nan`` sends NaN,
+    ``flat`` repeats one value (an electrode off)."""
+
+    kind: str
+    at: float
+    length: float
+
+    @classmethod
+    def parse(cls, spec: str) -> StreamFault:
+        try:
+            kind, _, rest = spec.partition("@")
+            at, _, length = rest.partition(":")
+            if kind in ("gap", "pause", "nan", "flat"):
+                return cls(kind, float(at), float(length))
+        except ValueError:
+            pass
+        raise RecordingError(f"--fault: expected gap|pause|nan|flat@T:SECONDS, got '{spec}'")
+
+
+def play(
+    samples: np.ndarray,
+    fs: float,
+    name: str,
+    stype: str = "EMG",
+    chunk_ms: float = 10.0,
+    loop: bool = False,
+    faults: list[StreamFault] | None = None,
+    labels: list[str] | None = None,
+    stop: threading.Event | None = None,
+    sent: list | None = None,
+) -> int:
+    """Play ``samples`` (shape ``(n, channels)``) on an LSL outlet in real time, a chunk every
+    ``chunk_ms``; returns how many samples were pushed. ``sent`` (a list) collects
+    ``(first index, chunk)`` of every chunk pushed, for tests."""
+    import pylsl
+
+    x = np.atleast_2d(np.asarray(samples, dtype=float))
+    if x.shape[0] == 1 and x.shape[1] > 1:
+        x = x.T
+    n, m = x.shape
+    info = pylsl.StreamInfo(name, stype, m, fs, pylsl.cf_double64, f"aanexo-{name}")
+    chans = info.desc().append_child("channels")
+    for k in range(m):
+        c = chans.append_child("channel")
+        c.append_child_value("label", labels[k] if labels else f"ch{k + 1}")
+        c.append_child_value("unit", "V")
+        c.append_child_value("type", "EMG")
+    outlet = pylsl.StreamOutlet(info, chunk_size=max(1, int(round(chunk_ms * fs / 1000))))
+    faults = faults or []
+    t0 = time.perf_counter()
+    pos = 0  # next sample of the recording
+    clock = 0.0  # stream time of the next sample (a pause holds it, a gap skips it)
+    pushed = 0
+    paused_until = -1.0
+    while stop is None or not stop.is_set():
+        now = time.perf_counter() - t0
+        due = int(np.floor(now * fs)) + 1
+        start = int(round(clock * fs))
+        if due > start:
+            k = due - start
+            for f in faults:
+                if f.kind == "pause" and f.at <= now < f.at + f.length:
+                    paused_until = f.at + f.length
+            if now < paused_until:
+                time.sleep(chunk_ms / 1000)
+                continue
+            idx = (pos + np.arange(k)) % n if loop else pos + np.arange(min(k, n - pos))
+            if not len(idx):
+                break
+            chunk = x[idx].copy()
+            t_chunk = (start + np.arange(len(idx))) / fs
+            keep = np.ones(len(idx), dtype=bool)
+            for f in faults:
+                inside = (t_chunk >= f.at) & (t_chunk < f.at + f.length)
+                if f.kind == "gap":
+                    keep &= ~inside
+                elif f.kind == "nan":
+                    chunk[inside] = np.nan
+                elif f.kind == "flat":
+                    chunk[inside] = x[int(f.at * fs) % n]
+            if keep.any():
+                # liblsl stamps the last sample now and the others 1/fs apart before it.
+                outlet.push_chunk(chunk[keep].tolist(), pylsl.local_clock())
+                if sent is not None:
+                    sent.append((int(idx[keep][0]), chunk[keep]))
+                pushed += int(keep.sum())
+            pos += len(idx)
+            clock = (start + len(idx)) / fs
+            if not loop and pos >= n:
+                break
+        time.sleep(chunk_ms / 1000)
+    del outlet
+    return pushed

@@ -1,0 +1,138 @@
+"""Live sEMG over Lab Streaming Layer: an outlet inside the test plays a recording, the runtime
+on simulated motors takes it. Discovery stays on this machine (``conftest.py``)."""
+
+from __future__ import annotations
+
+import threading
+import time
+import uuid
+
+import numpy as np
+import pytest
+from test_runtime import RIG, rig, scenario
+
+from aanexo import _core
+from aanexo.cli import main
+from aanexo.emg import MuscleEffort, synthetic
+from aanexo.emg.lsl import StreamFault, play
+from aanexo.fuzzy import load_fis
+from aanexo.runtime.log import read_log
+from aanexo.runtime.session import Session, prepare
+
+
+class Outlet:
+    """An LSL outlet playing a recording in a thread, for the length of a ``with``."""
+
+    def __init__(self, x: np.ndarray, fs: float, faults=()):
+        self.name = f"aanexo-test-{uuid.uuid4().hex[:8]}"
+        self.x, self.fs, self.faults = x, fs, list(faults)
+        self.sent: list = []
+        self.stop = threading.Event()
+
+    def __enter__(self):
+        self.thread = threading.Thread(
+            target=play,
+            args=(
+                self.x,
+                self.fs,
+                self.name,
+                "EMG",
+                10.0,
+                False,
+                self.faults,
+                None,
+                self.stop,
+                self.sent,
+            ),
+            daemon=True,
+        )
+        self.thread.start()
+        time.sleep(0.3)
+        return self
+
+    def __exit__(self, *exc):
+        self.stop.set()
+        self.thread.join(timeout=5)
+
+
+def test_no_stream_is_exit_2_naming_what_was_looked_for(tmp_path, capsys):
+    rec = synthetic(1, 30.0)
+    p = tmp_path / "rig.toml"
+    p.write_text(RIG)
+    with Outlet(rec.samples, rec.fs) as other:
+        status = main(
+            [
+                "run",
+                "paper-aan-s1",
+                "--rig",
+                str(p),
+                "--motors",
+                "sim",
+                "--emg",
+                "lsl:nobody-streams-this",
+                "--log",
+                "none",
+            ]
+        )
+    err = [e for e in capsys.readouterr().err.splitlines() if e.startswith("aanexo: error")]
+    assert status == 2 and len(err) == 1
+    assert "name = 'nobody-streams-this'" in err[0] and other.name in err[0]
+
+
+def test_a_live_session_logs_every_sample_and_alpha_lambda_recompute_from_the_log(tmp_path):
+    rec = synthetic(2, 30.0)
+    faults = [StreamFault.parse("gap@2.0:0.2"), StreamFault.parse("pause@3.5:0.6")]
+    sc = scenario("paper-aan-s2", **{"emg.calibration_s": 1.0})
+    with Outlet(rec.samples, rec.fs, faults) as out:
+        p = prepare(sc, rig(), duration=5.5)
+        s = Session(p, motors="sim", emg=f"lsl:{out.name}", log=tmp_path / "s.mcap", status=None)
+        summary = s.run()
+    assert summary.exit_status == 0
+    log = read_log(tmp_path / "s.mcap")
+    emg = log["topics"]["/emg"]
+    x = np.concatenate([m["samples"] for m in emg])
+    times = np.concatenate([m["times"] for m in emg])
+    # Exactly what the outlet sent, in order, none twice: a run of its chunks.
+    sent = np.concatenate([c[:, 0] for _, c in out.sent])
+    first = int(np.flatnonzero(sent == x[0])[0])
+    assert np.array_equal(x, sent[first : first + len(x)])
+    # Every sample received up to the last tick is in the log (the rest came after it).
+    after = sum(len(p[0]) for p in s.emg.inlet.pending)
+    assert len(x) + after == s.emg.received
+    ticks = log["topics"]["/tick"]
+    t = np.array([r["t"] for r in ticks])
+    alpha = np.array([np.nan if r["alpha"] is None else r["alpha"] for r in ticks])
+    lam = np.array([r["lambda"] for r in ticks])
+    assist = np.array([r["assist"] for r in ticks])
+    quality = np.array([r["emg_quality"] for r in ticks])
+    # alpha offline from the logged samples and stamps, with the scenario's pipeline.
+    e = sc.raw["emg"]
+    pipe = MuscleEffort(
+        2000.0, band=tuple(e["band"]), window_s=e["window_s"], calibration_s=e["calibration_s"]
+    ).pipeline()
+    _, _, _, a_off, _, q_off = pipe.push(x, times)
+    per_tick = np.array([len(m["samples"]) for m in emg])
+    tick_of_msg = np.searchsorted(t, [m["t"] for m in emg])
+    last = np.cumsum(per_tick) - 1
+    for k, i in zip(tick_of_msg, last, strict=True):
+        assert alpha[k] == pytest.approx(a_off[i], abs=1e-12)
+    # lambda: the fuzzy system at (e4, 100 alpha) wherever the effort was trusted.
+    fis = load_fis("paper")
+    e4 = np.array([r["q4"] - r["q_d4"] for r in ticks])
+    used = assist == 0
+    assert used.sum() > 200
+    lam_off = fis.evaluate(np.column_stack([e4[used], 100 * alpha[used]]))
+    assert np.allclose(lam[used], np.ravel(lam_off), atol=1e-12, rtol=0)
+    # The dropped stretch is flagged (a gap in the stamps) once, with full assistance. Its
+    # session time says where the outlet's clock (which started first) stands.
+    gap = (quality & _core.EMG_GAP) != 0
+    assert gap.sum() == 1 and lam[gap][0] == 15
+    shift = t[gap][0] - 2.2  # the first sample after the gap was the outlet's 2.2 s
+    # The paused outlet: full assistance within stale_s of its last sample, then back.
+    stop = 3.5 + shift
+    silent = (t > stop + 0.05 + 0.02) & (t < stop + 0.55)
+    assert silent.sum() > 100
+    assert (lam[silent] == 15).all() and (assist[silent] & _core.ASSIST_EMG_FAULT).all()
+    assert (lam[t > stop + 0.6 + 0.3] < 15).any()
+    kinds = [ev["text"] for ev in log["topics"]["/events"] if ev["kind"] == "emg"]
+    assert any("no samples" in k for k in kinds) and any("samples again" in k for k in kinds)
