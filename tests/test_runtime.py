@@ -3,6 +3,7 @@ motors (lock-step and in real time over python-can's virtual bus) and every faul
 
 from __future__ import annotations
 
+import json
 import math
 
 import numpy as np
@@ -308,3 +309,43 @@ def test_motors_scan_lists_who_answers(tmp_path, capsys):
     assert float(rows[1][5]) == pytest.approx(-30.0)  # joint 2 at 0: its zero_deg
     assert "(not in the rig)" in out.splitlines()[-1]
     assert status == 2 and "joint 4: no answer from CAN id 4" in err
+
+
+def test_session_report_export_and_replay_from_the_log_alone(tmp_path, capsys):
+    summary, log, s = session(tmp_path, "paper-aan-s2", duration=3.0)
+    path = str(tmp_path / "s.mcap")
+    assert main(["session", "report", path, "--out", str(tmp_path / "rep")]) == 0
+    rep = tmp_path / "rep"
+    text = (rep / "report.md").read_text()
+    figs = sorted(p.name for p in (rep / "figures").iterdir())
+    for name in (
+        "paper-aan-s2_errors.png",
+        "paper-aan-s2_torques.png",
+        "paper-aan-s2_aan.png",
+        "paper-aan-s2_effort.png",
+        "timing.png",
+        "quality_and_state.png",
+    ):
+        assert name in figs and (rep / "figures" / name).stat().st_size > 10_000
+        assert f"figures/{name}" in text
+    m = json.loads((rep / "metrics.json").read_text())["session"]
+    t = ticks(log)
+    run = t["state"] <= 1
+    for j in range(4):
+        e = (t[f"q{j + 1}"] - t[f"q_d{j + 1}"])[run]
+        assert m["metrics"]["error_max"][j] == e.max() and m["metrics"]["error_min"][j] == e.min()
+        assert m["metrics"]["torque_max"][j] == t[f"tau{j + 1}"][run].max()
+    assert m["metrics"]["lambda_mean"] == pytest.approx(t["lambda"][run].mean(), abs=1e-12)
+    assert m["timing"]["ticks"] == summary.ticks and m["timing"]["misses"] == summary.misses
+    assert set(m["metrics"]) >= {"chattering_index", "in_band_fraction", "full_assistance_fraction"}
+    assert main(["session", "export", path, "--csv", str(tmp_path / "csv")]) == 0
+    rows = np.loadtxt(tmp_path / "csv" / "ticks.csv", delimiter=",", skiprows=1)
+    assert rows.shape[0] == summary.ticks and np.array_equal(rows[:, 1], t["tick"])
+    samples = np.loadtxt(tmp_path / "csv" / "emg.csv", delimiter=",", skiprows=1)
+    assert len(samples) == sum(len(msg["samples"]) for msg in log["topics"]["/emg"])
+    capsys.readouterr()
+    assert main(["session", "replay", path, "--json", str(tmp_path / "r.json")]) == 0
+    r = json.loads((tmp_path / "r.json").read_text())
+    assert r["ticks"] > 0.9 * run.sum() and max(r["max_abs_rad"]) < 0.05
+    assert "joint 4: simulation vs session" in capsys.readouterr().out
+    assert main(["session", "report", str(tmp_path / "none.mcap"), "--out", "x"]) == 2

@@ -203,6 +203,41 @@ def simulate_motors(args: argparse.Namespace) -> int:
     return 0
 
 
+def session_report(args: argparse.Namespace) -> int:
+    from aanexo.runtime.review import report
+
+    print(f"wrote {report(args.log, args.out)} (metrics.json and figures/ beside it)")
+    return 0
+
+
+def session_export(args: argparse.Namespace) -> int:
+    from aanexo.runtime.review import export
+
+    for p in export(args.log, args.csv):
+        print(f"wrote {p}")
+    return 0
+
+
+def session_replay(args: argparse.Namespace) -> int:
+    import json
+
+    from aanexo.runtime.review import replay
+
+    r = replay(args.log)
+    print(f"replayed {r['ticks']} ticks in simulation (lock-step, simulated motors):")
+    for j, (mx, rms, err) in enumerate(
+        zip(r["max_abs_rad"], r["rms_rad"], r["real_error_max_rad"], strict=True)
+    ):
+        print(
+            f"  joint {j + 1}: simulation vs session max {1e3 * mx:.2f} mrad, RMS "
+            f"{1e3 * rms:.2f} mrad (the session's own max error {1e3 * err:.2f} mrad)"
+        )
+    if args.json:
+        Path(args.json).write_text(json.dumps(r, indent=2))
+        print(f"wrote {args.json}")
+    return 0
+
+
 def register(sub) -> None:
     run_p = sub.add_parser(
         "run",
@@ -301,3 +336,21 @@ def register(sub) -> None:
     )
     sm.add_argument("--duration", type=float, metavar="S", help="stop after this long")
     sm.set_defaults(func=simulate_motors)
+
+    ses = sub.add_parser("session", help="report, export or replay a recorded session (MCAP)")
+    ssub = ses.add_subparsers(dest="action", metavar="ACTION", required=True)
+    rp = ssub.add_parser("report", help="report.md, metrics.json and figures of a session")
+    rp.add_argument("log", metavar="LOG.mcap")
+    rp.add_argument("--out", required=True, metavar="DIR")
+    rp.set_defaults(func=session_report)
+    ex = ssub.add_parser("export", help="the session's tables as CSV (for MATLAB, pandas, R)")
+    ex.add_argument("log", metavar="LOG.mcap")
+    ex.add_argument("--csv", required=True, metavar="DIR", help="folder for the CSV files")
+    ex.set_defaults(func=session_export)
+    rl = ssub.add_parser(
+        "replay",
+        help="re-run a session in simulation from its log; how far sim and reality were apart",
+    )
+    rl.add_argument("log", metavar="LOG.mcap")
+    rl.add_argument("--json", metavar="FILE", help="also write the numbers as JSON")
+    rl.set_defaults(func=session_replay)

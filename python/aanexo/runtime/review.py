@@ -1,0 +1,319 @@
+"""After a session: ``aanexo session report``, ``export`` and ``replay`` from its MCAP log alone.
+
+The log holds every tick, every sEMG sample, every event and the scenario, rig and model text
+(:mod:`aanexo.runtime.log`), so a recorded session gives what ``aanexo reproduce`` gives for a
+simulation — the same metrics (:meth:`aanexo.sim.Result.compute_metrics`), the paper-style
+figures — plus the loop's timing, the supervisor's events and the sEMG quality timeline; its
+tables as CSV; and its re-run in simulation on simulated motors, with how far simulation and
+reality were apart per joint.
+"""
+
+from __future__ import annotations
+
+import csv
+import json
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from aanexo import _core
+from aanexo.runtime.errors import SessionError
+from aanexo.runtime.log import read_log
+from aanexo.scenario import Scenario, ScenarioError
+
+STATES = ("enable", "run", "stopping", "off")
+QUALITY_BITS = {
+    "non-finite": _core.EMG_NONFINITE,
+    "flat": _core.EMG_FLAT,
+    "clipped": _core.EMG_CLIPPED,
+    "gap": _core.EMG_GAP,
+    "settling": _core.EMG_SETTLING,
+    "no reference": _core.EMG_NO_REFERENCE,
+}
+
+
+@dataclass
+class Recorded:
+    """A session read back: per-tick columns, the sEMG samples, the events and the texts."""
+
+    path: Path
+    scenario: Scenario
+    rig_text: str
+    model_text: str
+    meta: dict
+    ticks: dict[str, np.ndarray]
+    emg: np.ndarray
+    emg_times: np.ndarray
+    emg_stamps: np.ndarray
+    events: list[dict]
+    complete: bool
+    n: int = field(default=0)
+
+    def joint(self, name: str) -> np.ndarray:
+        """A per-joint column as an array ``(ticks, n)``: ``q``, ``q_d``, ``tau``, ..."""
+        return np.column_stack([self.ticks[f"{name}{j + 1}"] for j in range(self.n)])
+
+
+def load(path: str | Path) -> Recorded:
+    p = Path(path)
+    if not p.is_file():
+        raise SessionError(f"{p}: no such session log")
+    try:
+        log = read_log(p)
+    except Exception as e:  # noqa: BLE001 - the mcap reader's errors: one line
+        raise SessionError(f"{p}: not a readable MCAP session log ({e})") from None
+    rows = log["topics"].get("/tick", [])
+    att = log["attachments"]
+    if not rows or "scenario.toml" not in att:
+        raise SessionError(f"{p}: not an aanexo session log (no /tick messages or scenario)")
+    try:
+        sc = Scenario.from_text(att["scenario.toml"], source=f"{p}:scenario.toml")
+    except ScenarioError as e:
+        raise SessionError(str(e)) from None
+    names = list(rows[0])
+    ticks = {k: np.array([np.nan if r[k] is None else r[k] for r in rows], float) for k in names}
+    emg = log["topics"].get("/emg", [])
+
+    def cat(key):
+        parts = [np.array([np.nan if v is None else v for v in m[key]], float) for m in emg]
+        return np.concatenate(parts) if parts else np.zeros(0)
+
+    n = sum(1 for k in names if k.startswith("q_d") and k[3:].isdigit())
+    return Recorded(
+        p,
+        sc,
+        att.get("rig.toml", ""),
+        att.get("model.toml", ""),
+        log["metadata"].get("session", {}),
+        ticks,
+        cat("samples"),
+        cat("times"),
+        cat("stamps"),
+        log["topics"].get("/events", []),
+        log["complete"],
+        n,
+    )
+
+
+def to_result(rec: Recorded):
+    """The tracking part of the session (enable and run) as a :class:`aanexo.sim.Result`, so it
+    gets the simulation's metrics and figures."""
+    from aanexo.sim import Result
+
+    run = rec.ticks["state"] <= 1
+    col = rec.joint
+    fs = float(rec.meta.get("emg_fs", "0") or 0)
+    t = rec.ticks["t"][run]
+    keep = rec.emg_times <= (t[-1] if len(t) else 0)
+    r = Result(
+        rec.scenario,
+        t,
+        col("q")[run],
+        col("qd")[run],
+        col("q_d")[run],
+        col("qd_d")[run],
+        col("tau")[run],
+        rec.ticks["alpha"][run],
+        rec.ticks["lambda"][run],
+        rec.ticks["assist"][run].astype(np.uint32),
+        rec.ticks["emg_quality"][run].astype(np.uint32),
+        rec.ticks["calibrating"][run].astype(bool),
+        rec.ticks["fis_flags"][run].astype(np.uint32),
+        fs,
+        rec.emg[keep],
+        np.zeros(int(keep.sum())),
+        float(t[-1] - t[0]) if len(t) > 1 else 0.0,
+        int(rec.scenario.raw["aan"]["joint"]) - 1 if rec.scenario.aan else rec.n - 1,
+    )
+    r.compute_metrics()
+    return r
+
+
+def timing(rec: Recorded) -> dict:
+    tk = rec.ticks
+    out = {}
+    for key in ("period_us", "wake_us", "compute_us"):
+        x = tk[key][1:] if key == "period_us" else tk[key]
+        if key == "period_us":
+            nominal = 1e6 / float(rec.meta.get("rate_hz", "250"))
+            x = np.abs(x - nominal)
+        p = np.percentile(x, [50, 99, 99.9]) if len(x) else [np.nan] * 3
+        out[key] = {"p50": p[0], "p99": p[1], "p99.9": p[2], "max": float(np.max(x))}
+    out["ticks"] = int(len(tk["t"]))
+    out["misses"] = int(tk["miss"].sum())
+    out["late_replies"] = int(tk["late_replies"].sum())
+    return out
+
+
+def _figures(rec: Recorded, result, fig_dir: Path) -> list[Path]:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig_dir.mkdir(parents=True, exist_ok=True)
+    paths = list(result.plot(fig_dir))
+    tk = rec.ticks
+    fig, ax = plt.subplots(1, 2, figsize=(10, 3.4))
+    nominal = 1e6 / float(rec.meta.get("rate_hz", "250"))
+    ax[0].hist(tk["period_us"][1:] - nominal, bins=80, color="C0", log=True)
+    ax[0].set_xlabel("period minus nominal (µs)")
+    ax[0].set_ylabel("ticks")
+    ax[0].set_title(f"period jitter, {int(tk['miss'].sum())} missed deadlines")
+    ax[1].hist(tk["compute_us"], bins=80, color="C1", log=True)
+    ax[1].set_xlabel("loop time per tick (µs)")
+    ax[1].set_title("the loop's own time")
+    fig.tight_layout()
+    p = fig_dir / "timing.png"
+    fig.savefig(p, dpi=110)
+    plt.close(fig)
+    paths.append(p)
+    fig, ax = plt.subplots(2, 1, figsize=(10, 4), sharex=True)
+    t = tk["t"]
+    q = tk["emg_quality"].astype(int)
+    for k, (name, bit) in enumerate(QUALITY_BITS.items()):
+        on = (q & bit) != 0
+        ax[0].fill_between(t, k, k + 0.8, where=on, step="post", color=f"C{k}", label=name)
+    ax[0].set_yticks(np.arange(len(QUALITY_BITS)) + 0.4, list(QUALITY_BITS))
+    ax[0].set_title("sEMG quality flags (full assistance while any is set)")
+    ax[1].step(t, tk["state"], where="post", color="k")
+    ax[1].set_yticks(range(4), STATES)
+    ax[1].set_xlabel("session time (s)")
+    ax[1].set_title("supervisor state")
+    fig.tight_layout()
+    p = fig_dir / "quality_and_state.png"
+    fig.savefig(p, dpi=110)
+    plt.close(fig)
+    paths.append(p)
+    return paths
+
+
+def report(path: str | Path, out: str | Path) -> Path:
+    """``report.md``, ``metrics.json`` and ``figures/`` for a recorded session."""
+    rec = load(path)
+    out = Path(out)
+    out.mkdir(parents=True, exist_ok=True)
+    result = to_result(rec)
+    tm = timing(rec)
+    figs = _figures(rec, result, out / "figures")
+    m = dict(result.metrics)
+    m["wall_time_s"] = float(rec.ticks["t"][-1])
+    metrics = {
+        "session": {
+            "metrics": m,
+            "timing": tm,
+            "events": rec.events,
+            "complete_log": rec.complete,
+            "meta": rec.meta,
+        }
+    }
+    (out / "metrics.json").write_text(json.dumps(metrics, indent=2, default=float))
+    j = result.aan_joint
+    lines = [
+        f"# Session {rec.meta.get('scenario', '')} — {rec.meta.get('started', '')}",
+        "",
+        f"Log `{rec.path}` ({'complete' if rec.complete else 'cut short: the writer stopped'}"
+        f"), aanexo {rec.meta.get('aanexo', '?')}, rig `{rec.meta.get('rig', '')}`, "
+        f"{rec.meta.get('motors', '')} motors at {rec.meta.get('rate_hz', '?')} Hz, sEMG "
+        f"`{rec.meta.get('emg', '')}`.",
+        "",
+        "## Tracking (the lead-in and the run)",
+        "",
+        "| joint | error min / max (rad) | error RMS (rad) | torque min / max (N·m) |",
+        "| --- | --- | --- | --- |",
+    ]
+    for k in range(rec.n):
+        lines.append(
+            f"| {k + 1} | {m['error_min'][k]:.4g} / {m['error_max'][k]:.4g} | "
+            f"{m['error_rms'][k]:.3g} | {m['torque_min'][k]:.3g} / {m['torque_max'][k]:.3g} |"
+        )
+    alpha = "—" if m["alpha_mean"] is None else f"{100 * m['alpha_mean']:.0f} %"
+    lines += [
+        "",
+        f"Joint {j + 1}: {100 * m['in_band_fraction']:.1f} % of ticks within ±0.05 rad; λ min / "
+        f"mean / max {m['lambda_min']:.2f} / {m['lambda_mean']:.2f} / {m['lambda_max']:.2f}; "
+        f"mean effort {alpha}; full assistance {100 * m['full_assistance_fraction']:.1f} % of "
+        "ticks.",
+        "",
+        "## Timing",
+        "",
+        f"{tm['ticks']} ticks, {tm['misses']} missed deadlines, {tm['late_replies']} late replies.",
+        "",
+        "| µs | p50 | p99 | p99.9 | max |",
+        "| --- | --- | --- | --- | --- |",
+    ]
+    for key, label in (
+        ("period_us", "period jitter"),
+        ("wake_us", "wake-up"),
+        ("compute_us", "loop per tick"),
+    ):
+        d = tm[key]
+        lines.append(
+            f"| {label} | {d['p50']:.0f} | {d['p99']:.0f} | {d['p99.9']:.0f} | {d['max']:.0f} |"
+        )
+    lines += ["", "## Events", "", "| t (s) | kind | what |", "| --- | --- | --- |"]
+    for ev in rec.events:
+        lines.append(f"| {ev['t']:.3f} | {ev['kind']} | {ev['text'].replace('|', '/')} |")
+    lines += ["", "## Figures", ""]
+    for p in figs:
+        lines += [f"![{p.stem}](figures/{p.name})", ""]
+    (out / "report.md").write_text("\n".join(lines))
+    return out / "report.md"
+
+
+def export(path: str | Path, out: str | Path) -> list[Path]:
+    """``ticks.csv`` (every tick, every column), ``emg.csv`` (every sample) and ``events.csv``."""
+    rec = load(path)
+    out = Path(out)
+    out.mkdir(parents=True, exist_ok=True)
+    names = list(rec.ticks)
+    table = np.column_stack([rec.ticks[k] for k in names])
+    paths = [out / "ticks.csv", out / "emg.csv", out / "events.csv"]
+    np.savetxt(paths[0], table, delimiter=",", header=",".join(names), comments="", fmt="%.17g")
+    emg = np.column_stack(
+        [
+            rec.emg_times,
+            rec.emg_stamps
+            if len(rec.emg_stamps) == len(rec.emg)
+            else np.full(len(rec.emg), np.nan),
+            rec.emg,
+        ]
+    )
+    np.savetxt(paths[1], emg, delimiter=",", header="t,lsl_stamp,sample", comments="", fmt="%.17g")
+    with open(paths[2], "w", newline="") as f:
+        w = csv.writer(f)
+        w.writerow(["t", "kind", "text"])
+        for ev in rec.events:
+            w.writerow([ev["t"], ev["kind"], ev["text"]])
+    return paths
+
+
+def replay(path: str | Path) -> dict:
+    """Re-run the session in simulation from its log alone — its scenario, rig, start pose and
+    sEMG samples, on simulated motors in lock-step at its rate — and say per joint how far
+    simulation and reality were apart over the tracking."""
+    from aanexo.runtime.rig import Rig
+    from aanexo.runtime.session import lockstep, prepare
+
+    rec = load(path)
+    rig = Rig.from_text(rec.rig_text, source=f"{rec.path}:rig.toml")
+    rate = float(rec.meta.get("rate_hz", rig.runtime["rate_hz"]))
+    duration = float(rec.meta.get("duration_s", rec.scenario.duration))
+    prep = prepare(rec.scenario, rig, rate=rate, duration=duration)
+    if len(rec.emg):
+        # The logged samples from session time 0 on, as the loop received them.
+        prep.built.emg = rec.emg[rec.emg_times >= -1e-9]
+    q0 = rec.joint("q")[0]
+    sim = lockstep(prep, q0=q0)
+    run = rec.ticks["state"] <= 1
+    k = min(int(run.sum()), int((sim["state"] <= 1).sum()))
+    real = rec.joint("q")[run][:k]
+    simulated = np.column_stack([sim[f"q{j + 1}"] for j in range(rec.n)])[:k]
+    diff = real - simulated
+    return {
+        "ticks": k,
+        "max_abs_rad": np.abs(diff).max(axis=0).tolist(),
+        "rms_rad": np.sqrt((diff**2).mean(axis=0)).tolist(),
+        "real_error_max_rad": np.abs(real - rec.joint("q_d")[run][:k]).max(axis=0).tolist(),
+    }
