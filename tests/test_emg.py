@@ -7,7 +7,7 @@ import numpy as np
 import pytest
 from scipy import signal as sps
 
-from aanexo import emg
+from aanexo import _core, emg
 from aanexo.cli import main
 from aanexo.emg import MuscleEffort, RecordingError
 
@@ -375,3 +375,25 @@ def test_cli_emg_errors(args, fragment, tmp_path, monkeypatch):
     assert r.returncode == 2, r.stderr
     lines = r.stderr.strip().splitlines()
     assert len(lines) == 1 and fragment in lines[0]
+
+
+def test_an_overdriven_burst_is_flagged_without_rails_and_leaves_beta():
+    """An amplifier saturating at rails nobody stated: the runs pinned at the extreme value are
+    flagged, and the burst does not raise the adaptive maximum."""
+    fs = 2000
+    rng = np.random.default_rng(1)
+    x = rng.standard_normal(16 * fs)
+    burst = slice(12 * fs, int(12.5 * fs))
+    x[burst] *= 20
+    x = np.clip(x, -8, 8)  # the rails: beyond every sample before the burst
+    tr = MuscleEffort(fs).process(x)
+    before = tr.beta[12 * fs - 1]
+    assert abs(tr.beta[-1] / before - 1) < 0.01
+    # The third sample in a row at the same extreme, and every one after it, is clipped.
+    third = (x[2:] == x[1:-1]) & (x[1:-1] == x[:-2]) & (np.abs(x[2:]) == 8)
+    clipped = (tr.quality[2:] & _core.EMG_CLIPPED) != 0
+    assert third.sum() > 50 and np.array_equal(clipped[third], np.ones(third.sum(), bool))
+    qb = tr.quality[burst]
+    first = int(np.flatnonzero(qb)[0])
+    assert first < 20 and (qb[first:] != 0).all()  # from the first run on, the whole burst
+    assert not (tr.quality[2 * fs : 12 * fs] & _core.EMG_CLIPPED).any()

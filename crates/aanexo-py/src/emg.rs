@@ -77,7 +77,6 @@ impl PyEffort {
         holdoff: usize,
     ) -> PyResult<Self> {
         let cfg = EffortConfig {
-            fs,
             window,
             calibration,
             rails,
@@ -85,6 +84,7 @@ impl PyEffort {
             flat_tol,
             gap_factor,
             holdoff,
+            ..EffortConfig::new(fs)
         };
         cfg.validate().map_err(PyValueError::new_err)?;
         let inner = MuscleEffort::new(cfg, &sos_rows(sos)?).map_err(PyValueError::new_err)?;

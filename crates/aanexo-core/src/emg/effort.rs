@@ -14,7 +14,8 @@ use super::rms::SlidingRms;
 pub const NONFINITE: u32 = 1;
 /// Quality bit: the raw signal has not changed for `flat_samples` (electrode off, stuck ADC).
 pub const FLAT: u32 = 2;
-/// Quality bit: the raw sample is at or beyond the ADC rails.
+/// Quality bit: the raw sample is at or beyond the ADC rails, or pinned at the most extreme
+/// value seen so far for `clip_run` samples in a row (an amplifier saturating, rails unknown).
 pub const CLIPPED: u32 = 4;
 /// Quality bit: the timestamps jump by more than `gap_factor / fs`, or go backwards.
 pub const GAP: u32 = 8;
@@ -34,6 +35,9 @@ pub struct EffortConfig {
     pub calibration: usize,
     /// ADC rails `(low, high)`; samples at or beyond them are flagged [`CLIPPED`].
     pub rails: Option<(f64, f64)>,
+    /// Samples in a row exactly at the largest (or smallest) value seen so far that count as
+    /// clipped without known rails ([`CLIPPED`]).
+    pub clip_run: usize,
     /// Unchanged samples (within `flat_tol`) before the signal counts as [`FLAT`].
     pub flat_samples: usize,
     pub flat_tol: f64,
@@ -53,6 +57,7 @@ impl EffortConfig {
             window,
             calibration: (10.0 * fs).round() as usize,
             rails: None,
+            clip_run: (0.0015 * fs).round().max(3.0) as usize,
             flat_samples: (0.05 * fs).round().max(2.0) as usize,
             flat_tol: 0.0,
             gap_factor: 1.5,
@@ -74,6 +79,9 @@ impl EffortConfig {
             if lo.is_nan() || hi.is_nan() || lo >= hi {
                 return Err(format!("rails: need low < high, got ({lo}, {hi})"));
             }
+        }
+        if self.clip_run < 2 {
+            return Err("clip_run: must be at least 2".into());
         }
         if self.flat_samples < 2 {
             return Err("flat_samples: must be at least 2".into());
@@ -97,6 +105,10 @@ pub struct QualityMonitor {
     last_raw: f64,
     flat_run: usize,
     last_t: Option<f64>,
+    hi: f64,
+    lo: f64,
+    at_hi: usize,
+    at_lo: usize,
 }
 
 impl QualityMonitor {
@@ -107,6 +119,10 @@ impl QualityMonitor {
             last_raw: f64::NAN,
             flat_run: 0,
             last_t: None,
+            hi: f64::NEG_INFINITY,
+            lo: f64::INFINITY,
+            at_hi: 0,
+            at_lo: 0,
         }
     }
 
@@ -127,6 +143,22 @@ impl QualityMonitor {
                 if x <= lo || x >= hi {
                     q |= CLIPPED;
                 }
+            }
+            // Pinned at the extreme: the way a saturating amplifier repeats its last code.
+            if x >= self.hi {
+                self.at_hi = if x == self.hi { self.at_hi + 1 } else { 1 };
+                self.hi = x;
+            } else {
+                self.at_hi = 0;
+            }
+            if x <= self.lo {
+                self.at_lo = if x == self.lo { self.at_lo + 1 } else { 1 };
+                self.lo = x;
+            } else {
+                self.at_lo = 0;
+            }
+            if self.at_hi >= self.cfg.clip_run || self.at_lo >= self.cfg.clip_run {
+                q |= CLIPPED;
             }
             if (x - self.last_raw).abs() <= self.cfg.flat_tol {
                 self.flat_run += 1;
