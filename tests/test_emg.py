@@ -258,6 +258,7 @@ def test_edf_and_bdf(tmp_path):
         assert rec.fs == 2000 and rec.units == ["mV"] and rec.n_samples == 4000
         resolution = 2.0 / (2**24 if ext == "bdf" else 2**16)
         np.testing.assert_allclose(rec.signal(), x[:, 0], atol=resolution)
+        assert rec.rails_of() == (-1.0, 1.0)  # the physical range: the clipping check's rails
     fake = tmp_path / "fake.edf"
     fake.write_text("time,EMG\n0,1\n")
     with pytest.raises(RecordingError, match="fake.edf: not an EDF or BDF file"):
@@ -397,3 +398,62 @@ def test_an_overdriven_burst_is_flagged_without_rails_and_leaves_beta():
     first = int(np.flatnonzero(qb)[0])
     assert first < 20 and (qb[first:] != 0).all()  # from the first run on, the whole burst
     assert not (tr.quality[2 * fs : 12 * fs] & _core.EMG_CLIPPED).any()
+
+
+def _xdf_chunk(tag: int, body: bytes) -> bytes:
+    import struct
+
+    n = len(body) + 2
+    return b"\x08" + struct.pack("<Q", n) + struct.pack("<H", tag) + body
+
+
+def write_xdf(path, streams) -> None:
+    """A minimal XDF file (the format's specification, as LabRecorder writes it): a file header,
+    then per stream a header, one samples chunk with a time stamp on every sample, a footer.
+    ``streams``: (id, name, type, fs, labels, samples (n, ch), stamps)."""
+    import struct
+
+    out = [b"XDF:", _xdf_chunk(1, b'<?xml version="1.0"?><info><version>1.0</version></info>')]
+    for sid, name, stype, fs, labels, x, stamps in streams:
+        chans = "".join(f"<channel><label>{lb}</label><unit>mV</unit></channel>" for lb in labels)
+        head = (
+            f'<?xml version="1.0"?><info><name>{name}</name><type>{stype}</type>'
+            f"<channel_count>{x.shape[1]}</channel_count><nominal_srate>{fs}</nominal_srate>"
+            f"<channel_format>double64</channel_format><source_id>{name}</source_id>"
+            f"<desc><channels>{chans}</channels></desc></info>"
+        )
+        out.append(_xdf_chunk(2, struct.pack("<I", sid) + head.encode()))
+        body = struct.pack("<I", sid) + b"\x04" + struct.pack("<I", len(x))
+        for row, ts in zip(x, stamps, strict=True):
+            body += b"\x08" + struct.pack("<d", ts) + struct.pack(f"<{x.shape[1]}d", *row)
+        out.append(_xdf_chunk(3, body))
+        foot = (
+            f'<?xml version="1.0"?><info><first_timestamp>{stamps[0]}</first_timestamp>'
+            f"<last_timestamp>{stamps[-1]}</last_timestamp><sample_count>{len(x)}"
+            "</sample_count></info>"
+        )
+        out.append(_xdf_chunk(6, struct.pack("<I", sid) + foot.encode()))
+    path.write_bytes(b"".join(out))
+
+
+def test_xdf_from_labrecorder_loads_the_emg_stream(tmp_path):
+    rng = np.random.default_rng(3)
+    emg_x = rng.standard_normal((3000, 2))
+    stamps = 100.0 + np.arange(3000) / 2000.0
+    markers = rng.standard_normal((40, 1))
+    path = tmp_path / "session.xdf"
+    write_xdf(
+        path,
+        [
+            (1, "Trigno", "EMG", 2000.0, ["Biceps", "Triceps"], emg_x, stamps),
+            (2, "Mocap", "MoCap", 100.0, ["x"], markers, 100.0 + np.arange(40) / 100.0),
+        ],
+    )
+    rec = emg.load(path)
+    assert rec.fs == 2000.0 and rec.channels == ["Biceps", "Triceps"] and rec.units == ["mV"] * 2
+    assert np.array_equal(rec.samples, emg_x)
+    assert np.allclose(rec.t, stamps - 100.0, atol=1e-9)
+    assert np.array_equal(emg.load(path, channel="Triceps").samples[:, 0], emg_x[:, 1])
+    assert emg.load(path, stream="Mocap").fs == 100.0
+    with pytest.raises(RecordingError, match=r"no 'EEG' \(streams: Trigno \(type EMG\), Mocap"):
+        emg.load(path, stream="EEG")

@@ -68,6 +68,7 @@ SCHEMA: dict[str, dict[str, tuple[Any, Any]]] = {
         "window_s": (NUM, 0.2),
         "calibration_s": (NUM, 10.0),
         "stale_s": (NUM, 0.05),
+        "rails": (list, []),
     },
     "human": {"gain": (NUM, 0.0), "joint": (int, 4), "limbs": (list, [])},
     "integrator": {"substeps": (int, 1)},

@@ -290,12 +290,15 @@ def build_with_plant(sc: Scenario, plant: Model | None) -> Built:
         rec = emg_recording(sc, sc.duration, traj)
         emg, emg_fs = rec.samples[:, 0].astype(float), rec.fs
         e = sc.raw["emg"]
+        # The amplifier's rails: the scenario's, or the range the recording's format states.
+        rails = tuple(e["rails"]) if e["rails"] else rec.rails_of(0)
         try:
             est = MuscleEffort(
                 emg_fs,
                 band=tuple(e["band"]),
                 window_s=e["window_s"],
                 calibration_s=e["calibration_s"],
+                rails=rails,
             )
         except ValueError as err:
             raise ScenarioError(f"{sc.source}: emg: {err}") from None

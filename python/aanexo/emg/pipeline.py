@@ -28,7 +28,7 @@ NO_REFERENCE = _core.EMG_NO_REFERENCE
 QUALITY_BITS = {
     NONFINITE: "NaN or infinite sample",
     FLAT: "flat line (electrode off?)",
-    CLIPPED: "clipped at the ADC rails",
+    CLIPPED: "clipped (at the stated rails, or pinned at the most extreme value)",
     GAP: "gap in the timestamps",
     SETTLING: "settling after a fault",
     NO_REFERENCE: "no clean RMS yet to normalise by",

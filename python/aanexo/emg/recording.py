@@ -45,6 +45,9 @@ class Recording:
     timestamps: np.ndarray | None = None
     source: str = ""
     notes: list[str] = field(default_factory=list)
+    #: Per channel, the ``(low, high)`` range the format states (EDF/BDF physical minimum and
+    #: maximum, C3D analog range), or None: the amplifier's rails, for the clipping check.
+    rails: list[tuple[float, float] | None] | None = None
 
     @property
     def n_samples(self) -> int:
@@ -75,7 +78,12 @@ class Recording:
             self.timestamps,
             self.source,
             list(self.notes),
+            None if self.rails is None else [self.rails[k]],
         )
+
+    def rails_of(self, which: str | int = 0) -> tuple[float, float] | None:
+        """The stated range of one channel, if the format gives one."""
+        return None if self.rails is None else self.rails[self.channel_index(which)]
 
     def signal(self, which: str | int = 0) -> np.ndarray:
         return self.samples[:, self.channel_index(which)]
@@ -220,15 +228,24 @@ def _load_edf(p: Path, fs: float | None) -> Recording:
         units = [f.getPhysicalDimension(k).strip() for k in range(f.signals_in_file)]
         chosen = [k for k in range(len(labels)) if rates[k] == rates[0]]
         samples = np.column_stack([f.readSignal(k) for k in chosen])
+        ranges = [(f.getPhysicalMinimum(k), f.getPhysicalMaximum(k)) for k in chosen]
     finally:
         f.close()
+    rails = [(min(a, b), max(a, b)) if a != b else None for a, b in ranges]
     notes = []
     if len(chosen) < len(labels):
         others = [labels[k] for k in range(len(labels)) if k not in chosen]
         notes.append(f"skipped channels at another rate: {', '.join(others)}")
     rate = _check_rate(rates[0], fs, str(p))
     return Recording(
-        samples, rate, [labels[k] for k in chosen], [units[k] for k in chosen], None, str(p), notes
+        samples,
+        rate,
+        [labels[k] for k in chosen],
+        [units[k] for k in chosen],
+        None,
+        str(p),
+        notes,
+        rails,
     )
 
 
@@ -255,8 +272,60 @@ def _load_c3d(p: Path, fs: float | None) -> Recording:
     return Recording(samples, rate, labels, units[: len(labels)], None, str(p))
 
 
+def _load_xdf(p: Path, fs: float | None, stream: str | None = None) -> Recording:
+    """An XDF file recorded by LabRecorder: the stream named ``stream`` (its name or type), or
+    the one of type EMG, or the only one."""
+    import pyxdf
+
+    try:
+        streams, _ = pyxdf.load_xdf(str(p))
+    except Exception as e:  # noqa: BLE001 - pyxdf raises many kinds for a damaged file
+        raise RecordingError(f"{p}: cannot read as XDF ({e})") from None
+
+    def first(info, key, default=""):
+        v = info.get(key, [default])
+        return v[0] if isinstance(v, list) and v else default
+
+    def describe(s):
+        return f"{first(s['info'], 'name')} (type {first(s['info'], 'type')})"
+
+    numeric = [s for s in streams if np.asarray(s["time_series"]).dtype.kind in "fiu"]
+    if stream is not None:
+        hits = [
+            s for s in numeric if stream in (first(s["info"], "name"), first(s["info"], "type"))
+        ]
+    else:
+        hits = [s for s in numeric if first(s["info"], "type").lower() == "emg"] or (
+            numeric if len(numeric) == 1 else []
+        )
+    if len(hits) != 1:
+        what = f"'{stream}'" if stream else "an EMG stream"
+        raise RecordingError(
+            f"{p}: {'no' if not hits else 'more than one'} {what} "
+            f"(streams: {', '.join(describe(s) for s in streams) or 'none'})"
+        )
+    s = hits[0]
+    info = s["info"]
+    x = np.asarray(s["time_series"], dtype=float)
+    if x.ndim == 1:
+        x = x[:, None]
+    labels = [f"ch{k + 1}" for k in range(x.shape[1])]
+    units = [""] * x.shape[1]
+    try:
+        chans = info["desc"][0]["channels"][0]["channel"]
+        labels = [c.get("label", [labels[k]])[0] for k, c in enumerate(chans)][: x.shape[1]]
+        units = [c.get("unit", [""])[0] for c in chans][: x.shape[1]]
+    except (KeyError, IndexError, TypeError):
+        pass
+    rate = _check_rate(float(first(info, "nominal_srate", "0")), fs, str(p))
+    stamps = np.asarray(s["time_stamps"], dtype=float)
+    t = stamps - stamps[0] if len(stamps) else None
+    return Recording(x, rate, labels, units, t, str(p), [f"stream {describe(s)}"])
+
+
 LOADERS = {
     ".csv": _load_csv,
+    ".xdf": _load_xdf,
     ".txt": _load_csv,
     ".edf": _load_edf,
     ".bdf": _load_edf,
@@ -265,11 +334,15 @@ LOADERS = {
 
 
 def load(
-    path: str | os.PathLike, channel: str | int | None = None, fs: float | None = None
+    path: str | os.PathLike,
+    channel: str | int | None = None,
+    fs: float | None = None,
+    stream: str | None = None,
 ) -> Recording:
     """Load an sEMG recording: CSV (a time column, or give ``fs``; one column per channel; Delsys
-    Trigno exports), EDF/BDF, or C3D analog channels. ``channel`` keeps one channel (index, name
-    or a unique part of it)."""
+    Trigno exports), EDF/BDF, C3D analog channels, or an XDF file from LabRecorder (``stream``
+    names the stream by name or type; by default the EMG one). ``channel`` keeps one channel
+    (index, name or a unique part of it)."""
     p = Path(path)
     if not p.exists():
         raise RecordingError(f"{p}: no such file")
@@ -282,5 +355,5 @@ def load(
         )
     if fs is not None and not (np.isfinite(fs) and fs > 0):
         raise RecordingError(f"fs: must be a positive rate in Hz, got {fs}")
-    rec = loader(p, fs)
+    rec = loader(p, fs, stream) if loader is _load_xdf else loader(p, fs)
     return rec.select(channel) if channel is not None else rec
