@@ -48,6 +48,7 @@ bench: build
 	$(PY) benchmarks/emg_vs_scipy.py
 	$(PY) benchmarks/peer_pinocchio.py
 	$(PY) benchmarks/runtime_soak.py
+	$(PY) benchmarks/lsl_latency.py
 
 fmt: $(STAMP)
 	cargo fmt --all

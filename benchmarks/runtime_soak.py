@@ -4,7 +4,8 @@ motors, at the default rate (250 Hz, one bus) and at 1 kHz (one motor a bus, fou
 The simulated motors run either in the session's own process on python-can's ``virtual`` bus
 (``aanexo run --motors sim``), or in a second process (``aanexo motors simulate``) on
 ``udp_multicast`` buses with ``hop_limit = 0`` (nothing leaves this machine), as real motors would
-answer from outside the process. Reports period jitter, wake-up latency and the loop's Python-side
+answer from outside the process. The default rate runs once more with the Foxglove live view on (``--live``, 50 Hz).
+Reports period jitter, wake-up latency and the loop's Python-side
 time per tick (p50/p99/p99.9/max), deadline misses, late replies and the session process's CPU
 use (loop, log writer and, in-process, the motors' threads).
 
@@ -45,7 +46,7 @@ def rig_text(buses: int, rate: float, interface: str) -> str:
     return text + f"[runtime]\nrate_hz = {rate}\n"
 
 
-def soak(rate: float, buses: int, seconds: float, interface: str) -> None:
+def soak(rate: float, buses: int, seconds: float, interface: str, live: bool = False) -> None:
     sc = Scenario.load("paper-aan-s2").with_overrides(
         {"controller.theta": 2.0, "trajectory.repeats": 1000}
     )
@@ -89,6 +90,7 @@ def soak(rate: float, buses: int, seconds: float, interface: str) -> None:
                 motors.wait(timeout=10)
     cpu = (cpu1.ru_utime + cpu1.ru_stime - cpu0.ru_utime - cpu0.ru_stime) / (wall1 - wall0)
     where = "in-process, virtual" if motors is None else "another process, udp_multicast"
+    where += ", with the live view" if live else ""
     print(f"\n{rate:g} Hz, {buses} bus(es), motors {where}: {summary.ticks} ticks")
     for name, d in (
         ("period jitter", summary.period_us),
@@ -109,6 +111,7 @@ def main() -> None:
     ap.add_argument("--seconds", type=float, default=60.0)
     args = ap.parse_args()
     soak(250.0, 1, args.seconds, "virtual")
+    soak(250.0, 1, args.seconds, "virtual", live=True)
     soak(250.0, 1, args.seconds, "udp_multicast")
     soak(1000.0, 4, args.seconds, "udp_multicast")
     soak(1000.0, 4, args.seconds, "virtual")

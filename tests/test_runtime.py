@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import json
 import math
+import time
 
 import numpy as np
 import pytest
@@ -349,3 +350,54 @@ def test_session_report_export_and_replay_from_the_log_alone(tmp_path, capsys):
     assert r["ticks"] > 0.9 * run.sum() and max(r["max_abs_rad"]) < 0.05
     assert "joint 4: simulation vs session" in capsys.readouterr().out
     assert main(["session", "report", str(tmp_path / "none.mcap"), "--out", "x"]) == 2
+
+
+def test_the_live_view_serves_the_session_to_foxglove(tmp_path):
+    import asyncio
+    import threading
+
+    import websockets
+
+    p = prepare(scenario("paper-aan-s2"), rig(), duration=3.0)
+    s = Session(p, motors="sim", log=None, status=None, live=0)
+    result = {}
+    th = threading.Thread(target=lambda: result.update(summary=s.run()))
+    th.start()
+    while s.live is None and th.is_alive():
+        time.sleep(0.01)
+
+    async def watch():
+        url = f"ws://127.0.0.1:{s.live.port}"
+        async with websockets.connect(
+            url, subprotocols=["foxglove.sdk.v1", "foxglove.websocket.v1"]
+        ) as ws:
+            channels, got = {}, []
+            while len(got) < 5:
+                msg = await asyncio.wait_for(ws.recv(), 5)
+                if isinstance(msg, str):
+                    m = json.loads(msg)
+                    if m.get("op") == "advertise":
+                        for ch in m["channels"]:
+                            channels[ch["topic"]] = ch["id"]
+                        if "/tick" in channels:
+                            await ws.send(
+                                json.dumps(
+                                    {
+                                        "op": "subscribe",
+                                        "subscriptions": [
+                                            {"id": 1, "channelId": channels["/tick"]}
+                                        ],
+                                    }
+                                )
+                            )
+                elif msg[0] == 1:  # message data: opcode, subscription, time, payload
+                    got.append(json.loads(msg[1 + 4 + 8 :]))
+            return channels, got
+
+    channels, got = asyncio.run(watch())
+    th.join(timeout=30)
+    assert {"/tick", "/events"} <= set(channels)
+    assert all("lambda" in g and "q4" in g and "state" in g for g in got)
+    ts = [g["t"] for g in got]
+    assert ts == sorted(ts) and len(set(ts)) == len(ts)
+    assert result["summary"].exit_status == 0 and s.live.sent > 10

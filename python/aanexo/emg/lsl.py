@@ -135,7 +135,13 @@ class LslInlet:
     def _pull(self) -> None:
         while not self.stop_evt.is_set():
             try:
-                chunk, stamps = self.inlet.pull_chunk(timeout=0.02)
+                # Wait for one sample, then take whatever else is there (a pull_chunk with a
+                # timeout would wait for a full buffer or the whole timeout).
+                first, stamp = self.inlet.pull_sample(timeout=0.02)
+                if first is None:
+                    continue
+                chunk, stamps = self.inlet.pull_chunk(timeout=0.0)
+                chunk, stamps = [first, *chunk], [stamp, *stamps]
             except Exception:  # noqa: BLE001 - a lost stream: liblsl recovers, we keep trying
                 time.sleep(0.05)
                 continue

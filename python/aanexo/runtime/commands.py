@@ -84,6 +84,7 @@ def run(args: argparse.Namespace) -> int:
         faults=faults,
         realtime=not args.no_rt,
         confirm=confirm,
+        live=args.live,
     )
     summary = session.run()
     for line in summary.lines():
@@ -290,6 +291,14 @@ def register(sub) -> None:
         metavar="SPEC",
         help="with --motors sim: silent:M@T, error:M@T[:BITS], stuck:M@T, nan@T, "
         "exception@T (repeatable)",
+    )
+    run_p.add_argument(
+        "--live",
+        nargs="?",
+        type=int,
+        const=8765,
+        metavar="PORT",
+        help="serve the session to Foxglove on ws://127.0.0.1:PORT (default 8765) while it runs",
     )
     run_p.add_argument(
         "--no-rt", action="store_true", help="no SCHED_FIFO, CPU pinning or memory locking"

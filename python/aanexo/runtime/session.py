@@ -252,6 +252,7 @@ class Session:
         realtime: bool = True,
         status=sys.stderr,
         confirm=None,
+        live: int | None = None,
     ):
         if motors not in ("can", "sim"):
             raise ScenarioError(f"--motors: expected can or sim, got '{motors}'")
@@ -273,12 +274,16 @@ class Session:
         self.t0 = 0.0
         self.loop_start = math.inf
         self.logw: SessionLog | None = None
+        self.live_port = live
+        self.live = None
 
     # --- events ---------------------------------------------------------------------------
     def event(self, t: float, kind: str, text: str) -> None:
         self.events.append((t, kind, text))
         if self.logw is not None:
             self.logw.event(t, kind, text)
+        if self.live is not None:
+            self.live.event(t, kind, text)
         if self.status is not None:
             tty = hasattr(self.status, "isatty") and self.status.isatty()
             lead, clear = ("\r", "\033[K") if tty else ("", "")
@@ -388,6 +393,11 @@ class Session:
             summary.lead_in_s = lead
             if self.log_path is not None:
                 self.logw = SessionLog(self.log_path, p.names, self._meta(), self._attachments())
+            if self.live_port is not None:
+                from aanexo.runtime.live import LiveView
+
+                self.live = LiveView(p.names, self.live_port)
+                self.event(0.0, "live", f"Foxglove: ws://127.0.0.1:{self.live.port}")
             for w in p.warnings:
                 self.event(0.0, "warning", w)
             for f in self.faults:
@@ -395,8 +405,9 @@ class Session:
                     rt.inject_nan_torque_at(f.at)
             frames.send(rt.start_frames())
             frames.collect(0.02)  # the 0xB3 echoes
-            for sig in (signal.SIGINT, signal.SIGTERM):
-                old_handlers[sig] = signal.signal(sig, self._on_signal)
+            if threading.current_thread() is threading.main_thread():
+                for sig in (signal.SIGINT, signal.SIGTERM):
+                    old_handlers[sig] = signal.signal(sig, self._on_signal)
             if sys.stdin is not None and sys.stdin.isatty():
                 threading.Thread(target=self._keys, daemon=True).start()
             self.event(
@@ -421,6 +432,8 @@ class Session:
             if frames is not None:
                 frames.close()
             self.emg.close()
+            if self.live is not None:
+                self.live.close()
             code, _, cat, text = rt.cause
             summary.cause, summary.category, summary.state = text, cat, rt.state
             summary.exit_status = (
@@ -522,6 +535,8 @@ class Session:
                 if row[col["state"]] <= 1:  # tracking: enable and run, not the stop
                     np.maximum(max_err, np.abs(row[ie[0]] - row[ie[1]]), out=max_err)
                     np.maximum(max_tau, np.abs(row[it]), out=max_tau)
+                if self.live is not None:
+                    self.live.latest = row.copy()
                 if self.logw is not None:
                     per = (begin - starts[i - 2]) * 1e6 if 1 < i <= cap else period * 1e6
                     self.logw.tick(
