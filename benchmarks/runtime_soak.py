@@ -4,9 +4,9 @@ motors, at the default rate (250 Hz, one bus) and at 1 kHz (one motor a bus, fou
 The simulated motors run either in the session's own process on python-can's ``virtual`` bus
 (``aanexo run --motors sim``), or in a second process (``aanexo motors simulate``) on
 ``udp_multicast`` buses with ``hop_limit = 0`` (nothing leaves this machine), as real motors would
-answer from outside the process. The default rate runs once more with the Foxglove live view on (``--live``, 50 Hz).
-Reports period jitter, wake-up latency and the loop's Python-side
-time per tick (p50/p99/p99.9/max), deadline misses, late replies and the session process's CPU
+answer from outside the process. The default rate runs once more with the Foxglove live view
+on (``--live``, 50 Hz). Reports period jitter, wake-up latency and the loop's Python-side time per
+tick (p50/p99/p99.9/max), deadline misses, late replies and the session process's CPU
 use (loop, log writer and, in-process, the motors' threads).
 
 Run: ``python benchmarks/runtime_soak.py [--seconds 60]``. Results go in benchmarks/RESULTS.md.
