@@ -457,3 +457,17 @@ def test_xdf_from_labrecorder_loads_the_emg_stream(tmp_path):
     assert emg.load(path, stream="Mocap").fs == 100.0
     with pytest.raises(RecordingError, match=r"no 'EEG' \(streams: Trigno \(type EMG\), Mocap"):
         emg.load(path, stream="EEG")
+
+
+def test_a_maximum_that_is_mostly_noise_is_no_reference():
+    """With the electrode's noise floor stated, a β no larger than three times it (an electrode
+    that picks up only noise) gives no effort to trust: NO_REFERENCE, full assistance."""
+    fs = 2000
+    x = np.random.default_rng(5).standard_normal(4 * fs)
+    quiet = MuscleEffort(fs, noise_floor=0.5).process(x)  # β ≈ 0.6: within 3x the floor
+    assert (quiet.quality[fs:] & _core.EMG_NO_REFERENCE).all() and (quiet.alpha[fs:] == 0).all()
+    loud = MuscleEffort(fs, noise_floor=0.1).process(x)
+    assert not (loud.quality[fs:] & _core.EMG_NO_REFERENCE).any()
+    assert np.array_equal(loud.alpha, MuscleEffort(fs).process(x).alpha)
+    with pytest.raises(ValueError, match="noise_floor"):
+        MuscleEffort(fs, noise_floor=-1)

@@ -134,5 +134,10 @@ def test_a_live_session_logs_every_sample_and_alpha_lambda_recompute_from_the_lo
     assert silent.sum() > 100
     assert (lam[silent] == 15).all() and (assist[silent] & _core.ASSIST_EMG_FAULT).all()
     assert (lam[t > stop + 0.6 + 0.3] < 15).any()
+    # beta came through the pause: not reset, never lowered (the effort resumes against the
+    # maximum it had, raised only by clean samples; the recomputation above checks those).
+    beta = np.array([np.nan if r["beta"] is None else r["beta"] for r in ticks])
+    b = beta[np.isfinite(beta)]
+    assert (np.diff(b) >= 0).all() and beta[t > stop + 0.6][0] >= beta[t < stop][-1] > 0
     kinds = [ev["text"] for ev in log["topics"]["/events"] if ev["kind"] == "emg"]
     assert any("no samples" in k for k in kinds) and any("samples again" in k for k in kinds)

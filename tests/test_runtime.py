@@ -93,6 +93,18 @@ def test_bad_rig_files_name_the_field(text, where):
     assert where in str(e.value) and "\n" not in str(e.value)
 
 
+def test_the_rig_states_its_amplifier_rails_and_noise_floor():
+    r = rig("[emg]\nrails = [-2.5, 2.5]\nnoise_floor = 0.01\n")
+    assert r.emg == {"rails": [-2.5, 2.5], "noise_floor": 0.01}
+    p = prepare(scenario("paper-aan-s2"), r)
+    assert p.scenario.raw["emg"]["rails"] == [-2.5, 2.5]
+    assert p.scenario.raw["emg"]["noise_floor"] == 0.01
+    with pytest.raises(RigError, match="emg.rails: expected"):
+        rig("[emg]\nrails = [3, 1]\n")
+    with pytest.raises(RigError, match=r"\[emg\]: expected"):
+        rig("[emg]\ngain = 3\n")
+
+
 def test_the_motor_table_sets_kt_and_a_rig_may_give_its_own():
     r = rig()
     assert r.motors[0].kt == 2.09 and r.motors[0].rated_torque == 9.0

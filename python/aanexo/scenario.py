@@ -69,6 +69,7 @@ SCHEMA: dict[str, dict[str, tuple[Any, Any]]] = {
         "calibration_s": (NUM, 10.0),
         "stale_s": (NUM, 0.05),
         "rails": (list, []),
+        "noise_floor": (NUM, 0.0),
     },
     "human": {"gain": (NUM, 0.0), "joint": (int, 4), "limbs": (list, [])},
     "integrator": {"substeps": (int, 1)},

@@ -299,6 +299,7 @@ def build_with_plant(sc: Scenario, plant: Model | None) -> Built:
                 window_s=e["window_s"],
                 calibration_s=e["calibration_s"],
                 rails=rails,
+                noise_floor=float(e["noise_floor"]),
             )
         except ValueError as err:
             raise ScenarioError(f"{sc.source}: emg: {err}") from None

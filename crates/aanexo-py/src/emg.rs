@@ -64,7 +64,7 @@ fn collect_effort<'py>(
 impl PyEffort {
     #[new]
     #[allow(clippy::too_many_arguments)]
-    #[pyo3(signature = (fs, sos, window, calibration, rails, flat_samples, flat_tol, gap_factor, holdoff))]
+    #[pyo3(signature = (fs, sos, window, calibration, rails, flat_samples, flat_tol, gap_factor, holdoff, noise_floor = 0.0))]
     fn new(
         fs: f64,
         sos: Vec<Vec<f64>>,
@@ -75,6 +75,7 @@ impl PyEffort {
         flat_tol: f64,
         gap_factor: f64,
         holdoff: usize,
+        noise_floor: f64,
     ) -> PyResult<Self> {
         let cfg = EffortConfig {
             window,
@@ -84,6 +85,7 @@ impl PyEffort {
             flat_tol,
             gap_factor,
             holdoff,
+            noise_floor,
             ..EffortConfig::new(fs)
         };
         cfg.validate().map_err(PyValueError::new_err)?;

@@ -88,6 +88,9 @@ class MuscleEffort:
     window_s : RMS window ``T`` (Eq. 13), s.
     calibration_s : calibration length, s.
     rails : ADC rails ``(low, high)`` in signal units; samples at or beyond are flagged.
+    noise_floor : the electrode's expected noise, RMS after the band-pass, in signal units: a
+        maximum β no larger than three times it is no reference (``NO_REFERENCE``, full
+        assistance). 0 (the default): unknown.
     flat_s, flat_tol : a raw signal unchanged (within ``flat_tol``) for ``flat_s`` is flagged.
     gap_factor : a timestamp step above ``gap_factor / fs`` is flagged.
     holdoff_s : how long after a fault samples stay flagged (default: window + 50 ms).
@@ -115,6 +118,7 @@ class MuscleEffort:
         flat_tol: float = 0.0,
         gap_factor: float = 1.5,
         holdoff_s: float | None = None,
+        noise_floor: float = 0.0,
     ) -> None:
         fs = float(fs)
         if not (np.isfinite(fs) and fs > 0):
@@ -150,6 +154,7 @@ class MuscleEffort:
             float(flat_tol),
             float(gap_factor),
             window + round(0.05 * fs) if holdoff_s is None else round(holdoff_s * fs),
+            float(noise_floor),
         )
         _core.EffortPipeline(*self._args)  # validate now, not at the first sample
         self._stream: list | None = None

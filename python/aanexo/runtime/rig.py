@@ -102,6 +102,9 @@ class Rig:
     name: str = ""
     source: str = "<text>"
     text: str = ""
+    #: The amplifier on this bench: ``rails`` and the electrode's ``noise_floor``; they take the
+    #: place of the scenario's ``[emg]`` values.
+    emg: dict = field(default_factory=dict)
 
     @classmethod
     def load(cls, path: str | os.PathLike) -> Rig:
@@ -126,7 +129,7 @@ class Rig:
 
     @staticmethod
     def _parse(data: dict, src: str) -> Rig:
-        known = {"rig", "bus", "buses", "motors", "safety", "runtime"}
+        known = {"rig", "bus", "buses", "motors", "safety", "runtime", "emg"}
         for k in data:
             if k not in known:
                 raise RigError(f"{src}: unknown table [{k}] (expected: {', '.join(sorted(known))})")
@@ -164,10 +167,24 @@ class Rig:
             seen_id[key] = k
         safety = _settings(data.get("safety", {}), SAFETY_DEFAULTS, f"{src}: safety")
         runtime = _settings(data.get("runtime", {}), RUNTIME_DEFAULTS, f"{src}: runtime")
+        emg = data.get("emg", {})
+        if not isinstance(emg, dict) or set(emg) - {"rails", "noise_floor"}:
+            raise RigError(f"{src}: [emg]: expected rails = [low, high] and noise_floor only")
+        if "rails" in emg and not (
+            isinstance(emg["rails"], list)
+            and len(emg["rails"]) == 2
+            and all(isinstance(v, NUM) and not isinstance(v, bool) for v in emg["rails"])
+            and emg["rails"][0] < emg["rails"][1]
+        ):
+            raise RigError(f"{src}: emg.rails: expected [low, high] with low < high")
+        if "noise_floor" in emg and not (
+            isinstance(emg["noise_floor"], NUM) and emg["noise_floor"] >= 0
+        ):
+            raise RigError(f"{src}: emg.noise_floor: expected a number >= 0")
         rig_t = data.get("rig", {})
         if not isinstance(rig_t, dict) or set(rig_t) - {"name", "description"}:
             raise RigError(f"{src}: [rig]: expected name and description only")
-        return Rig(buses, motors, safety, runtime, str(rig_t.get("name", "")), src)
+        return Rig(buses, motors, safety, runtime, str(rig_t.get("name", "")), src, emg=emg)
 
     def check_model(self, dof: int) -> None:
         """Every joint of a ``dof``-joint model has exactly one motor."""

@@ -109,6 +109,10 @@ def prepare(
     """Check everything and build the runtime; sends nothing."""
     from aanexo.sim import build
 
+    if rig.emg and sc.has_emg:
+        # The bench's amplifier and electrodes: their rails and noise floor, not the scenario's.
+        sc = sc.with_overrides({f"emg.{k}": v for k, v in rig.emg.items()})
+
     b = build(sc)
     n = b.model.dof
     rig.check_model(n)

@@ -22,8 +22,12 @@ pub const GAP: u32 = 8;
 /// Quality bit: a fault ended less than `holdoff` samples ago; the filter and the RMS window
 /// still hold it.
 pub const SETTLING: u32 = 16;
-/// Quality bit: no clean full-window RMS yet, so there is no maximum to divide by.
+/// Quality bit: no clean full-window RMS yet, so there is no maximum to divide by (or the
+/// maximum is no larger than `NOISE_REFERENCE` times the electrode's stated noise floor).
 pub const NO_REFERENCE: u32 = 32;
+
+/// A reference `β` must exceed this many times the stated noise floor to count.
+pub const NOISE_REFERENCE: f64 = 3.0;
 
 /// The settings of the pipeline, in samples where they count samples.
 #[derive(Clone, Debug, PartialEq)]
@@ -45,6 +49,9 @@ pub struct EffortConfig {
     pub gap_factor: f64,
     /// Samples after a fault that stay flagged [`SETTLING`].
     pub holdoff: usize,
+    /// The electrode's expected noise, RMS after the band-pass, in signal units (0: unknown).
+    /// An effort measured against a maximum that is mostly noise is no effort at all.
+    pub noise_floor: f64,
 }
 
 impl EffortConfig {
@@ -62,6 +69,7 @@ impl EffortConfig {
             flat_tol: 0.0,
             gap_factor: 1.5,
             holdoff: window + (0.05 * fs).round() as usize,
+            noise_floor: 0.0,
         }
     }
 
@@ -79,6 +87,12 @@ impl EffortConfig {
             if lo.is_nan() || hi.is_nan() || lo >= hi {
                 return Err(format!("rails: need low < high, got ({lo}, {hi})"));
             }
+        }
+        if !(self.noise_floor.is_finite() && self.noise_floor >= 0.0) {
+            return Err(format!(
+                "noise_floor: must be >= 0, got {}",
+                self.noise_floor
+            ));
         }
         if self.clip_run < 2 {
             return Err("clip_run: must be at least 2".into());
@@ -232,7 +246,7 @@ impl EffortEstimator {
         if q == 0 && self.n >= self.cfg.window && gamma > self.beta {
             self.beta = gamma;
         }
-        let alpha = if self.beta > 0.0 {
+        let alpha = if self.beta > 0.0 && self.beta > NOISE_REFERENCE * self.cfg.noise_floor {
             (gamma / self.beta).min(1.0)
         } else {
             q |= NO_REFERENCE;

@@ -46,7 +46,7 @@ impl RuntimeConfig {
 }
 
 /// The per-tick scalars of the log row; then, per joint, [`ROW_JOINT`].
-pub const ROW_SCALARS: [&str; 14] = [
+pub const ROW_SCALARS: [&str; 15] = [
     "t",
     "tick",
     "state",
@@ -54,6 +54,7 @@ pub const ROW_SCALARS: [&str; 14] = [
     "cause_index",
     "lambda",
     "alpha",
+    "beta",
     "assist",
     "emg_quality",
     "fis_flags",
@@ -413,13 +414,14 @@ impl Runtime {
         let (cause, index) = self.sup.cause().code();
         let out = &self.ctrl.out;
         // The row's quality word: every sample of this tick's bits (a gap flags one sample).
-        let (alpha, quality, cal) = match out.effort {
+        let (alpha, beta, quality, cal) = match out.effort {
             Some(s) => (
                 s.alpha,
+                s.beta,
                 (s.quality | out.emg_quality_seen) as f64,
                 s.calibrating as u8 as f64,
             ),
-            None => (f64::NAN, 0.0, 0.0),
+            None => (f64::NAN, f64::NAN, 0.0, 0.0),
         };
         let r = &mut self.row;
         r[..ROW_SCALARS.len()].copy_from_slice(&[
@@ -430,6 +432,7 @@ impl Runtime {
             index as f64,
             out.lambda,
             alpha,
+            beta,
             out.assist as f64,
             quality,
             out.fis_flags as f64,
