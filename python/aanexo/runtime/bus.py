@@ -14,9 +14,11 @@ from collections.abc import Callable, Sequence
 
 import can
 
+from aanexo import _core
 from aanexo.runtime.rig import Bus, RigError
 
 RECORD = struct.Struct("<HBx8s")
+assert RECORD.size == _core.RUNTIME_FRAME_RECORD, "the Rust tick packs frames differently"
 MAX_RX = 256
 REQUESTS = (0x141, 0x160)  # 0x140 + id: where requests go
 

@@ -53,8 +53,8 @@ class LiveView:
         last = None
         while not self.stop_evt.wait(self.period):
             row = self.latest
-            if row is None or row is last:
-                continue
+            if row is None or row is last or not self.tick.has_sinks():
+                continue  # nothing new, or nobody watching: no work at all
             last = row
             msg = {
                 n: (int(v) if n in INTEGER_FIELDS else (float(v) if v == v else None))

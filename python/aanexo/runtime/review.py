@@ -131,15 +131,15 @@ def to_result(rec: Recorded):
 
 
 def timing(rec: Recorded) -> dict:
+    from aanexo.runtime.session import percentiles
+
     tk = rec.ticks
-    out = {}
-    for key in ("period_us", "wake_us", "compute_us"):
-        x = tk[key][1:] if key == "period_us" else tk[key]
-        if key == "period_us":
-            nominal = 1e6 / float(rec.meta.get("rate_hz", "250"))
-            x = np.abs(x - nominal)
-        p = np.percentile(x, [50, 99, 99.9]) if len(x) else [np.nan] * 3
-        out[key] = {"p50": p[0], "p99": p[1], "p99.9": p[2], "max": float(np.max(x))}
+    nominal = 1e6 / float(rec.meta.get("rate_hz", "250"))
+    out = {
+        "period_us": percentiles(np.abs(tk["period_us"][1:] - nominal)),
+        "wake_us": percentiles(tk["wake_us"]),
+        "compute_us": percentiles(tk["compute_us"]),
+    }
     out["ticks"] = int(len(tk["t"]))
     out["misses"] = int(tk["miss"].sum())
     out["late_replies"] = int(tk["late_replies"].sum())

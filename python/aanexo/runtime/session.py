@@ -236,10 +236,11 @@ class Summary:
 
 
 def percentiles(x: np.ndarray) -> dict[str, float]:
+    """p50, p99, p99.9 and max (empty for no values)."""
     if not len(x):
         return {}
     p = np.percentile(x, [50, 99, 99.9])
-    return {"p50": p[0], "p99": p[1], "p99.9": p[2], "max": float(np.max(x))}
+    return {"p50": float(p[0]), "p99": float(p[1]), "p99.9": float(p[2]), "max": float(np.max(x))}
 
 
 class Session:
