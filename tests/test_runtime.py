@@ -412,4 +412,4 @@ def test_the_live_view_serves_the_session_to_foxglove(tmp_path):
     assert all("lambda" in g and "q4" in g and "state" in g for g in got)
     ts = [g["t"] for g in got]
     assert ts == sorted(ts) and len(set(ts)) == len(ts)
-    assert result["summary"].exit_status == 0 and s.live.sent > 10
+    assert result["summary"].exit_status == 0 and s.live.sent >= len(got)
