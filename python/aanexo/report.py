@@ -143,8 +143,9 @@ def _runtime_figure(traces: dict, fig_dir: Path) -> str:
     off = sim.simulate(Scenario.load("paper-smc"))
     fig, ax = plt.subplots(2, 1, figsize=(9, 5.5), sharex=True)
     k = off.t <= 20
-    ax[0].plot(off.t[k], 1e3 * off.e[k, 3], "k", lw=1, label="offline, 1 kHz, θ = 0.5")
-    ax[1].plot(off.t[k], off.tau[k, 3], "k", lw=1)
+    kw = {"color": "k", "lw": 1.2, "zorder": 3}
+    ax[0].plot(off.t[k], 1e3 * off.e[k, 3], label="offline, 1 kHz, θ = 0.5", **kw)
+    ax[1].plot(off.t[k], off.tau[k, 3], **kw)
     for theta, style in ((0.5, "C3"), (RUNTIME_THETA, "C0")):
         t, e, tau = traces[theta]
         k = t <= 20
