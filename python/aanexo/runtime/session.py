@@ -541,7 +541,7 @@ class Session:
                     np.maximum(max_err, np.abs(row[ie[0]] - row[ie[1]]), out=max_err)
                     np.maximum(max_tau, np.abs(row[it]), out=max_tau)
                 if self.live is not None:
-                    self.live.latest = row.copy()
+                    self.live.publish(row)
                 if self.logw is not None:
                     per = (begin - starts[i - 2]) * 1e6 if 1 < i <= cap else period * 1e6
                     self.logw.tick(
