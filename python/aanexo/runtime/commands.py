@@ -298,7 +298,8 @@ def register(sub) -> None:
         type=int,
         const=8765,
         metavar="PORT",
-        help="serve the session to Foxglove on ws://127.0.0.1:PORT (default 8765) while it runs",
+        help="serve the session to Foxglove on ws://127.0.0.1:PORT (default 8765); experimental, "
+        "for dry runs: it can still stall the loop (docs/runtime.md)",
     )
     run_p.add_argument(
         "--no-rt", action="store_true", help="no SCHED_FIFO, CPU pinning or memory locking"
