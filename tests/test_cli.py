@@ -137,3 +137,19 @@ def test_fis_surface_writes_png(tmp_path):
         == 0
     )
     assert out.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n" and out.stat().st_size > 20_000
+
+
+def test_import_and_help_load_neither_scipy_nor_matplotlib():
+    """Every study worker starts the command line: scipy and matplotlib load only when a
+    computation needs them (the start-up time itself is a benchmark, not a test)."""
+    import subprocess
+    import sys
+
+    code = (
+        "import sys, aanexo, aanexo.cli\n"
+        "try:\n    aanexo.cli.main(['--help'])\nexcept SystemExit:\n    pass\n"
+        "print(sorted(m for m in ('scipy', 'matplotlib', 'can', 'pylsl', 'mcap') "
+        "if m in sys.modules))"
+    )
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
+    assert out.stdout.strip().splitlines()[-1] == "[]"

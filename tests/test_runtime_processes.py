@@ -122,9 +122,13 @@ def test_sigkill_leaves_a_readable_log_and_the_motors_turn_themselves_off(tmp_pa
         time.sleep(2.0)
         os.kill(run.pid, signal.SIGKILL)
         run.wait(timeout=10)
-        lines = wait_for(motors, motors.stdout, "motor 4: comm-loss", timeout=10)
-        tripped = [ln for ln in lines if "comm-loss protection turned it off" in ln]
-        assert len(tripped) == 4
+        tripped: set[str] = set()
+        end = time.monotonic() + 10
+        while len(tripped) < 4 and time.monotonic() < end:
+            line = motors.stdout.readline()
+            if "comm-loss protection turned it off" in line:
+                tripped.add(line.split(":")[1].strip())  # "motor N"
+        assert tripped == {"motor 1", "motor 2", "motor 3", "motor 4"}
     finally:
         if run is not None:
             finish(run, 1)

@@ -16,7 +16,6 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
-from scipy import signal as sps
 
 from aanexo import _core
 from aanexo.emg import MuscleEffort, RecordingError, load, synthetic
@@ -172,6 +171,8 @@ def chattering_index(tau: np.ndarray, fs: float) -> np.ndarray:
     """Per joint: the RMS (N·m) of the torque above ``CHATTER_HZ`` — what is left after a
     zero-phase 2nd-order Butterworth low-pass at 10 Hz. A smooth command scores ~1e-4 or less;
     sliding-mode chattering (switching at the control rate) scores on the order of the gain."""
+    from scipy import signal as sps  # loaded only when needed
+
     if len(tau) < 20 or fs <= 2 * CHATTER_HZ:
         return np.zeros(tau.shape[1])
     sos = sps.butter(2, CHATTER_HZ, "lowpass", fs=fs, output="sos")

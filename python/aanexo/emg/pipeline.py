@@ -14,7 +14,6 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
-from scipy import signal as sps
 
 from aanexo import _core
 
@@ -120,6 +119,8 @@ class MuscleEffort:
         holdoff_s: float | None = None,
         noise_floor: float = 0.0,
     ) -> None:
+        from scipy import signal as sps  # the filter design; scipy is loaded only when needed
+
         fs = float(fs)
         if not (np.isfinite(fs) and fs > 0):
             raise ValueError(f"fs: must be a positive rate in Hz, got {fs}")
@@ -208,6 +209,8 @@ class MuscleEffort:
             clean, q = p.check(np.ascontiguousarray(cols[:, k]), t)
             good = (q & NONFINITE) == 0
             level = clean[good].mean() if good.any() else 0.0
+            from scipy import signal as sps
+
             xf = np.ascontiguousarray(sps.sosfiltfilt(self.sos, clean - level))
             outs.append(p.estimate(xf, q.tolist()))
         return self._trace(x, outs)

@@ -13,7 +13,6 @@ import tomllib
 from importlib import resources
 
 import numpy as np
-from scipy import signal as sps
 
 from aanexo.emg.recording import Recording
 from aanexo.trajectory import Trajectory
@@ -27,6 +26,8 @@ def subject_profiles() -> dict[int, dict]:
 
 
 def _lowpass(x: np.ndarray, fc: float, fs: float) -> np.ndarray:
+    from scipy import signal as sps  # loaded only when needed
+
     return sps.sosfiltfilt(sps.butter(2, fc, "lowpass", fs=fs, output="sos"), x)
 
 
@@ -95,6 +96,8 @@ def synthetic(
 ) -> Recording:
     """sEMG (mV) of subject 1–4 for ``duration_s`` at ``fs``, the activation tied to the flexion
     phases of ``trajectory``'s last joint (the elbow; default: the paper's exercise)."""
+    from scipy import signal as sps  # loaded only when needed
+
     prof = _profile(subject)
     if not (np.isfinite(duration_s) and duration_s > 0):
         raise ValueError(f"duration_s: must be > 0, got {duration_s}")
