@@ -9,7 +9,7 @@ BIN    := $(VENV)/bin
 STAMP  := $(VENV)/.aanexo-deps
 OUT    ?= results
 
-.PHONY: run test build rust-test lint py-test bench fmt clean
+.PHONY: run test build build-main rust-test lint py-test bench fmt clean
 
 $(STAMP): pyproject.toml
 	test -x $(PY) || $(PYTHON) -m venv $(VENV)
@@ -21,8 +21,12 @@ $(STAMP): pyproject.toml
 build: $(STAMP)
 	VIRTUAL_ENV=$(abspath $(VENV)) $(BIN)/maturin develop --release --quiet --extras dev
 
+# The same with only what the main job needs (no test oracles).
+build-main: $(STAMP)
+	VIRTUAL_ENV=$(abspath $(VENV)) $(BIN)/maturin develop --release --quiet
+
 # The main job: every experiment of the paper's Section 5, its figures and the report.
-run: build
+run: build-main
 	$(BIN)/aanexo reproduce --out $(OUT)
 	$(BIN)/aanexo model export-urdf paper -o $(OUT)/paper.urdf
 
