@@ -62,6 +62,8 @@ class Result:
     wall_time_s: float
     aan_joint: int = 3
     metrics: dict = field(default_factory=dict)
+    #: The rails the recording's format stated (the scenario's ``emg.rails`` take their place).
+    emg_rails: tuple[float, float] | None = None
 
     @property
     def e(self) -> np.ndarray:
@@ -76,14 +78,7 @@ class Result:
         scenario's settings — the same numbers the loop used."""
         if not len(self.emg_raw):
             return None
-        e = self.scenario.raw["emg"]
-        est = MuscleEffort(
-            self.emg_fs,
-            band=tuple(e["band"]),
-            window_s=e["window_s"],
-            calibration_s=e["calibration_s"],
-        )
-        return est.process(self.emg_raw)
+        return muscle_effort(self.scenario, self.emg_fs, self.emg_rails).process(self.emg_raw)
 
     def compute_metrics(self) -> dict:
         e, tau = self.e, self.tau
@@ -212,6 +207,20 @@ def with_limbs(sc: Scenario, plant: Model) -> Model:
     return plant
 
 
+def muscle_effort(sc: Scenario, fs: float, rails=None) -> MuscleEffort:
+    """The scenario's sEMG pipeline at ``fs``: its band, window, calibration, noise floor, and
+    the amplifier's rails (the scenario's, or ``rails`` the recording's format states)."""
+    e = sc.raw["emg"]
+    return MuscleEffort(
+        fs,
+        band=tuple(e["band"]),
+        window_s=e["window_s"],
+        calibration_s=e["calibration_s"],
+        rails=tuple(e["rails"]) if e["rails"] else rails,
+        noise_floor=float(e["noise_floor"]),
+    )
+
+
 def emg_recording(sc: Scenario, duration: float, trajectory: Trajectory):
     e = sc.raw["emg"]
     src = e["source"]
@@ -246,6 +255,7 @@ class Built:
     dt: float
     trajectory: Trajectory
     model: Model
+    emg_rails: tuple[float, float] | None = None
 
 
 def build(sc: Scenario) -> Built:
@@ -287,21 +297,13 @@ def build_with_plant(sc: Scenario, plant: Model | None) -> Built:
     emg = np.zeros(0)
     emg_fs = 0.0
     effort = None
+    file_rails = None
     if sc.has_emg:
         rec = emg_recording(sc, sc.duration, traj)
         emg, emg_fs = rec.samples[:, 0].astype(float), rec.fs
-        e = sc.raw["emg"]
-        # The amplifier's rails: the scenario's, or the range the recording's format states.
-        rails = tuple(e["rails"]) if e["rails"] else rec.rails_of(0)
+        file_rails = rec.rails_of(0)
         try:
-            est = MuscleEffort(
-                emg_fs,
-                band=tuple(e["band"]),
-                window_s=e["window_s"],
-                calibration_s=e["calibration_s"],
-                rails=rails,
-                noise_floor=float(e["noise_floor"]),
-            )
+            est = muscle_effort(sc, emg_fs, file_rails)
         except ValueError as err:
             raise ScenarioError(f"{sc.source}: emg: {err}") from None
         effort = est.pipeline()
@@ -338,7 +340,18 @@ def build_with_plant(sc: Scenario, plant: Model | None) -> Built:
     except ValueError as err:
         raise ScenarioError(f"{sc.source}: {err}") from None
     return Built(
-        ctrl, simulation, plant, dist, human, emg, emg_fs, joint, dt, traj, controller_model
+        ctrl,
+        simulation,
+        plant,
+        dist,
+        human,
+        emg,
+        emg_fs,
+        joint,
+        dt,
+        traj,
+        controller_model,
+        file_rails,
     )
 
 
@@ -375,6 +388,7 @@ def simulate(scenario: Scenario | str, progress: Callable[[float], None] | None 
         log["emg_filtered"],
         wall,
         joint,
+        emg_rails=b.emg_rails,
     )
     r.compute_metrics()
     return r

@@ -28,6 +28,10 @@ def open_bus(b: Bus, where: str = "bus") -> can.BusABC:
     kwargs = dict(b.options)
     if b.interface not in ("virtual", "udp_multicast"):
         kwargs.setdefault("bitrate", b.bitrate)
+    if b.interface == "udp_multicast":
+        # A software bus between processes of this machine: with python-can's default hop
+        # limit its datagrams would leave it. A rig that means the network must say so.
+        kwargs.setdefault("hop_limit", 0)
     try:
         return can.Bus(interface=b.interface, channel=b.channel, **kwargs)
     except Exception as e:  # python-can raises many kinds (CanError, OSError, ImportError, ...)
