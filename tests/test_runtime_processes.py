@@ -93,8 +93,11 @@ def test_signals_stop_the_way_the_supervisor_says(tmp_path, signals, status, cau
         # Category 1: a hold and a ramp, no torque step larger than the ramp allows.
         stop = np.flatnonzero(t["state"] == 2)
         assert len(stop) > 200  # about 1 s of ramp at 250 Hz
-        steps = np.abs(np.diff(t["tau4"][stop[0] - 1 :]))
-        assert steps.max() <= 2 * 9.0 / 250 + 1e-9
+        # The slope is per second of session time: after a stall of the loop (ticks skipped),
+        # one tick may change the torque by what the ramp allows over the time that passed.
+        k = slice(stop[0] - 1, None)
+        slope = np.abs(np.diff(t["tau4"][k])) / np.diff(t["t"][k])
+        assert slope.max() <= 2 * 9.0 + 1e-6
         assert t["tau4"][-1] == 0
 
 
