@@ -4,12 +4,17 @@ motors, at the default rate (250 Hz, one bus) and at 1 kHz (one motor a bus, fou
 The simulated motors run either in the session's own process on python-can's ``virtual`` bus
 (``aanexo run --motors sim``), or in a second process (``aanexo motors simulate``) on
 ``udp_multicast`` buses with ``hop_limit = 0`` (nothing leaves this machine), as real motors would
-answer from outside the process. The default rate runs once more with the Foxglove live view
-on (``--live``, 50 Hz). Reports period jitter, wake-up latency and the loop's Python-side time per
-tick (p50/p99/p99.9/max), deadline misses, late replies and the session process's CPU
-use (loop, log writer and, in-process, the motors' threads).
+answer from outside the process. The default rate runs again with the Foxglove live view on
+(``--live``, 50 Hz), without and with a client watching (a Foxglove client in a process of its
+own), and once with a busy ``nice -n 19`` process beside it and no live view: the control that
+tells the live view's own cost from what any load does to this machine.
 
-Run: ``python benchmarks/runtime_soak.py [--seconds 60]``. Results go in benchmarks/RESULTS.md.
+Reports period jitter, wake-up latency and the loop's Python-side time per tick
+(p50/p99/p99.9/max), deadline misses, late replies, the session process's CPU use (loop, log
+writer and, in-process, the motors' threads), and the CPU time the hypervisor reports as stolen.
+
+Run: ``python benchmarks/runtime_soak.py [--seconds 60] [--live-cost]``. Results go in
+benchmarks/RESULTS.md.
 """
 
 from __future__ import annotations
@@ -22,6 +27,7 @@ import signal
 import subprocess
 import sys
 import tempfile
+import threading
 import time
 
 from aanexo.runtime.rig import Rig
@@ -46,7 +52,37 @@ def rig_text(buses: int, rate: float, interface: str) -> str:
     return text + f"[runtime]\nrate_hz = {rate}\n"
 
 
-def soak(rate: float, buses: int, seconds: float, interface: str, live: bool = False) -> None:
+def steal_ticks() -> int:
+    """The machine's stolen CPU time so far (USER_HZ ticks, from /proc/stat): time the
+    hypervisor ran something else while this VM's CPUs wanted to run."""
+    with open("/proc/stat") as f:
+        return int(f.readline().split()[8])
+
+
+def watcher(session: Session, seconds: float) -> threading.Thread:
+    """A Foxglove client in a process of its own (as the app would be), subscribed to /tick
+    once the session's live view is up."""
+
+    def run() -> None:
+        while session.live is None:
+            time.sleep(0.05)
+        code = f"from aanexo.runtime.live import watch; watch({session.live.port}, 0, {seconds})"
+        subprocess.run([sys.executable, "-c", code], check=False, stderr=subprocess.DEVNULL)
+
+    th = threading.Thread(target=run, daemon=True)
+    th.start()
+    return th
+
+
+def soak(
+    rate: float,
+    buses: int,
+    seconds: float,
+    interface: str,
+    live: bool = False,
+    client: bool = False,
+    hog: bool = False,
+) -> None:
     sc = Scenario.load("paper-aan-s2").with_overrides(
         {"controller.theta": 2.0, "trajectory.repeats": 1000}
     )
@@ -80,10 +116,22 @@ def soak(rate: float, buses: int, seconds: float, interface: str, live: bool = F
                 motors="sim" if motors is None else "can",
                 log=os.path.join(d, "soak.mcap"),
                 status=None,
+                live=0 if live else None,
             )
+            if client:
+                watcher(s, seconds)
+            if hog:  # an ordinary process at the lowest priority, busy for the whole run
+                hogs = [
+                    subprocess.Popen(["nice", "-n", "19", sys.executable, "-c", "while 1: pass"])
+                ]
             cpu0, wall0 = resource.getrusage(resource.RUSAGE_SELF), time.perf_counter()
+            steal0 = steal_ticks()
             summary = s.run()
             cpu1, wall1 = resource.getrusage(resource.RUSAGE_SELF), time.perf_counter()
+            steal = (steal_ticks() - steal0) / os.sysconf("SC_CLK_TCK")
+            for h in hogs if hog else []:
+                h.kill()
+                h.wait()
         finally:
             if motors is not None:
                 motors.send_signal(signal.SIGINT)
@@ -91,6 +139,8 @@ def soak(rate: float, buses: int, seconds: float, interface: str, live: bool = F
     cpu = (cpu1.ru_utime + cpu1.ru_stime - cpu0.ru_utime - cpu0.ru_stime) / (wall1 - wall0)
     where = "in-process, virtual" if motors is None else "another process, udp_multicast"
     where += ", with the live view" if live else ""
+    where += " and a client watching" if client else ""
+    where += ", a nice-19 CPU hog running" if hog else ""
     print(f"\n{rate:g} Hz, {buses} bus(es), motors {where}: {summary.ticks} ticks")
     for name, d in (
         ("period jitter", summary.period_us),
@@ -101,7 +151,7 @@ def soak(rate: float, buses: int, seconds: float, interface: str, live: bool = F
     print(
         f"  deadline misses {summary.misses} ({100 * summary.misses / summary.ticks:.3f} %), "
         f"late replies {summary.late_replies}, CPU {100 * cpu:.0f} % of one core, "
-        f"stop: {summary.cause}",
+        f"stolen by the hypervisor {steal:.2f} CPU-s, stop: {summary.cause}",
         flush=True,
     )
 
@@ -109,9 +159,18 @@ def soak(rate: float, buses: int, seconds: float, interface: str, live: bool = F
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--seconds", type=float, default=60.0)
+    ap.add_argument(
+        "--live-cost",
+        action="store_true",
+        help="only the 250 Hz in-process runs, without and with the live view",
+    )
     args = ap.parse_args()
     soak(250.0, 1, args.seconds, "virtual")
     soak(250.0, 1, args.seconds, "virtual", live=True)
+    soak(250.0, 1, args.seconds, "virtual", live=True, client=True)
+    soak(250.0, 1, args.seconds, "virtual", hog=True)
+    if args.live_cost:
+        return
     soak(250.0, 1, args.seconds, "udp_multicast")
     soak(1000.0, 4, args.seconds, "udp_multicast")
     soak(1000.0, 4, args.seconds, "virtual")

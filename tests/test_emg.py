@@ -281,6 +281,15 @@ def test_c3d_analogs(tmp_path):
     rec = emg.load(p, channel="biceps")
     assert rec.fs == 2000 and rec.n_samples == 1000
     np.testing.assert_allclose(rec.signal(), x[0], rtol=1e-6, atol=1e-7)
+    assert rec.rails is None  # no ANALOG:BITS: no stated range
+    # With the converter's bits stated, its range in volts is the rails: (raw - offset) * scale.
+    c.add_parameter("ANALOG", "BITS", [16])
+    c["parameters"]["ANALOG"]["SCALE"]["value"] = [1e-4, 2e-4]
+    c.write(str(p))
+    scale = ezc3d.c3d(str(p))["parameters"]["ANALOG"]["SCALE"]["value"]  # as stored (float32)
+    lo, hi = emg.load(p).rails_of("triceps")
+    assert lo == pytest.approx(-32768 * scale[1], rel=1e-12) and lo == pytest.approx(-6.5536)
+    assert hi == pytest.approx(32767 * scale[1], rel=1e-12)
     fake = tmp_path / "fake.c3d"
     fake.write_bytes(b"not a c3d file at all")
     with pytest.raises(RecordingError, match="fake.c3d: not a C3D file"):
@@ -414,8 +423,15 @@ def write_xdf(path, streams) -> None:
     import struct
 
     out = [b"XDF:", _xdf_chunk(1, b'<?xml version="1.0"?><info><version>1.0</version></info>')]
-    for sid, name, stype, fs, labels, x, stamps in streams:
-        chans = "".join(f"<channel><label>{lb}</label><unit>mV</unit></channel>" for lb in labels)
+    for sid, name, stype, fs, labels, x, stamps, *rails in streams:
+        ranges = rails[0] if rails else [None] * len(labels)
+        rng_xml = "<physical_min>{}</physical_min><physical_max>{}</physical_max>"
+        chans = "".join(
+            f"<channel><label>{lb}</label><unit>mV</unit>"
+            + (rng_xml.format(*r) if r else "")
+            + "</channel>"
+            for lb, r in zip(labels, ranges, strict=True)
+        )
         head = (
             f'<?xml version="1.0"?><info><name>{name}</name><type>{stype}</type>'
             f"<channel_count>{x.shape[1]}</channel_count><nominal_srate>{fs}</nominal_srate>"
@@ -457,6 +473,10 @@ def test_xdf_from_labrecorder_loads_the_emg_stream(tmp_path):
     assert emg.load(path, stream="Mocap").fs == 100.0
     with pytest.raises(RecordingError, match=r"no 'EEG' \(streams: Trigno \(type EMG\), Mocap"):
         emg.load(path, stream="EEG")
+    assert rec.rails is None
+    # A channel's physical_min / physical_max in the stream's metadata are its rails.
+    write_xdf(path, [(1, "T", "EMG", 2000.0, ["B", "T"], emg_x, stamps, [(-5, 5), None])])
+    assert emg.load(path).rails == [(-5.0, 5.0), None]
 
 
 def test_a_maximum_that_is_mostly_noise_is_no_reference():

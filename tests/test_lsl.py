@@ -23,9 +23,9 @@ from aanexo.runtime.session import Session, prepare
 class Outlet:
     """An LSL outlet playing a recording in a thread, for the length of a ``with``."""
 
-    def __init__(self, x: np.ndarray, fs: float, faults=()):
+    def __init__(self, x: np.ndarray, fs: float, faults=(), rails=None):
         self.name = f"aanexo-test-{uuid.uuid4().hex[:8]}"
-        self.x, self.fs, self.faults = x, fs, list(faults)
+        self.x, self.fs, self.faults, self.rails = x, fs, list(faults), rails
         self.sent: list = []
         self.stop = threading.Event()
 
@@ -43,6 +43,7 @@ class Outlet:
                 None,
                 self.stop,
                 self.sent,
+                self.rails,
             ),
             daemon=True,
         )
@@ -77,6 +78,20 @@ def test_no_stream_is_exit_2_naming_what_was_looked_for(tmp_path, capsys):
     err = [e for e in capsys.readouterr().err.splitlines() if e.startswith("aanexo: error")]
     assert status == 2 and len(err) == 1
     assert "name = 'nobody-streams-this'" in err[0] and other.name in err[0]
+
+
+def test_the_streams_stated_rails_reach_the_pipeline_unless_the_scenario_gives_its_own():
+    rec = synthetic(2, 5.0)
+    with Outlet(rec.samples, rec.fs, rails=[(-2.5, 2.5)]) as out:
+        p = prepare(scenario("paper-aan-s2"), rig(), duration=2.0)
+        s = Session(p, motors="sim", emg=f"lsl:{out.name}", log=None, status=None)
+        s.emg.close()
+        assert s.p.scenario.raw["emg"]["rails"] == [-2.5, 2.5]
+        assert any("rails [-2.5, 2.5] from the stream" in w for w in s.p.warnings)
+        own = prepare(scenario("paper-aan-s2", **{"emg.rails": [-1.0, 1.0]}), rig(), duration=2.0)
+        s = Session(own, motors="sim", emg=f"lsl:{out.name}", log=None, status=None)
+        s.emg.close()
+        assert s.p.scenario.raw["emg"]["rails"] == [-1.0, 1.0]
 
 
 def test_a_live_session_logs_every_sample_and_alpha_lambda_recompute_from_the_log(tmp_path):

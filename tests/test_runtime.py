@@ -356,6 +356,14 @@ def test_session_report_export_and_replay_from_the_log_alone(tmp_path, capsys):
     assert rows.shape[0] == summary.ticks and np.array_equal(rows[:, 1], t["tick"])
     samples = np.loadtxt(tmp_path / "csv" / "emg.csv", delimiter=",", skiprows=1)
     assert len(samples) == sum(len(msg["samples"]) for msg in log["topics"]["/emg"])
+    import pyarrow.parquet as pq
+
+    assert main(["session", "export", path, "--parquet", str(tmp_path / "pq")]) == 0
+    tk = pq.read_table(tmp_path / "pq" / "ticks.parquet")
+    assert set(tk.column_names) == set(t) and np.array_equal(tk["tick"].to_numpy(), t["tick"])
+    assert np.array_equal(pq.read_table(tmp_path / "pq" / "emg.parquet")["sample"], samples[:, 2])
+    events = pq.read_table(tmp_path / "pq" / "events.parquet").to_pylist()
+    assert [e["kind"] for e in events] == [e["kind"] for e in log["topics"]["/events"]]
     capsys.readouterr()
     assert main(["session", "replay", path, "--json", str(tmp_path / "r.json")]) == 0
     r = json.loads((tmp_path / "r.json").read_text())
@@ -365,10 +373,9 @@ def test_session_report_export_and_replay_from_the_log_alone(tmp_path, capsys):
 
 
 def test_the_live_view_serves_the_session_to_foxglove(tmp_path):
-    import asyncio
     import threading
 
-    import websockets
+    from aanexo.runtime.live import watch
 
     p = prepare(scenario("paper-aan-s2"), rig(), duration=3.0)
     s = Session(p, motors="sim", log=None, status=None, live=0)
@@ -377,39 +384,30 @@ def test_the_live_view_serves_the_session_to_foxglove(tmp_path):
     th.start()
     while s.live is None and th.is_alive():
         time.sleep(0.01)
-
-    async def watch():
-        url = f"ws://127.0.0.1:{s.live.port}"
-        async with websockets.connect(
-            url, subprotocols=["foxglove.sdk.v1", "foxglove.websocket.v1"]
-        ) as ws:
-            channels, got = {}, []
-            while len(got) < 5:
-                msg = await asyncio.wait_for(ws.recv(), 5)
-                if isinstance(msg, str):
-                    m = json.loads(msg)
-                    if m.get("op") == "advertise":
-                        for ch in m["channels"]:
-                            channels[ch["topic"]] = ch["id"]
-                        if "/tick" in channels:
-                            await ws.send(
-                                json.dumps(
-                                    {
-                                        "op": "subscribe",
-                                        "subscriptions": [
-                                            {"id": 1, "channelId": channels["/tick"]}
-                                        ],
-                                    }
-                                )
-                            )
-                elif msg[0] == 1:  # message data: opcode, subscription, time, payload
-                    got.append(json.loads(msg[1 + 4 + 8 :]))
-            return channels, got
-
-    channels, got = asyncio.run(watch())
+    channels, got = watch(s.live.port, 5)
     th.join(timeout=30)
     assert {"/tick", "/events"} <= set(channels)
     assert all("lambda" in g and "q4" in g and "state" in g for g in got)
     ts = [g["t"] for g in got]
     assert ts == sorted(ts) and len(set(ts)) == len(ts)
     assert result["summary"].exit_status == 0 and s.live.sent >= len(got)
+
+
+def test_a_live_view_that_cannot_start_is_exit_2_before_any_torque(tmp_path, capsys):
+    import socket
+
+    taken = socket.socket()
+    taken.bind(("127.0.0.1", 0))
+    taken.listen()
+    port = taken.getsockname()[1]
+    p = tmp_path / "rig.toml"
+    p.write_text(RIG)
+    args = ["run", "paper-smc", "--rig", str(p), "--motors", "sim", "--duration", "1"]
+    try:
+        assert main([*args, "--log", str(tmp_path / "s.mcap"), "--live", str(port)]) == 2
+    finally:
+        taken.close()
+    err = capsys.readouterr().err
+    assert "Traceback" not in err
+    last = err.strip().splitlines()[-1]
+    assert f"127.0.0.1:{port}" in last and "no torque was sent" in last

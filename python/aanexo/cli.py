@@ -18,6 +18,7 @@ from aanexo.fuzzy import FisError, flag_messages, load_fis
 from aanexo.model import BUNDLED, ModelError, load_model
 from aanexo.runtime.errors import RigError, SessionError
 from aanexo.scenario import ScenarioError
+from aanexo.study.spec import StudyError
 from aanexo.tables import TableError, read_csv_columns, write_csv
 
 MODEL_HELP = f"a .toml or .urdf model file, or a bundled name ({', '.join(BUNDLED)})"
@@ -167,6 +168,7 @@ def _emg_stream(args: argparse.Namespace) -> int:
             faults,
             rec.channels,
             stop,
+            rails=rec.rails,
         )
     except KeyboardInterrupt:
         stop.set()
@@ -237,13 +239,18 @@ def _emg_effort(args: argparse.Namespace) -> int:
 
 def _simulate(args: argparse.Namespace) -> int:
     from aanexo.scenario import Scenario
+
+    save_run(Scenario.load(args.scenario), Path(args.out), args.quiet, args.no_plots)
+    return 0
+
+
+def save_run(sc, out: Path, quiet: bool = False, no_plots: bool = False):
+    """Simulate a scenario, write its results (and figures) into ``out``, say what came out."""
     from aanexo.sim import progress_bar, simulate
 
-    sc = Scenario.load(args.scenario)
-    r = simulate(sc, progress=None if args.quiet else progress_bar(sc.name))
-    out = Path(args.out)
+    r = simulate(sc, progress=None if quiet else progress_bar(sc.name))
     r.save(out)
-    if not args.no_plots:
+    if not no_plots:
         r.plot(out)
     m = r.metrics
     j = r.aan_joint
@@ -253,7 +260,7 @@ def _simulate(args: argparse.Namespace) -> int:
         f"tau{j + 1} in [{m['torque_min'][j]:.3g}, {m['torque_max'][j]:.3g}] N·m, "
         f"lambda mean {m['lambda_mean']:.2f}; wrote {out}/"
     )
-    return 0
+    return r
 
 
 def _reproduce(args: argparse.Namespace) -> int:
@@ -446,8 +453,10 @@ def build_parser() -> argparse.ArgumentParser:
     rep.add_argument("-q", "--quiet", action="store_true", help="no progress bars")
     rep.set_defaults(func=_reproduce)
     from aanexo.runtime.commands import register
+    from aanexo.study.commands import register as register_study
 
     register(sub)
+    register_study(sub)
     return p
 
 
@@ -465,6 +474,7 @@ def main(argv: list[str] | None = None) -> int:
         UsageError,
         RigError,
         SessionError,
+        StudyError,
     ) as e:
         print(f"aanexo: error: {e}", file=sys.stderr)
         return 2

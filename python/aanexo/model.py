@@ -91,6 +91,58 @@ class Model(_core.Model):
         f = [1.0 / factor] * self.dof
         return self.scaled(f, f)
 
+    def perturbed(self, rho: float, rng: np.random.Generator) -> Model:
+        """A physically consistent copy with every link's mass, COM and inertia drawn
+        independently within ±``rho`` (the Monte-Carlo reading of "20 % uncertainty").
+
+        - mass: ``m · u``, ``u`` uniform in ``[1 − ρ, 1 + ρ]``;
+        - inertia (about the COM): the three principal second moments of the mass distribution,
+          ``Σ = tr(I)/2 · 1 − I``, each scaled by its own ``u``, and ``I = tr(Σ) · 1 − Σ`` again.
+          A body is physical exactly when ``Σ`` is positive semi-definite (the triangle
+          inequality on the principal moments), so every draw is, and each principal moment
+          moves by at most ±ρ. A link whose stated inertia breaks the triangle inequality (the
+          paper's Table 2 does, for two links: :meth:`unphysical_links`) starts from the nearest
+          physical body: its negative second moments set to zero;
+        - COM: each coordinate moves by ``ρ · r · v``, ``v`` uniform in ``[−1, 1]``, where
+          ``r = √(tr(I) / 2m)`` is the link's radius of gyration (a COM at the frame origin, as
+          in the paper's model, moves as well).
+
+        ``rho`` outside ``[0, 1)`` is a ``ValueError``."""
+        import tomllib
+
+        from aanexo.scenario import to_toml
+
+        if not (np.isfinite(rho) and 0 <= rho < 1):
+            raise ValueError(f"rho: must be in [0, 1), got {rho}")
+        data = tomllib.loads(self.to_toml_string())
+        keys = ("ixx", "iyy", "izz", "ixy", "ixz", "iyz")
+        for link in data["links"]:
+            w, v, tr = _second_moments(link["inertia"])
+            mass = float(link["mass"])
+            radius = np.sqrt(tr / (2.0 * mass))
+            u_mass = rng.uniform(1 - rho, 1 + rho)
+            u_sigma = rng.uniform(1 - rho, 1 + rho, 3)
+            shift = rng.uniform(-1.0, 1.0, 3)
+            sigma = v @ np.diag(np.clip(w, 0.0, None) * u_sigma) @ v.T
+            new = np.trace(sigma) * np.eye(3) - sigma
+            link["mass"] = mass * u_mass
+            link["com"] = (np.asarray(link["com"], dtype=float) + rho * radius * shift).tolist()
+            upper = new[[0, 1, 2, 0, 0, 1], [0, 1, 2, 1, 2, 2]]
+            link["inertia"] = {k: float(x) for k, x in zip(keys, upper, strict=True)}
+        return Model(to_toml(data), "toml")
+
+    def unphysical_links(self) -> list[str]:
+        """The links whose inertia breaks the triangle inequality, with by how much (the most
+        negative principal second moment, kg·m²)."""
+        import tomllib
+
+        out = []
+        for link in tomllib.loads(self.to_toml_string())["links"]:
+            w, _, tr = _second_moments(link["inertia"])
+            if w.min() < -1e-12 * max(tr, 1e-300):
+                out.append(f"{link['name']} ({w.min():.3g} kg·m²)")
+        return out
+
     @property
     def effort_limits(self) -> np.ndarray:
         """Per-joint torque limit, N·m."""
@@ -118,6 +170,21 @@ class Model(_core.Model):
         warnings = self.validate()
         lines += [f"warning: {w}" for w in warnings] if warnings else ["no warnings"]
         return "\n".join(lines)
+
+
+def _second_moments(i: dict) -> tuple[np.ndarray, np.ndarray, float]:
+    """A link's principal second moments of mass ``Σ = tr(I)/2 · 1 − I`` (eigenvalues,
+    eigenvectors) and ``tr(I)``, from its inertia table (``ixx`` … ``iyz``)."""
+    inertia = np.array(
+        [
+            [i["ixx"], i["ixy"], i["ixz"]],
+            [i["ixy"], i["iyy"], i["iyz"]],
+            [i["ixz"], i["iyz"], i["izz"]],
+        ]
+    )
+    tr = float(np.trace(inertia))
+    w, v = np.linalg.eigh(0.5 * tr * np.eye(3) - inertia)
+    return w, v, tr
 
 
 def load_model(spec: str | os.PathLike) -> Model:

@@ -74,7 +74,7 @@ SCHEMA: dict[str, dict[str, tuple[Any, Any]]] = {
     "human": {"gain": (NUM, 0.0), "joint": (int, 4), "limbs": (list, [])},
     "integrator": {"substeps": (int, 1)},
 }
-UNCERTAINTY = ("none", "scaled", "random")
+UNCERTAINTY = ("none", "scaled", "random", "parameters")
 
 
 def _typename(t) -> str:

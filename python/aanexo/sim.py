@@ -186,9 +186,14 @@ def plant_model(sc: Scenario, controller: Model) -> Model:
     elif m["uncertainty"] == "scaled":
         # The estimate is 20 % high: the real masses and inertias are the model's over 1 + ρ.
         plant = base.scaled_inertia(1.0 + rho)
-    else:
+    elif m["uncertainty"] == "random":
         rng = np.random.default_rng(m["seed"])
         plant = base.scaled(rng.uniform(1 - rho, 1 + rho, n), rng.uniform(1 - rho, 1 + rho, n))
+    else:  # "parameters": every link's mass, COM and inertia on its own (Model.perturbed)
+        try:
+            plant = base.perturbed(rho, np.random.default_rng(m["seed"]))
+        except ValueError as err:
+            raise ScenarioError(f"{sc.source}: model: {err}") from None
     return with_limbs(sc, plant)
 
 

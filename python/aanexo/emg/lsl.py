@@ -61,6 +61,22 @@ def channel_labels(info) -> list[str]:
     )
 
 
+def channel_rails(info) -> list[tuple[float, float] | None]:
+    """Per channel, the amplifier's range from the metadata: ``<physical_min>`` and
+    ``<physical_max>`` of each ``<channel>`` (the names EDF uses; LSL has no standard field for
+    it, and ``aanexo emg stream`` writes these), or None where a channel does not state both."""
+    out: list[tuple[float, float] | None] = []
+    ch = info.desc().child("channels").child("channel")
+    while not ch.empty() and len(out) < info.channel_count():
+        try:
+            lo, hi = float(ch.child_value("physical_min")), float(ch.child_value("physical_max"))
+            out.append((lo, hi) if lo < hi else None)
+        except ValueError:
+            out.append(None)
+        ch = ch.next_sibling()
+    return out + [None] * (info.channel_count() - len(out))
+
+
 def resolve(spec: str, timeout: float = 5.0):
     """The stream a spec names; a :class:`RecordingError` naming what was looked for and what
     streams exist when there is none."""
@@ -99,11 +115,14 @@ class LslInlet:
             )
         self.name = f"lsl:{info.name()}"
         self.fs = float(rate)
-        self.labels = channel_labels(info)
-        self.channel = 0 if channel is None else channel_index(self.labels, channel, spec)
         flags = pylsl.proc_clocksync | pylsl.proc_monotonize
         self.inlet = pylsl.StreamInlet(info, max_buflen=60, processing_flags=flags)
         self.inlet.open_stream(timeout=timeout)
+        full = self.inlet.info(timeout)  # with the metadata a resolve does not carry
+        self.labels = channel_labels(full)
+        self.channel = 0 if channel is None else channel_index(self.labels, channel, spec)
+        #: The channel's rails from the stream's metadata, or None.
+        self.rails = channel_rails(full)[self.channel]
         self.clock = pylsl.local_clock
         self.offset = self._offset()
         self.origin = 0.0
@@ -223,10 +242,12 @@ def play(
     labels: list[str] | None = None,
     stop: threading.Event | None = None,
     sent: list | None = None,
+    rails: list[tuple[float, float] | None] | None = None,
 ) -> int:
     """Play ``samples`` (shape ``(n, channels)``) on an LSL outlet in real time, a chunk every
     ``chunk_ms``; returns how many samples were pushed. ``sent`` (a list) collects
-    ``(first index, chunk)`` of every chunk pushed, for tests."""
+    ``(first index, chunk)`` of every chunk pushed, for tests. ``rails`` (per channel, or None)
+    go into the metadata as ``physical_min`` / ``physical_max``."""
     import pylsl
 
     x = np.atleast_2d(np.asarray(samples, dtype=float))
@@ -240,6 +261,9 @@ def play(
         c.append_child_value("label", labels[k] if labels else f"ch{k + 1}")
         c.append_child_value("unit", "V")
         c.append_child_value("type", "EMG")
+        if rails and rails[k] is not None:
+            c.append_child_value("physical_min", repr(float(rails[k][0])))
+            c.append_child_value("physical_max", repr(float(rails[k][1])))
     outlet = pylsl.StreamOutlet(info, chunk_size=max(1, int(round(chunk_ms * fs / 1000))))
     faults = faults or []
     t0 = time.perf_counter()

@@ -269,7 +269,35 @@ def _load_c3d(p: Path, fs: float | None) -> Recording:
     units = [str(s).strip() for s in params.get("UNITS", {}).get("value", [""] * len(labels))]
     units += [""] * (len(labels) - len(units))
     rate = _check_rate(float(c["header"]["analogs"]["frame_rate"]), fs, str(p))
-    return Recording(samples, rate, labels, units[: len(labels)], None, str(p))
+    rails = _c3d_rails(params, len(labels))
+    return Recording(samples, rate, labels, units[: len(labels)], None, str(p), [], rails)
+
+
+def _c3d_rails(params: dict, n: int) -> list[tuple[float, float] | None] | None:
+    """The converter's range in physical units: ANALOG:BITS (and FORMAT, SIGNED by default)
+    give the raw range, and the value is ``(raw - OFFSET) * SCALE * GEN_SCALE``, as ezc3d
+    scales it. None when the file does not state BITS."""
+
+    def values(key: str, default: float) -> list[float]:
+        v = np.atleast_1d(np.asarray(params.get(key, {}).get("value", [default]), dtype=float))
+        return list(np.resize(v, n)) if v.size else [default] * n
+
+    try:
+        bits = int(values("BITS", 0)[0])
+        fmt = list(params.get("FORMAT", {}).get("value", [])) or ["SIGNED"]
+        unsigned = str(fmt[0]).strip().upper() == "UNSIGNED"
+        gen = values("GEN_SCALE", 1.0)[0]
+        scale, offset = values("SCALE", 1.0), values("OFFSET", 0.0)
+    except (TypeError, ValueError):
+        return None
+    if not 1 < bits <= 32:
+        return None
+    lo, hi = (0, 2**bits - 1) if unsigned else (-(2 ** (bits - 1)), 2 ** (bits - 1) - 1)
+    out: list[tuple[float, float] | None] = []
+    for sc, off in zip(scale, offset, strict=True):
+        a, b = float((lo - off) * sc * gen), float((hi - off) * sc * gen)
+        out.append((min(a, b), max(a, b)) if a != b else None)
+    return out
 
 
 def _load_xdf(p: Path, fs: float | None, stream: str | None = None) -> Recording:
@@ -311,16 +339,28 @@ def _load_xdf(p: Path, fs: float | None, stream: str | None = None) -> Recording
         x = x[:, None]
     labels = [f"ch{k + 1}" for k in range(x.shape[1])]
     units = [""] * x.shape[1]
+    rails: list[tuple[float, float] | None] | None = None
     try:
         chans = info["desc"][0]["channels"][0]["channel"]
         labels = [c.get("label", [labels[k]])[0] for k, c in enumerate(chans)][: x.shape[1]]
         units = [c.get("unit", [""])[0] for c in chans][: x.shape[1]]
+        rails = [_xdf_rails(c) for c in chans][: x.shape[1]]
+        rails = rails if any(rails) and len(rails) == x.shape[1] else None
     except (KeyError, IndexError, TypeError):
         pass
     rate = _check_rate(float(first(info, "nominal_srate", "0")), fs, str(p))
     stamps = np.asarray(s["time_stamps"], dtype=float)
     t = stamps - stamps[0] if len(stamps) else None
-    return Recording(x, rate, labels, units, t, str(p), [f"stream {describe(s)}"])
+    return Recording(x, rate, labels, units, t, str(p), [f"stream {describe(s)}"], rails)
+
+
+def _xdf_rails(chan: dict) -> tuple[float, float] | None:
+    """A channel's ``physical_min`` / ``physical_max`` (as ``aanexo.emg.lsl.channel_rails``)."""
+    try:
+        lo, hi = float(chan["physical_min"][0]), float(chan["physical_max"][0])
+    except (KeyError, IndexError, TypeError, ValueError):
+        return None
+    return (lo, hi) if lo < hi else None
 
 
 LOADERS = {

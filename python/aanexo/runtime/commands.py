@@ -214,7 +214,8 @@ def session_report(args: argparse.Namespace) -> int:
 def session_export(args: argparse.Namespace) -> int:
     from aanexo.runtime.review import export
 
-    for p in export(args.log, args.csv):
+    fmt, out = ("csv", args.csv) if args.csv else ("parquet", args.parquet)
+    for p in export(args.log, out, fmt):
         print(f"wrote {p}")
     return 0
 
@@ -298,8 +299,8 @@ def register(sub) -> None:
         type=int,
         const=8765,
         metavar="PORT",
-        help="serve the session to Foxglove on ws://127.0.0.1:PORT (default 8765); experimental, "
-        "for dry runs: it can still stall the loop (docs/runtime.md)",
+        help="serve the session to Foxglove on ws://127.0.0.1:PORT (default 8765), 50 Hz, from a "
+        "process of its own; load docs/foxglove_layout.json",
     )
     run_p.add_argument(
         "--no-rt", action="store_true", help="no SCHED_FIFO, CPU pinning or memory locking"
@@ -353,9 +354,13 @@ def register(sub) -> None:
     rp.add_argument("log", metavar="LOG.mcap")
     rp.add_argument("--out", required=True, metavar="DIR")
     rp.set_defaults(func=session_report)
-    ex = ssub.add_parser("export", help="the session's tables as CSV (for MATLAB, pandas, R)")
+    ex = ssub.add_parser(
+        "export", help="the session's tables as CSV or Parquet (for MATLAB, pandas, R)"
+    )
     ex.add_argument("log", metavar="LOG.mcap")
-    ex.add_argument("--csv", required=True, metavar="DIR", help="folder for the CSV files")
+    to = ex.add_mutually_exclusive_group(required=True)
+    to.add_argument("--csv", metavar="DIR", help="ticks.csv, emg.csv, events.csv in DIR")
+    to.add_argument("--parquet", metavar="DIR", help="ticks/emg/events.parquet in DIR")
     ex.set_defaults(func=session_export)
     rl = ssub.add_parser(
         "replay",

@@ -55,6 +55,7 @@ class Live(EmgSource):
 
         self.inlet = LslInlet(spec, fs, channel)
         self.name, self.fs = self.inlet.name, self.inlet.fs
+        self.rails = self.inlet.rails
 
     @property
     def received(self) -> int:

@@ -262,30 +262,46 @@ def report(path: str | Path, out: str | Path) -> Path:
     return out / "report.md"
 
 
-def export(path: str | Path, out: str | Path) -> list[Path]:
-    """``ticks.csv`` (every tick, every column), ``emg.csv`` (every sample) and ``events.csv``."""
+def tables(rec: Recorded) -> dict[str, dict[str, np.ndarray | list]]:
+    """The session's tables, column by column: ``ticks`` (every tick, every logged column),
+    ``emg`` (every sample: session time, LSL stamp or NaN, value) and ``events``."""
+    stamps = (
+        rec.emg_stamps if len(rec.emg_stamps) == len(rec.emg) else np.full(len(rec.emg), np.nan)
+    )
+    return {
+        "ticks": dict(rec.ticks),
+        "emg": {"t": rec.emg_times, "lsl_stamp": stamps, "sample": rec.emg},
+        "events": {
+            "t": [float(ev["t"]) for ev in rec.events],
+            "kind": [str(ev["kind"]) for ev in rec.events],
+            "text": [str(ev["text"]) for ev in rec.events],
+        },
+    }
+
+
+def export(path: str | Path, out: str | Path, fmt: str = "csv") -> list[Path]:
+    """``ticks``, ``emg`` and ``events`` as CSV files or Parquet files (``fmt``)."""
     rec = load(path)
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
-    names = list(rec.ticks)
-    table = np.column_stack([rec.ticks[k] for k in names])
-    paths = [out / "ticks.csv", out / "emg.csv", out / "events.csv"]
-    np.savetxt(paths[0], table, delimiter=",", header=",".join(names), comments="", fmt="%.17g")
-    emg = np.column_stack(
-        [
-            rec.emg_times,
-            rec.emg_stamps
-            if len(rec.emg_stamps) == len(rec.emg)
-            else np.full(len(rec.emg), np.nan),
-            rec.emg,
-        ]
-    )
-    np.savetxt(paths[1], emg, delimiter=",", header="t,lsl_stamp,sample", comments="", fmt="%.17g")
-    with open(paths[2], "w", newline="") as f:
-        w = csv.writer(f)
-        w.writerow(["t", "kind", "text"])
-        for ev in rec.events:
-            w.writerow([ev["t"], ev["kind"], ev["text"]])
+    paths = []
+    for name, cols in tables(rec).items():
+        p = out / f"{name}.{fmt}"
+        if fmt == "parquet":
+            import pyarrow as pa
+            import pyarrow.parquet as pq
+
+            pq.write_table(pa.table({k: np.asarray(v) for k, v in cols.items()}), p)
+        elif name == "events":
+            with open(p, "w", newline="") as f:
+                w = csv.writer(f)
+                w.writerow(list(cols))
+                w.writerows(zip(*cols.values(), strict=True))
+        else:
+            table = np.column_stack([np.asarray(v, dtype=float) for v in cols.values()])
+            header = ",".join(cols)
+            np.savetxt(p, table, delimiter=",", header=header, comments="", fmt="%.17g")
+        paths.append(p)
     return paths
 
 

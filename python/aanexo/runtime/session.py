@@ -261,7 +261,6 @@ class Session:
     ):
         if motors not in ("can", "sim"):
             raise ScenarioError(f"--motors: expected can or sim, got '{motors}'")
-        self.p = prep
         self.motors = motors
         self.faults = faults or []
         if self.faults and motors != "sim":
@@ -269,6 +268,18 @@ class Session:
         self.emg: EmgSource = open_source(
             emg, prep.scenario, prep.built, prep.duration + 60.0, emg_channel
         )
+        stated = getattr(self.emg, "rails", None)
+        if stated is not None and not prep.scenario.raw["emg"]["rails"]:
+            # The stream's metadata states the amplifier's range, and neither the scenario nor
+            # the rig did: the pipeline's clipping check uses it.
+            prep = prepare(
+                prep.scenario.with_overrides({"emg.rails": list(stated)}),
+                prep.rig,
+                prep.rate,
+                prep.duration,
+            )
+            prep.warnings.append(f"{self.emg.name}: rails {list(stated)} from the stream")
+        self.p = prep
         self.log_path = Path(log) if log else None
         self.realtime = realtime
         self.status = status
