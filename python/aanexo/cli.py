@@ -266,7 +266,9 @@ def save_run(sc, out: Path, quiet: bool = False, no_plots: bool = False):
 def _reproduce(args: argparse.Namespace) -> int:
     from aanexo.report import reproduce
 
-    path = reproduce(args.out, progress=not args.quiet)
+    if args.robustness_runs < 0:
+        raise UsageError(f"--robustness-runs: expected 0 or more, got {args.robustness_runs}")
+    path = reproduce(args.out, progress=not args.quiet, robustness_runs=args.robustness_runs)
     print(f"wrote {path} (metrics.json, figures/ and runs/ beside it)")
     return 0
 
@@ -451,6 +453,13 @@ def build_parser() -> argparse.ArgumentParser:
     )
     rep.add_argument("--out", default="results", metavar="DIR", help="folder (default: results)")
     rep.add_argument("-q", "--quiet", action="store_true", help="no progress bars")
+    rep.add_argument(
+        "--robustness-runs",
+        type=int,
+        default=1000,
+        metavar="N",
+        help="random plants for the robustness section (default: 1000; 0 leaves it out)",
+    )
     rep.set_defaults(func=_reproduce)
     from aanexo.runtime.commands import register
     from aanexo.study.commands import register as register_study

@@ -93,6 +93,96 @@ def heavier_plant_check() -> dict:
     }
 
 
+ROBUSTNESS_STUDY = """
+[study]
+name = "paper-smc-robustness"
+scenario = "paper-smc"
+runs = {runs}
+seed = 1
+
+[plant]
+rho = 0.2
+
+[[criteria]]
+name = "paper_bounds_error"
+metric = "error"
+min = -0.05
+max = 0.05
+
+[[criteria]]
+name = "paper_bounds_torque"
+metric = "torque"
+min = -5.0
+max = 5.0
+
+[[criteria]]
+name = "s5_1_error_j4"
+metric = "error"
+joint = 4
+min = -0.020
+max = 0.004
+
+[[criteria]]
+name = "s5_1_torque_j4"
+metric = "torque"
+joint = 4
+min = -0.5
+max = 1.5
+"""
+
+
+def robustness_check(out: Path, runs: int = 1000, progress: bool = True) -> dict:
+    """paper-smc over ``runs`` random plants (every link's mass, COM and inertia within ±20 %,
+    ``[plant]`` of a study): the pass rate of the paper's bounds and of Section 5.1's ranges,
+    with the study's own report in ``out``."""
+    import shutil
+
+    from aanexo.study import parse, report, run_study
+    from aanexo.study.execute import progress_line
+
+    study = parse(ROBUSTNESS_STUDY.format(runs=runs), "paper-smc-robustness.toml")
+    shutil.rmtree(out, ignore_errors=True)
+    run_study(study, out, progress=progress_line(study.name) if progress else None)
+    report(out)
+    return json.loads((out / "summary.json").read_text())
+
+
+def robustness_lines(rb: dict, where: str) -> list[str]:
+    lines = [
+        f"## Robustness: {rb['runs']} random plants (a Monte-Carlo check, not the paper's runs)",
+        "",
+        "The paper shows one plant. Here `paper-smc` (no assistance) runs on "
+        f"{rb['runs']} plants, each link's mass, COM and principal inertias drawn on their own "
+        "within ±20 % (`aanexo study`, `[plant] rho = 0.2`; docs/study.md). The paper's claims, "
+        "checked on every run over the whole 90 s:",
+        "",
+        "| claim | bound | runs that meet it | 95 % interval |",
+        "| --- | --- | --- | --- |",
+    ]
+    names = {
+        "paper_bounds_error": "every error within ±5e−2 rad",
+        "paper_bounds_torque": "every torque within ±5 N·m",
+        "s5_1_error_j4": "§5.1 joint-4 error range",
+        "s5_1_torque_j4": "§5.1 joint-4 torque range",
+    }
+    for key, c in rb["criteria"].items():
+        lo, hi = c["ci95"]
+        lines.append(
+            f"| {names.get(key, key)} | {c['bound']} | {c['passed']}/{rb['runs']} "
+            f"({100 * c['rate']:.1f} %) | {100 * lo:.1f}–{100 * hi:.1f} % |"
+        )
+    lines += [
+        "",
+        "The ±5e−2 rad / ±5 N·m bounds hold for the uncertain plants as they do for the paper's; "
+        "Section 5.1's tight ranges describe the one plant of SPEC §4 and are not a property of "
+        f"the controller over the 20 % family. The full study report: `{where}/report.md`.",
+        "",
+        f"![envelopes]({where}/figures/envelope.png)",
+        "",
+    ]
+    return lines
+
+
 RUNTIME_THETA = 2.0  # the boundary layer the 250 Hz runtime needs (docs/runtime.md)
 
 
@@ -198,6 +288,7 @@ def report_text(
     wall: float,
     heavy: dict | None = None,
     runtime: dict | None = None,
+    robust: dict | None = None,
 ) -> str:
     smc = results["paper-smc"].metrics
     j = 3
@@ -361,6 +452,7 @@ def report_text(
         "zero-phase 2nd-order Butterworth low-pass at 10 Hz), per joint, in N·m.",
         "",
         *(runtime_lines(runtime, results) if runtime else []),
+        *(robustness_lines(robust, "robustness") if robust else []),
         "## Figures",
         "",
     ]
@@ -381,8 +473,11 @@ def report_text(
     return "\n".join(lines)
 
 
-def reproduce(out: str | Path = "results", progress: bool = True) -> Path:
-    """Run every paper scenario and write ``report.md``, ``metrics.json`` and ``figures/``."""
+def reproduce(
+    out: str | Path = "results", progress: bool = True, robustness_runs: int = 1000
+) -> Path:
+    """Run every paper scenario and write ``report.md``, ``metrics.json`` and ``figures/``;
+    with ``robustness_runs`` > 0, the robustness study in ``robustness/`` as well."""
     t0 = time.perf_counter()
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
@@ -390,11 +485,16 @@ def reproduce(out: str | Path = "results", progress: bool = True) -> Path:
     heavy = heavier_plant_check()
     figs = figures(results, out / "figures")
     runtime = runtime_check(out / "figures")
+    robust = None
+    if robustness_runs:
+        robust = robustness_check(out / "robustness", robustness_runs, progress)
     metrics = {
         "scenarios": {name: r.metrics for name, r in results.items()},
         "runtime": runtime["runs"],
+        "robustness": robust,
     }
     (out / "metrics.json").write_text(json.dumps(metrics, indent=2))
     wall = time.perf_counter() - t0
-    (out / "report.md").write_text(report_text(results, figs, wall, heavy, runtime))
+    text = report_text(results, figs, wall, heavy, runtime, robust)
+    (out / "report.md").write_text(text)
     return out / "report.md"

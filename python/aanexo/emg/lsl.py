@@ -266,7 +266,7 @@ def play(
             c.append_child_value("physical_max", repr(float(rails[k][1])))
     outlet = pylsl.StreamOutlet(info, chunk_size=max(1, int(round(chunk_ms * fs / 1000))))
     faults = faults or []
-    t0 = time.perf_counter()
+    t0, lsl0 = time.perf_counter(), pylsl.local_clock()
     pos = 0  # next sample of the recording
     clock = 0.0  # stream time of the next sample (a pause holds it, a gap skips it)
     pushed = 0
@@ -298,8 +298,11 @@ def play(
                 elif f.kind == "flat":
                     chunk[inside] = x[int(f.at * fs) % n]
             if keep.any():
-                # liblsl stamps the last sample now and the others 1/fs apart before it.
-                outlet.push_chunk(chunk[keep].tolist(), pylsl.local_clock())
+                # Each sample stamped at its own time on the stream's clock, as an amplifier
+                # with a sample clock does: a late push (this thread held up) is no gap, and a
+                # dropped stretch is one, wherever it falls in a chunk.
+                stamps = (lsl0 + t_chunk[keep]).tolist()
+                outlet.push_chunk(chunk[keep].tolist(), stamps)
                 if sent is not None:
                     sent.append((int(idx[keep][0]), chunk[keep]))
                 pushed += int(keep.sum())

@@ -25,10 +25,11 @@ def study(args: argparse.Namespace) -> int:
     if args.run is not None:
         ov = s.overrides(args.run)
         print(f"run {args.run} of {s.n_runs}: " + ", ".join(f"{k} = {v!r}" for k, v in ov.items()))
-        save_run(s.scenario(args.run), out, args.quiet)
+        save_run(s.scenario(args.run), out, args.quiet, args.no_plots)
         return 0
     if args.workers is not None and args.workers < 1:
         raise StudyError(f"--workers: expected at least 1, got {args.workers}")
+    s.check()  # before anything is said or written
     where = f"Dask at {args.dask}" if args.dask else f"{args.workers or 'all'} local workers"
     print(f"{s.name}: {s.n_runs} runs of {s.base.name} on {where}", file=sys.stderr)
     summary = run_study(
@@ -37,6 +38,7 @@ def study(args: argparse.Namespace) -> int:
         workers=args.workers,
         dask=args.dask,
         resume=args.resume,
+        check=False,
         progress=None if args.quiet else progress_line(s.name),
     )
     path = report(out)
@@ -59,5 +61,6 @@ def register(sub) -> None:
     p.add_argument("--dask", metavar="ADDRESS", help="a Dask scheduler, e.g. tcp://127.0.0.1:8786")
     p.add_argument("--resume", action="store_true", help="finish a study stopped before its end")
     p.add_argument("--run", type=int, metavar="ID", help="re-do one run into DIR, as `simulate`")
+    p.add_argument("--no-plots", action="store_true", help="with --run: skip the figures")
     p.add_argument("-q", "--quiet", action="store_true", help="no progress line")
     p.set_defaults(func=study)

@@ -243,10 +243,13 @@ def run_study(
     dask: str | None = None,
     resume: bool = False,
     progress: Callable[[int, int, int], None] | None = None,
+    check: bool = True,
 ) -> dict[str, Any]:
     """Run every run not yet in ``out`` (locally on ``workers`` processes, all cores by default;
-    or on the Dask scheduler at ``dask``) and write the results. Returns a summary."""
-    study.check()
+    or on the Dask scheduler at ``dask``) and write the results. Returns a summary. ``check``:
+    :meth:`Study.check` first (skip it only when done already)."""
+    if check:
+        study.check()
     out = Path(out)
     done = _prepare_out(study, out, resume)
     todo = [i for i in range(study.n_runs) if i not in done]
