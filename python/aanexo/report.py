@@ -171,11 +171,27 @@ def robustness_lines(rb: dict, where: str) -> list[str]:
             f"| {names.get(key, key)} | {c['bound']} | {c['passed']}/{rb['runs']} "
             f"({100 * c['rate']:.1f} %) | {100 * lo:.1f}–{100 * hi:.1f} % |"
         )
+    crit = rb["criteria"]
+    bounds = [crit[k] for k in ("paper_bounds_error", "paper_bounds_torque") if k in crit]
+    tight = [crit[k] for k in ("s5_1_error_j4", "s5_1_torque_j4") if k in crit]
+    n = rb["runs"]
+    if bounds and all(c["passed"] == n for c in bounds):
+        verdict = f"The ±5e−2 rad / ±5 N·m bounds hold on every one of the {n} plants. "
+    elif bounds:
+        worst = min(c["passed"] for c in bounds)
+        verdict = f"The ±5e−2 rad / ±5 N·m bounds fail on {n - worst} of the {n} plants. "
+    else:
+        verdict = ""
+    if tight and min(c["rate"] for c in tight) < 0.95:
+        verdict += (
+            "Section 5.1's tight joint-4 ranges hold on "
+            + " and ".join(f"{100 * c['rate']:.0f} %" for c in tight)
+            + " of them (error, torque): they describe the one plant of SPEC §4, not the "
+            "controller over the 20 % family. "
+        )
     lines += [
         "",
-        "The ±5e−2 rad / ±5 N·m bounds hold for the uncertain plants as they do for the paper's; "
-        "Section 5.1's tight ranges describe the one plant of SPEC §4 and are not a property of "
-        f"the controller over the 20 % family. The full study report: `{where}/report.md`.",
+        verdict + f"The full study report: `{where}/report.md`.",
         "",
         f"![envelopes]({where}/figures/envelope.png)",
         "",
