@@ -53,6 +53,8 @@ bench: build
 	$(PY) benchmarks/peer_pinocchio.py
 	$(PY) benchmarks/runtime_soak.py
 	$(PY) benchmarks/lsl_latency.py
+	$(PY) benchmarks/study_scale.py
+	$(PY) benchmarks/multi_joint.py
 
 fmt: $(STAMP)
 	cargo fmt --all

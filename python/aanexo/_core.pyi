@@ -132,6 +132,22 @@ class Controller:
         effort: EffortPipeline | None = None,
         stale_s: float = 0.05,
     ) -> None: ...
+    @staticmethod
+    def multi(
+        model: Model,
+        trajectory: Trajectory,
+        smc: tuple[list[float], list[float], float, list[float]],
+        lambda_: list[float],
+        units: list[
+            tuple[int, int, FuzzySystem, list[int], str, list[float], list[int], list[int], float]
+        ],
+        efforts: list[EffortPipeline],
+        stale_s: float,
+    ) -> Controller: ...
+    @property
+    def channels(self) -> int: ...
+    @property
+    def adapted_joints(self) -> list[int]: ...
     def tick(
         self, t: float, q: ArrayLike, qd: ArrayLike, emg: list[float]
     ) -> tuple[F64, float, int]: ...
@@ -142,7 +158,7 @@ class Simulation:
         controller: Controller,
         plant: Model,
         disturbances: list[tuple[int, float, float, float]],
-        human: tuple[int, float] | None,
+        human: list[tuple[int, float]],
         dt: float,
         substeps: int,
         duration: float,

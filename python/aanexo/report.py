@@ -12,7 +12,7 @@ import numpy as np
 from aanexo import sim
 from aanexo.fuzzy import FuzzySystem
 from aanexo.model import load_model
-from aanexo.scenario import BUNDLED_SCENARIOS, Scenario
+from aanexo.scenario import MULTI_JOINT_SCENARIOS, PAPER_SCENARIOS, Scenario
 
 SUBJECTS = {1: "paper-aan-s1", 2: "paper-aan-s2", 3: "paper-aan-s3", 4: "paper-aan-s4"}
 
@@ -27,12 +27,102 @@ def _within(lo: float, hi: float, a: float, b: float) -> bool:
 
 def run_all(out: Path, progress: bool = True) -> dict[str, sim.Result]:
     results = {}
-    for name in BUNDLED_SCENARIOS:
+    for name in PAPER_SCENARIOS:
         bar = sim.progress_bar(f"{name:<13}") if progress else None
         r = sim.simulate(Scenario.load(name), progress=bar)
         r.save(out / "runs")
         results[name] = r
     return results
+
+
+def multi_joint(out: Path, progress: bool = True) -> dict[str, sim.Result]:
+    """The paper's future work: shoulder and elbow adapted from four muscles, subjects 1–4."""
+    results = {}
+    for name in MULTI_JOINT_SCENARIOS:
+        bar = sim.progress_bar(f"{name:<18}") if progress else None
+        r = sim.simulate(Scenario.load(name), progress=bar)
+        r.save(out / "runs")
+        results[name] = r
+    return results
+
+
+def _multi_joint_figure(r: sim.Result, fig_dir: Path) -> str:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, ax = plt.subplots(3, 1, figsize=(9, 7), sharex=True)
+    for k, j in enumerate(r.adapted_joints):
+        name = {2: "shoulder (joint 3)", 3: "elbow (joint 4)"}.get(j, f"joint {j + 1}")
+        ax[0].plot(r.t, 1e3 * r.e[:, j], lw=0.8, label=name)
+        ax[1].plot(r.t, 100 * r.alphas[:, k], lw=0.8, label=name)
+        ax[2].plot(r.t, r.lambdas[:, k], lw=0.8, label=name)
+    ax[0].set_ylabel("error (mrad)")
+    ax[1].set_ylabel("effort α (%)\nagonist / antagonist")
+    ax[2].set_ylabel("λ")
+    ax[2].set_xlabel("time (s)")
+    ax[0].legend(loc="upper right", fontsize=8)
+    ax[0].set_title(f"{r.scenario.name}: each joint's λ from its own muscles")
+    for a in ax:
+        a.grid(alpha=0.3)
+    fig.tight_layout()
+    fig_dir.mkdir(parents=True, exist_ok=True)
+    path = fig_dir / f"{r.scenario.name}.png"
+    fig.savefig(path, dpi=120)
+    plt.close(fig)
+    return f"figures/{path.name}"
+
+
+def multi_joint_lines(results: dict[str, sim.Result], fig: str) -> list[str]:
+    lines = [
+        "## Beyond the paper: the shoulder and the elbow, four muscles",
+        "",
+        "The paper's future work, as bundled scenarios (`shoulder-elbow-s1` … `-s4`, not the "
+        "paper's experiments): shoulder flexion to 35° with elbow flexion to 90°, five times, "
+        "each joint's λ from its own fuzzy system, its effort direction-aware (the anterior "
+        "deltoid while the shoulder flexes, the posterior while it extends; biceps and triceps "
+        "for the elbow, blended within ±0.05 rad/s), and the human's own torque (gain · α) on "
+        "both joints. Who did the work: the exoskeleton's share of the positive work and of the "
+        "torque impulse per joint.",
+        "",
+        "| scenario | e₃ / e₄ max abs (rad) | τ₃ / τ₄ max abs (N·m) | λ₃ / λ₄ mean "
+        "| full assistance j3 / j4 | exo work share j3 / j4 | exo impulse share j3 / j4 "
+        "| mean assistance |",
+        "| --- | --- | --- | --- | --- | --- | --- | --- |",
+    ]
+    for name, r in results.items():
+        m = r.metrics
+        e = np.abs(r.e).max(axis=0)
+        t = np.abs(r.tau).max(axis=0)
+        lam = r.lambdas.mean(axis=0)
+        full = (r.assists != 0).mean(axis=0)
+        ws, im = m["exo_work_share"], m["exo_impulse_share"]
+        lines.append(
+            f"| {name} | {e[2]:.3g} / {e[3]:.3g} | {t[2]:.2f} / {t[3]:.2f} | "
+            f"{lam[0]:.2f} / {lam[1]:.2f} | {100 * full[0]:.0f} % / {100 * full[1]:.0f} % | "
+            f"{100 * ws[2]:.0f} % / {100 * ws[3]:.0f} % | {100 * im[2]:.0f} % / "
+            f"{100 * im[3]:.0f} % | {m['assistance_mean']:.2f} |"
+        )
+    lam = {name: r.lambdas.mean(axis=0) for name, r in results.items()}
+    names = list(results)
+    low, high = names[:2], names[2:]
+    if len(names) == 4 and all(
+        max(lam[h][k] for h in high) < min(lam[w][k] for w in low) for k in range(2)
+    ):
+        lines += [
+            "",
+            "Subjects 3 and 4, who put in the most effort, get the lowest λ on both joints and do "
+            "the largest share of the work themselves.",
+        ]
+    lines += [
+        "Full assistance is the 10 s calibration here; a flagged channel would add it on the "
+        "joints that channel feeds, and only those.",
+        "",
+        f"![multi-joint]({fig})",
+        "",
+    ]
+    return lines
 
 
 def figures(results: dict[str, sim.Result], fig_dir: Path) -> dict[str, str]:
@@ -211,7 +301,7 @@ def runtime_check(fig_dir: Path | None = None) -> dict:
 
     out: dict = {"rate_hz": None, "runs": {}}
     traces = {}
-    for name in BUNDLED_SCENARIOS:
+    for name in PAPER_SCENARIOS:
         for theta in (0.5, RUNTIME_THETA):
             sc = Scenario.load(name).with_overrides({"controller.theta": theta})
             p = prepare(sc, Rig.load("paper-x8"))
@@ -305,6 +395,7 @@ def report_text(
     heavy: dict | None = None,
     runtime: dict | None = None,
     robust: dict | None = None,
+    extra: list[str] | None = None,
 ) -> str:
     smc = results["paper-smc"].metrics
     j = 3
@@ -468,6 +559,7 @@ def report_text(
         "zero-phase 2nd-order Butterworth low-pass at 10 Hz), per joint, in N·m.",
         "",
         *(runtime_lines(runtime, results) if runtime else []),
+        *(extra or []),
         *(robustness_lines(robust, "robustness") if robust else []),
         "## Figures",
         "",
@@ -501,16 +593,19 @@ def reproduce(
     heavy = heavier_plant_check()
     figs = figures(results, out / "figures")
     runtime = runtime_check(out / "figures")
+    multi = multi_joint(out, progress)
+    multi_fig = _multi_joint_figure(multi["shoulder-elbow-s2"], out / "figures")
     robust = None
     if robustness_runs:
         robust = robustness_check(out / "robustness", robustness_runs, progress)
     metrics = {
         "scenarios": {name: r.metrics for name, r in results.items()},
         "runtime": runtime["runs"],
+        "multi_joint": {name: r.metrics for name, r in multi.items()},
         "robustness": robust,
     }
     (out / "metrics.json").write_text(json.dumps(metrics, indent=2))
     wall = time.perf_counter() - t0
-    text = report_text(results, figs, wall, heavy, runtime, robust)
-    (out / "report.md").write_text(text)
+    extra = multi_joint_lines(multi, multi_fig)
+    (out / "report.md").write_text(report_text(results, figs, wall, heavy, runtime, robust, extra))
     return out / "report.md"

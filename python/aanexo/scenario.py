@@ -1,8 +1,9 @@
 """Scenarios: everything one closed-loop run needs, as a TOML file (see ``docs/guide.md``).
 
-Bundled: ``paper-smc`` (Section 5.1, no assistance) and ``paper-aan-s1`` … ``paper-aan-s4``
-(Section 5.2, with assistance, subjects 1–4). Paths inside a scenario file (models, ``.fis``,
-recordings) are relative to the file.
+Bundled: ``paper-smc`` (Section 5.1, no assistance), ``paper-aan-s1`` … ``paper-aan-s4``
+(Section 5.2, with assistance, subjects 1–4), and ``shoulder-elbow-s1`` … ``-s4`` (the paper's
+future work: shoulder and elbow adapted from four muscles). Paths inside a scenario file
+(models, ``.fis``, recordings) are relative to the file.
 """
 
 from __future__ import annotations
@@ -18,7 +19,10 @@ import numpy as np
 
 from aanexo._files import read_text
 
-BUNDLED_SCENARIOS = ("paper-smc", "paper-aan-s1", "paper-aan-s2", "paper-aan-s3", "paper-aan-s4")
+PAPER_SCENARIOS = ("paper-smc", "paper-aan-s1", "paper-aan-s2", "paper-aan-s3", "paper-aan-s4")
+#: The paper's future work: the shoulder and the elbow adapted, four muscles (docs/guide.md).
+MULTI_JOINT_SCENARIOS = tuple(f"shoulder-elbow-s{k}" for k in range(1, 5))
+BUNDLED_SCENARIOS = PAPER_SCENARIOS + MULTI_JOINT_SCENARIOS
 
 
 class ScenarioError(ValueError):
@@ -45,7 +49,20 @@ SCHEMA: dict[str, dict[str, tuple[Any, Any]]] = {
         "rho": (NUM, 0.2),
         "disturbance_bound": (list, [0.0, 0.0, 0.0, 0.5]),
     },
-    "aan": {"enabled": (bool, True), "fis": (str, "paper"), "joint": (int, 4), "output": (int, 1)},
+    "aan": {
+        "enabled": (bool, True),
+        "fis": (str, "paper"),
+        "joint": (int, 4),
+        "output": (int, 1),
+        # Several muscles: the channels (labels or 0-based indices of the sEMG recording or
+        # stream) that feed this joint, and how their efforts combine (docs/guide.md).
+        "channels": (list, []),
+        "combine": (str, "max"),
+        "weights": (list, []),
+        "agonist": (list, []),
+        "antagonist": (list, []),
+        "blend": (NUM, 0.05),
+    },
     "trajectory": {
         "waypoints_deg": (list, [[0, 0, 0, 0], [0, 0, 0, 120], [0, 0, 0, 0]]),
         "v_max": (NUM, 0.24),
@@ -70,11 +87,23 @@ SCHEMA: dict[str, dict[str, tuple[Any, Any]]] = {
         "stale_s": (NUM, 0.05),
         "rails": (list, []),
         "noise_floor": (NUM, 0.0),
+        # synthetic:N only: the muscles to record (data/subjects.toml [muscles]); none: the
+        # biceps alone, as the paper.
+        "muscles": (list, []),
     },
-    "human": {"gain": (NUM, 0.0), "joint": (int, 4), "limbs": (list, [])},
+    # The human's own torque gain·α in the flexion direction (SPEC §7): on one joint, or on
+    # several (joints = [...], gains = [...], each driven by its adapted joint's effort).
+    "human": {
+        "gain": (NUM, 0.0),
+        "joint": (int, 4),
+        "joints": (list, []),
+        "gains": (list, []),
+        "limbs": (list, []),
+    },
     "integrator": {"substeps": (int, 1)},
 }
 UNCERTAINTY = ("none", "scaled", "random", "parameters")
+COMBINE = ("max", "mean", "weighted", "direction")
 
 
 def _typename(t) -> str:
@@ -106,7 +135,13 @@ class Scenario:
 
     @property
     def aan(self) -> bool:
-        return "aan" in self.raw and self.raw["aan"]["enabled"]
+        return bool(self.aan_units)
+
+    @property
+    def aan_units(self) -> list[dict[str, Any]]:
+        """The enabled ``[aan]`` tables (one, or several ``[[aan]]``), in order."""
+        a = self.raw.get("aan", [])
+        return [u for u in (a if isinstance(a, list) else [a]) if u["enabled"]]
 
     @property
     def has_emg(self) -> bool:
@@ -159,10 +194,10 @@ class Scenario:
             if table not in data and table in optional:
                 continue
             given = data.get(table, {})
-            if table == "disturbance":
+            if table == "disturbance" or (table == "aan" and isinstance(given, list)):
                 given_list = given if isinstance(given, list) else [given]
                 out[table] = [
-                    Scenario._table(g, keys, f"{source}: disturbance[{k}]")
+                    Scenario._table(g, keys, f"{source}: {table}[{k}]")
                     for k, g in enumerate(given_list)
                 ]
                 continue
@@ -182,8 +217,20 @@ class Scenario:
             raise ScenarioError(f"{source}: controller.rate_hz: must be > 0")
         if out["integrator"]["substeps"] < 1:
             raise ScenarioError(f"{source}: integrator.substeps: must be at least 1")
-        if "aan" in out and out["aan"]["enabled"] and "emg" not in out:
-            raise ScenarioError(f"{source}: [aan] needs an [emg] source")
+        units = out.get("aan", [])
+        for k, u in enumerate(units if isinstance(units, list) else [units]):
+            where = f"{source}: aan" + (f"[{k}]" if isinstance(units, list) else "")
+            if u["enabled"] and "emg" not in out:
+                raise ScenarioError(f"{where}: [aan] needs an [emg] source")
+            if u["combine"] not in COMBINE:
+                raise ScenarioError(
+                    f"{where}.combine: expected one of {', '.join(COMBINE)}, got '{u['combine']}'"
+                )
+            for key in ("channels", "agonist", "antagonist"):
+                if not all(isinstance(c, str | int) and not isinstance(c, bool) for c in u[key]):
+                    raise ScenarioError(f"{where}.{key}: expected channel labels or indices")
+            if u["combine"] == "direction" and not (u["agonist"] and u["antagonist"]):
+                raise ScenarioError(f'{where}: combine = "direction" needs agonist and antagonist')
         return out
 
     @staticmethod

@@ -64,6 +64,14 @@ class Result:
     metrics: dict = field(default_factory=dict)
     #: The rails the recording's format stated (the scenario's ``emg.rails`` take their place).
     emg_rails: tuple[float, float] | None = None
+    #: Per adapted joint (columns in the order of ``adapted_joints``, 0-based): λ, the combined
+    #: effort α, and why full assistance (``ASSIST_*`` bits) — the bits say which joint and why.
+    adapted_joints: list[int] = field(default_factory=list)
+    lambdas: np.ndarray | None = None
+    alphas: np.ndarray | None = None
+    assists: np.ndarray | None = None
+    #: The human's torque per tick and joint (zeros without ``[human]``).
+    tau_human: np.ndarray | None = None
 
     @property
     def e(self) -> np.ndarray:
@@ -103,8 +111,47 @@ class Result:
             "sim_time_s": float(len(self.t) * dt),
             "wall_time_s": float(self.wall_time_s),
         }
+        m.update(self.sharing_metrics())
         self.metrics = m
         return m
+
+    def sharing_metrics(self) -> dict:
+        """Who did the work, per joint: the exoskeleton's share of the positive work and of the
+        torque impulse (exoskeleton + human; 1.0 on a joint the human does not drive, None where
+        neither did anything), and the mean assistance level over the adapted joints (λ over its
+        full-assistance value; 1.0 without adaptation)."""
+        n = self.q.shape[1]
+        dt = float(self.t[1] - self.t[0]) if len(self.t) > 1 else 0.0
+        th = self.tau_human if self.tau_human is not None else np.zeros_like(self.tau)
+        dq = np.diff(self.q, axis=0)  # the torques are held over a tick: work = τ_k Δq_k exactly
+        w_exo = np.clip(self.tau[:-1] * dq, 0, None).sum(axis=0)
+        w_hum = np.clip(th[:-1] * dq, 0, None).sum(axis=0)
+        i_exo, i_hum = np.abs(self.tau).sum(axis=0) * dt, np.abs(th).sum(axis=0) * dt
+
+        def share(a, b, human_on) -> list:
+            out = []
+            for j in range(n):
+                if not human_on[j]:
+                    out.append(1.0)
+                elif a[j] + b[j] > 0:
+                    out.append(float(a[j] / (a[j] + b[j])))
+                else:
+                    out.append(None)
+            return out
+
+        on = np.any(th != 0, axis=0)
+        full = self.scenario.vector("controller", "lambda", n)
+        if self.lambdas is not None and self.lambdas.shape[1]:
+            level = float((self.lambdas / full[self.adapted_joints]).mean())
+        else:
+            level = 1.0
+        return {
+            "exo_positive_work": w_exo.tolist(),
+            "human_positive_work": w_hum.tolist(),
+            "exo_work_share": share(w_exo, w_hum, on),
+            "exo_impulse_share": share(i_exo, i_hum, on),
+            "assistance_mean": level,
+        }
 
     def arrays(self) -> dict[str, np.ndarray]:
         return {
@@ -124,6 +171,17 @@ class Result:
             "emg_t": self.emg_t,
             "emg_raw": self.emg_raw,
             "emg_filtered": self.emg_filtered,
+            **{
+                k: v
+                for k, v in (
+                    ("adapted_joints", np.asarray(self.adapted_joints, dtype=np.int64)),
+                    ("lambdas", self.lambdas),
+                    ("alphas", self.alphas),
+                    ("assists", self.assists),
+                    ("tau_human", self.tau_human),
+                )
+                if v is not None
+            },
         }
 
     def save(self, out_dir: str | Path) -> Path:
@@ -226,7 +284,9 @@ def muscle_effort(sc: Scenario, fs: float, rails=None) -> MuscleEffort:
     )
 
 
-def emg_recording(sc: Scenario, duration: float, trajectory: Trajectory):
+def emg_recording(sc: Scenario, duration: float, trajectory: Trajectory, whole: bool = False):
+    """The scenario's sEMG: a synthetic subject (``emg.muscles``: one channel per muscle) or
+    a recording — its ``emg.channel`` alone, or every channel with ``whole``."""
     e = sc.raw["emg"]
     src = e["source"]
     if src.startswith("synthetic:"):
@@ -236,13 +296,89 @@ def emg_recording(sc: Scenario, duration: float, trajectory: Trajectory):
             raise ScenarioError(
                 f"{sc.source}: emg.source: expected synthetic:N, got {src}"
             ) from None
-        return synthetic(
-            subject, duration, fs=float(e["fs"]), seed=e["seed"], trajectory=trajectory
-        )
+        try:
+            return synthetic(
+                subject,
+                duration,
+                fs=float(e["fs"]),
+                seed=e["seed"],
+                trajectory=trajectory,
+                muscles=list(e["muscles"]) or None,
+            )
+        except ValueError as err:
+            raise ScenarioError(f"{sc.source}: emg: {err}") from None
     try:
-        return load(sc.path(src), channel=e["channel"])
+        return load(sc.path(src), channel=None if whole else e["channel"])
     except RecordingError as err:
         raise ScenarioError(f"{sc.source}: emg.source: {err}") from None
+
+
+def multi_channel(sc: Scenario) -> bool:
+    """Whether the scenario needs the multi-joint controller: several ``[[aan]]``, or a joint's
+    own channel list, or a synthetic subject with several muscles."""
+    units = sc.aan_units
+    named = any(u["channels"] or u["agonist"] or u["antagonist"] for u in units)
+    return len(units) > 1 or named or bool(sc.has_emg and sc.raw["emg"]["muscles"])
+
+
+@dataclass
+class Wiring:
+    """Which recording channels feed the pipelines, and each adapted joint's channels in them."""
+
+    columns: list[int]  # recording column of each pipeline
+    units: list[tuple]  # the controller's unit tuples (see _core.Controller.multi)
+
+
+def wiring(sc: Scenario, rec, fises: list, n: int) -> Wiring:
+    """The scenario's adapted joints wired to the recording's channels (labels or indices)."""
+    columns: list[int] = []
+
+    def pipe(spec, where: str) -> int:
+        try:
+            col = rec.channel_index(spec)
+        except RecordingError as err:
+            raise ScenarioError(f"{sc.source}: {where}: {err}") from None
+        if col not in columns:
+            columns.append(col)
+        return columns.index(col)
+
+    default = sc.raw["emg"]["channel"]
+    units = []
+    for k, (u, fis) in enumerate(zip(sc.aan_units, fises, strict=True)):
+        where = f"aan[{k}]"
+        j = u["joint"] - 1
+        if not 0 <= j < n:
+            raise ScenarioError(f"{sc.source}: {where}.joint: must be in 1..{n}, got {u['joint']}")
+        own = list(u["channels"])
+        ag = [pipe(c, f"{where}.agonist") for c in u["agonist"]]
+        an = [pipe(c, f"{where}.antagonist") for c in u["antagonist"]]
+        chans = [pipe(c, f"{where}.channels") for c in own]
+        for c in ag + an:
+            if c not in chans:
+                chans.append(c)
+        if not chans:
+            chans = [pipe(0 if default is None else default, f"{where} (emg.channel)")]
+        local = {c: i for i, c in enumerate(chans)}
+        weights = [float(w) for w in u["weights"]]
+        if u["combine"] == "weighted" and len(weights) != len(chans):
+            raise ScenarioError(
+                f"{sc.source}: {where}.weights: expected {len(chans)} (one per channel), got "
+                f"{len(weights)}"
+            )
+        units.append(
+            (
+                j,
+                u["output"] - 1,
+                fis,
+                chans,
+                u["combine"],
+                weights,
+                [local[c] for c in ag],
+                [local[c] for c in an],
+                float(u["blend"]),
+            )
+        )
+    return Wiring(columns, units)
 
 
 @dataclass
@@ -253,7 +389,7 @@ class Built:
     simulation: _core.Simulation
     plant: Model
     disturbances: list
-    human: tuple | None
+    human: list[tuple[int, float]]
     emg: np.ndarray
     emg_fs: float
     aan_joint: int
@@ -261,6 +397,8 @@ class Built:
     trajectory: Trajectory
     model: Model
     emg_rails: tuple[float, float] | None = None
+    #: Every channel's sEMG, ``(samples, channels)`` (``emg`` is channel 0's).
+    emg_all: np.ndarray | None = None
 
 
 def build(sc: Scenario) -> Built:
@@ -299,37 +437,51 @@ def build_with_plant(sc: Scenario, plant: Model | None) -> Built:
         sc.vector("controller", "disturbance_bound", n).tolist(),
     )
     lam = sc.vector("controller", "lambda", n).tolist()
-    emg = np.zeros(0)
+    emg = np.zeros((0, 1))
     emg_fs = 0.0
-    effort = None
-    file_rails = None
+    efforts: list = []
+    file_rails: list = [None]
+    fises = [load_fis(sc.path(u["fis"])) for u in sc.aan_units]
+    multi = multi_channel(sc)
+    wired = None
     if sc.has_emg:
-        rec = emg_recording(sc, sc.duration, traj)
-        emg, emg_fs = rec.samples[:, 0].astype(float), rec.fs
-        file_rails = rec.rails_of(0)
+        rec = emg_recording(sc, sc.duration, traj, whole=multi)
+        emg_fs = rec.fs
+        if multi:
+            wired = wiring(sc, rec, fises, n)
+            columns = wired.columns or [0]
+        else:
+            columns = [0]
+        emg = rec.samples[:, columns].astype(float)
+        file_rails = [rec.rails_of(c) for c in columns]
         try:
-            est = muscle_effort(sc, emg_fs, file_rails)
+            efforts = [muscle_effort(sc, emg_fs, r).pipeline() for r in file_rails]
         except ValueError as err:
             raise ScenarioError(f"{sc.source}: emg: {err}") from None
-        effort = est.pipeline()
-    fis = None
-    joint, output = 3, 0
-    if sc.aan:
-        a = sc.raw["aan"]
-        fis = load_fis(sc.path(a["fis"]))
-        joint, output = a["joint"] - 1, a["output"] - 1
-        if not 0 <= joint < n:
-            raise ScenarioError(f"{sc.source}: aan.joint: must be in 1..{n}, got {a['joint']}")
+    elif multi:
+        wired = wiring(sc, _NoRecording(), fises, n)
+    units = sc.aan_units
+    joint = units[0]["joint"] - 1 if units else 3
+    if not 0 <= joint < n:
+        raise ScenarioError(f"{sc.source}: aan.joint: must be in 1..{n}, got {joint + 1}")
     try:
         stale = float(sc.raw["emg"]["stale_s"]) if sc.has_emg else 0.05
-        ctrl = _core.Controller(controller_model, traj, smc, lam, joint, output, fis, effort, stale)
+        if multi:
+            ctrl = _core.Controller.multi(
+                controller_model, traj, smc, lam, wired.units, efforts, stale
+            )
+        else:
+            fis = fises[0] if fises else None
+            output = units[0]["output"] - 1 if units else 0
+            effort = efforts[0] if efforts else None
+            ctrl = _core.Controller(
+                controller_model, traj, smc, lam, joint, output, fis, effort, stale
+            )
         dist = [
             (d["joint"] - 1, float(d["amplitude"]), float(d["period"]), float(d["phase"]))
             for d in sc.raw.get("disturbance", [])
         ]
-        human = None
-        if "human" in sc.raw and sc.raw["human"]["gain"] != 0:
-            human = (sc.raw["human"]["joint"] - 1, float(sc.raw["human"]["gain"]))
+        human = human_torques(sc)
         dt = 1.0 / float(c["rate_hz"])
         simulation = _core.Simulation(
             ctrl,
@@ -339,7 +491,7 @@ def build_with_plant(sc: Scenario, plant: Model | None) -> Built:
             dt,
             sc.raw["integrator"]["substeps"],
             sc.duration,
-            emg.tolist(),
+            emg.ravel().tolist(),
             emg_fs,
         )
     except ValueError as err:
@@ -350,14 +502,41 @@ def build_with_plant(sc: Scenario, plant: Model | None) -> Built:
         plant,
         dist,
         human,
-        emg,
+        emg[:, 0] if len(emg) else np.zeros(0),
         emg_fs,
         joint,
         dt,
         traj,
         controller_model,
-        file_rails,
+        file_rails[0],
+        emg,
     )
+
+
+class _NoRecording:
+    """Stands for the recording of a scenario without sEMG: channels by index only."""
+
+    channels = ["ch1"]
+
+    def channel_index(self, which) -> int:
+        return 0
+
+
+def human_torques(sc: Scenario) -> list[tuple[int, float]]:
+    """``[human]`` as ``[(0-based joint, gain)]``: ``joints``/``gains``, or ``joint``/``gain``."""
+    h = sc.raw.get("human")
+    if not h:
+        return []
+    joints, gains = h.get("joints", []), h.get("gains", [])
+    if joints or gains:
+        if len(joints) != len(gains):
+            raise ScenarioError(
+                f"{sc.source}: human: joints and gains: one gain per joint, got "
+                f"{len(joints)} and {len(gains)}"
+            )
+        return [(int(j) - 1, float(g)) for j, g in zip(joints, gains, strict=True)]
+    gain = h.get("gain", 0.0)
+    return [(h.get("joint", 4) - 1, float(gain))] if gain != 0 else []
 
 
 def simulate(scenario: Scenario | str, progress: Callable[[float], None] | None = None) -> Result:
@@ -394,6 +573,11 @@ def simulate(scenario: Scenario | str, progress: Callable[[float], None] | None 
         wall,
         joint,
         emg_rails=b.emg_rails,
+        adapted_joints=list(b.controller.adapted_joints),
+        lambdas=log["lambdas"],
+        alphas=log["alphas"],
+        assists=log["assists"],
+        tau_human=log["tau_human"],
     )
     r.compute_metrics()
     return r

@@ -29,7 +29,7 @@ fn paper_smc(duration: f64) -> ClosedLoop {
         period: 2.0,
         phase: 0.0,
     };
-    let plant = Plant::new(plant_model, vec![dist], None).unwrap();
+    let plant = Plant::new(plant_model, vec![dist], vec![]).unwrap();
     ClosedLoop::new(ctrl, plant, 1e-3, 1, duration, Vec::new(), 0.0).unwrap()
 }
 

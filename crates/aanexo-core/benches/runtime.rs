@@ -23,7 +23,7 @@ fn bench(c: &mut Criterion) {
     let motors = cfg.motors.clone();
     let mut rt = Runtime::new(ctrl, cfg).unwrap();
     rt.start(&[0.0; 4], &[0.24; 4], &[1.0; 4], 1e6).unwrap();
-    let plant = Plant::new(model, vec![], None).unwrap();
+    let plant = Plant::new(model, vec![], vec![]).unwrap();
     let mut sim = SimMotors::new(plant, motors, &[0.0; 4]).unwrap();
     // Record a second of a moving session (the elbow at 0.24 rad/s) after a warm-up: each tick's
     // time and the replies it read. The benchmark replays them into a copy of the runtime as it

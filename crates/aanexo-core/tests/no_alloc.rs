@@ -128,6 +128,78 @@ fn controller_tick_allocates_nothing_after_warm_up() {
 }
 
 #[test]
+fn a_multi_joint_tick_allocates_nothing_after_warm_up() {
+    use aanexo_core::control::{
+        AanController, AanUnit, Combine, SlidingMode, SmcParams, Trajectory,
+    };
+    use aanexo_core::emg::{EffortConfig, MuscleEffort};
+
+    let model = Model::from_toml_str(PAPER_MODEL_TOML).unwrap();
+    let law = SlidingMode::new(model, SmcParams::paper()).unwrap();
+    let z = vec![0.0; 4];
+    let up = vec![0.0, 0.0, 0.6, 2.0];
+    let traj = Trajectory::new(&[z.clone(), up, z], &[0.24; 4], &[1.0; 4], 0.0, 1).unwrap();
+    let fis = FuzzySystem::from_fis_str(PAPER_FIS).unwrap();
+    let mut cfg = EffortConfig::new(2000.0);
+    cfg.calibration = 100;
+    let effort = || MuscleEffort::new(cfg.clone(), &[[1.0, -2.0, 1.0, 1.0, -1.9, 0.9]]).unwrap();
+    let units = vec![
+        AanUnit {
+            joint: 2,
+            output: 0,
+            channels: vec![0, 1],
+            combine: Combine::Direction {
+                agonist: vec![0],
+                antagonist: vec![1],
+                blend: 0.05,
+            },
+            fis: fis.clone(),
+        },
+        AanUnit {
+            joint: 3,
+            output: 0,
+            channels: vec![2, 3],
+            combine: Combine::Weighted(vec![2.0, 1.0]),
+            fis,
+        },
+    ];
+    let efforts = (0..4).map(|_| effort()).collect();
+    let mut ctrl =
+        AanController::with_units(law, traj, units, efforts, vec![15.0; 4], 0.05).unwrap();
+    let q = [0.0, 0.0, 0.2, 0.3];
+    let qd = [0.0, 0.0, 0.1, 0.2];
+    let mut k = 0usize;
+    let mut emg = move || {
+        k += 1;
+        let x = |p: usize| ((k * p) % 1000) as f64 * 1e-3 - 0.5;
+        [
+            x(7919),
+            x(104729),
+            x(15485863),
+            x(32452843),
+            x(49979687),
+            x(67867967),
+            x(86028121),
+            x(122949829),
+        ]
+    };
+    for i in 0..1000 {
+        ctrl.tick(i as f64 * 1e-3, &q, &qd, &emg());
+    }
+    let n = count(|| {
+        for i in 1000..3000 {
+            ctrl.tick(i as f64 * 1e-3, &q, &qd, &emg());
+        }
+    });
+    assert_eq!(n, 0, "a multi-joint tick allocated {n} times");
+    assert!(
+        ctrl.out.lambdas.iter().all(|&l| l < 15.0),
+        "{:?}",
+        ctrl.out.lambdas
+    );
+}
+
+#[test]
 fn a_runtime_tick_allocates_nothing() {
     use aanexo_core::control::{AanConfig, AanController, SlidingMode, SmcParams, Trajectory};
     use aanexo_core::hw::{Frame, Runtime, RuntimeConfig, SimMotors};
@@ -142,7 +214,7 @@ fn a_runtime_tick_allocates_nothing() {
     let motors = cfg.motors.clone();
     let mut rt = Runtime::new(ctrl, cfg).unwrap();
     rt.start(&[0.0; 4], &[0.24; 4], &[1.0; 4], 10.0).unwrap();
-    let plant = Plant::new(model, vec![], None).unwrap();
+    let plant = Plant::new(model, vec![], vec![]).unwrap();
     let mut sim = SimMotors::new(plant, motors, &[0.0; 4]).unwrap();
     let mut rx: Vec<Frame> = Vec::with_capacity(64);
     let mut tx: Vec<Frame> = Vec::with_capacity(64);

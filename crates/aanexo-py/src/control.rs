@@ -1,7 +1,9 @@
 //! Bindings of the controller and the closed-loop simulation (aanexo-core `control`, `sim`).
 
 use super::{f64_slice, vector, PyEffort, PyFis, PyModel, Triple};
-use aanexo_core::control::{AanConfig, AanController, SlidingMode, SmcParams, Trajectory};
+use aanexo_core::control::{
+    AanConfig, AanController, AanUnit, Combine, SlidingMode, SmcParams, Trajectory,
+};
 use aanexo_core::sim::{ClosedLoop, Disturbance, HumanTorque, Plant};
 use numpy::ndarray::Array2;
 use numpy::{IntoPyArray, PyArray1};
@@ -90,14 +92,7 @@ impl PyController {
         effort: Option<PyRef<'_, PyEffort>>,
         stale_s: f64,
     ) -> PyResult<Self> {
-        let (eta, theta, rho, disturbance_bound) = smc;
-        let params = SmcParams {
-            eta,
-            theta,
-            rho,
-            disturbance_bound,
-        };
-        let law = SlidingMode::new(model.model.clone(), params).map_err(PyValueError::new_err)?;
+        let law = law(&model, smc)?;
         let cfg = AanConfig {
             lambda: lambda_,
             joint: aan_joint,
@@ -115,6 +110,84 @@ impl PyController {
         Ok(PyController { inner })
     }
 
+    /// Several adapted joints: `units = [(joint, output, fis, channels, combine, weights,
+    /// agonist, antagonist, blend)]` with `combine` one of `max`, `mean`, `weighted`,
+    /// `direction`; `efforts` one pipeline per sEMG channel (may be empty: full assistance).
+    #[staticmethod]
+    #[allow(clippy::too_many_arguments, clippy::type_complexity)]
+    fn multi(
+        model: PyRef<'_, PyModel>,
+        trajectory: PyRef<'_, PyTrajectory>,
+        smc: (Vec<f64>, Vec<f64>, f64, Vec<f64>),
+        lambda_: Vec<f64>,
+        units: Vec<(
+            usize,
+            usize,
+            PyRef<'_, PyFis>,
+            Vec<usize>,
+            String,
+            Vec<f64>,
+            Vec<usize>,
+            Vec<usize>,
+            f64,
+        )>,
+        efforts: Vec<PyRef<'_, PyEffort>>,
+        stale_s: f64,
+    ) -> PyResult<Self> {
+        let law = law(&model, smc)?;
+        let mut list = Vec::with_capacity(units.len());
+        for (k, (joint, output, fis, channels, combine, weights, agonist, antagonist, blend)) in
+            units.into_iter().enumerate()
+        {
+            let combine = match combine.as_str() {
+                "max" => Combine::Max,
+                "mean" => Combine::Mean,
+                "weighted" => Combine::Weighted(weights),
+                "direction" => Combine::Direction {
+                    agonist,
+                    antagonist,
+                    blend,
+                },
+                other => {
+                    return Err(PyValueError::new_err(format!(
+                        "aan[{}].combine: expected max, mean, weighted or direction, got '{other}'",
+                        k + 1
+                    )))
+                }
+            };
+            list.push(AanUnit {
+                joint,
+                output,
+                channels,
+                combine,
+                fis: fis.fis.clone(),
+            });
+        }
+        let efforts = efforts.iter().map(|e| e.inner.clone()).collect();
+        let inner = AanController::with_units(
+            law,
+            trajectory.inner.clone(),
+            list,
+            efforts,
+            lambda_,
+            stale_s,
+        )
+        .map_err(PyValueError::new_err)?;
+        Ok(PyController { inner })
+    }
+
+    /// sEMG values a sample (one per channel; at least 1).
+    #[getter]
+    fn channels(&self) -> usize {
+        self.inner.channels()
+    }
+
+    /// The adapted joints (0-based), in the order of the per-joint logs.
+    #[getter]
+    fn adapted_joints(&self) -> Vec<usize> {
+        self.inner.adapted_joints()
+    }
+
     /// One tick: (tau, lambda, assist bits) for the measured state and new sEMG samples.
     fn tick<'py>(
         &mut self,
@@ -126,9 +199,28 @@ impl PyController {
     ) -> PyResult<(Bound<'py, PyArray1<f64>>, f64, u32)> {
         let n = self.inner.dof();
         let (q, qd) = (vector(q, "q", n)?, vector(qd, "qd", n)?);
+        if emg.len() % self.inner.channels() != 0 {
+            return Err(PyValueError::new_err(format!(
+                "emg: {} values are not whole samples of {} channels",
+                emg.len(),
+                self.inner.channels()
+            )));
+        }
         let out = self.inner.tick(t, q.slice(), qd.slice(), &emg);
         Ok((PyArray1::from_slice(py, &out.tau), out.lambda, out.assist))
     }
+}
+
+/// The sliding-mode law on `model`, `smc = (eta, theta, rho, disturbance_bound)`.
+fn law(model: &PyModel, smc: (Vec<f64>, Vec<f64>, f64, Vec<f64>)) -> PyResult<SlidingMode> {
+    let (eta, theta, rho, disturbance_bound) = smc;
+    let params = SmcParams {
+        eta,
+        theta,
+        rho,
+        disturbance_bound,
+    };
+    SlidingMode::new(model.model.clone(), params).map_err(PyValueError::new_err)
 }
 
 /// `[(joint, amplitude, period, phase)]` as the plant's disturbances.
@@ -152,7 +244,8 @@ pub(crate) struct PySimulation {
 
 #[pymethods]
 impl PySimulation {
-    /// `disturbances = [(joint, amplitude, period, phase)]`, `human = (joint, gain)` or None.
+    /// `disturbances = [(joint, amplitude, period, phase)]`, `human = [(joint, gain)]`; `emg`
+    /// row-major, the controller's channels a sample.
     #[new]
     #[allow(clippy::too_many_arguments)]
     #[pyo3(signature = (controller, plant, disturbances, human, dt, substeps, duration, emg, emg_fs))]
@@ -160,14 +253,17 @@ impl PySimulation {
         controller: PyRef<'_, PyController>,
         plant: PyRef<'_, PyModel>,
         disturbances: Vec<(usize, f64, f64, f64)>,
-        human: Option<(usize, f64)>,
+        human: Vec<(usize, f64)>,
         dt: f64,
         substeps: usize,
         duration: f64,
         emg: Vec<f64>,
         emg_fs: f64,
     ) -> PyResult<Self> {
-        let human = human.map(|(joint, gain)| HumanTorque { joint, gain });
+        let human = human
+            .into_iter()
+            .map(|(joint, gain)| HumanTorque { joint, gain })
+            .collect();
         let plant = Plant::new(plant.model.clone(), disturbance_list(disturbances), human)
             .map_err(PyValueError::new_err)?;
         let n = plant.model().dof();
@@ -223,6 +319,17 @@ impl PySimulation {
         d.set_item("assist", PyArray1::from_slice(py, &l.assist))?;
         d.set_item("fis_flags", PyArray1::from_slice(py, &l.fis_flags))?;
         d.set_item("emg_filtered", PyArray1::from_slice(py, &l.emg_filtered))?;
+        d.set_item("tau_human", mat(&l.tau_human))?;
+        let units = l.lambdas.len().checked_div(m).unwrap_or(0);
+        let per_unit_f = |v: &Vec<f64>| {
+            Array2::from_shape_vec((m, units), v.clone())
+                .expect("ticks × units")
+                .into_pyarray(py)
+        };
+        d.set_item("lambdas", per_unit_f(&l.lambdas))?;
+        d.set_item("alphas", per_unit_f(&l.alphas))?;
+        let assists = Array2::from_shape_vec((m, units), l.assists.clone()).expect("ticks × units");
+        d.set_item("assists", assists.into_pyarray(py))?;
         Ok(d)
     }
 }

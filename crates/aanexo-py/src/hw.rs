@@ -302,7 +302,7 @@ impl PySimMotors {
         motors_: Vec<MotorTuple>,
         q0: Vec<f64>,
     ) -> PyResult<Self> {
-        let plant = Plant::new(plant.model.clone(), disturbance_list(disturbances), None)
+        let plant = Plant::new(plant.model.clone(), disturbance_list(disturbances), vec![])
             .map_err(PyValueError::new_err)?;
         let inner = SimMotors::new(plant, motors(motors_), &q0).map_err(PyValueError::new_err)?;
         Ok(PySimMotors { inner })

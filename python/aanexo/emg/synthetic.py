@@ -87,29 +87,36 @@ def _profile(subject: int) -> dict:
     return profiles[subject]
 
 
-def synthetic(
-    subject: int,
-    duration_s: float = 90.0,
-    fs: float = 2000.0,
-    seed: int = 0,
-    trajectory: Trajectory | None = None,
-) -> Recording:
-    """sEMG (mV) of subject 1–4 for ``duration_s`` at ``fs``, the activation tied to the flexion
-    phases of ``trajectory``'s last joint (the elbow; default: the paper's exercise)."""
+def muscle_table() -> dict[str, dict]:
+    """The bundled muscles (``data/subjects.toml`` ``[muscles]``): joint (1-based) and role."""
+    raw = tomllib.loads(resources.files("aanexo.data").joinpath("subjects.toml").read_text("utf-8"))
+    return dict(raw.get("muscles", {}))
+
+
+def muscle_activation(
+    subject: int, name: str, t: np.ndarray, q: np.ndarray, qd: np.ndarray, seed: int, fs: float
+) -> np.ndarray:
+    """One muscle's activation for its joint's angle ``q`` and velocity ``qd``.
+
+    A flexor follows the subject's profile (:func:`activation`). An extensor is the mirror
+    image: the profile with the motion reversed (its concentric work while the joint extends),
+    scaled by the subject's ``extensor_level``, plus ``cocontraction`` times the flexor's
+    activation (the antagonists stiffen the joint together)."""
+    prof = _profile(subject)
+    role = muscle_table()[name]["role"]
+    flexor = activation(subject, t, q, qd, seed, fs)
+    if role == "flexor":
+        return flexor
+    mirrored = activation(subject, t, q.max() + q.min() - q, -qd, seed + 1, fs)
+    return np.clip(prof["extensor_level"] * mirrored + prof["cocontraction"] * flexor, 0.0, 1.0)
+
+
+def _signal(prof: dict, a: np.ndarray, t: np.ndarray, qd: np.ndarray, rng, fs: float):
+    """sEMG (mV) for activation ``a``: band-limited noise, noise floor, mains, motion artefacts
+    where ``qd`` starts to move, DC offset."""
     from scipy import signal as sps  # loaded only when needed
 
-    prof = _profile(subject)
-    if not (np.isfinite(duration_s) and duration_s > 0):
-        raise ValueError(f"duration_s: must be > 0, got {duration_s}")
-    if not (np.isfinite(fs) and fs > 2 * prof["band_hz"][1]):
-        raise ValueError(f"fs: must exceed {2 * prof['band_hz'][1]:g} Hz, got {fs}")
-    n = int(round(duration_s * fs))
-    t = np.arange(n) / fs
-    tr = trajectory or Trajectory.paper()
-    q, qd, _ = tr.sample(t)
-    q, qd = q[:, -1], qd[:, -1]
-    a = activation(subject, t, q, qd, seed, fs)
-    rng = np.random.default_rng([seed, subject, 2])
+    n = len(t)
     carrier = sps.sosfiltfilt(
         sps.butter(4, prof["band_hz"], "bandpass", fs=fs, output="sos"), rng.standard_normal(n)
     )
@@ -125,13 +132,57 @@ def synthetic(
         k = np.arange(s, min(n, s + int(0.5 * fs)))
         tau = (k - s) / fs
         art[k] += np.sin(2 * np.pi * 4.0 * tau) * np.exp(-tau / 0.12)
-    emg += prof["artefact_mv"] * art + prof["dc_offset_mv"]
+    return emg + (prof["artefact_mv"] * art + prof["dc_offset_mv"])
+
+
+def synthetic(
+    subject: int,
+    duration_s: float = 90.0,
+    fs: float = 2000.0,
+    seed: int = 0,
+    trajectory: Trajectory | None = None,
+    muscles: list[str] | None = None,
+) -> Recording:
+    """sEMG (mV) of subject 1–4 for ``duration_s`` at ``fs``: by default the biceps, its
+    activation tied to the flexion phases of ``trajectory``'s last joint (the elbow; default:
+    the paper's exercise); with ``muscles`` (names in ``data/subjects.toml`` ``[muscles]``), one
+    channel per muscle, each tied to its own joint's motion (:func:`muscle_activation`)."""
+    prof = _profile(subject)
+    if not (np.isfinite(duration_s) and duration_s > 0):
+        raise ValueError(f"duration_s: must be > 0, got {duration_s}")
+    if not (np.isfinite(fs) and fs > 2 * prof["band_hz"][1]):
+        raise ValueError(f"fs: must exceed {2 * prof['band_hz'][1]:g} Hz, got {fs}")
+    n = int(round(duration_s * fs))
+    t = np.arange(n) / fs
+    tr = trajectory or Trajectory.paper()
+    q, qd, _ = tr.sample(t)
+    notes = [f"subject {subject}: {prof['description']}", f"seed {seed}"]
+    if not muscles:
+        a = activation(subject, t, q[:, -1], qd[:, -1], seed, fs)
+        emg = _signal(prof, a, t, qd[:, -1], np.random.default_rng([seed, subject, 2]), fs)
+        labels = [f"synthetic subject {subject} biceps"]
+        return Recording(
+            emg[:, None], float(fs), labels, ["mV"], None, f"synthetic:{subject}", notes
+        )
+    table = muscle_table()
+    cols = []
+    for k, name in enumerate(muscles):
+        if name not in table:
+            raise ValueError(f"muscles: unknown muscle '{name}' (known: {', '.join(table)})")
+        j = int(table[name]["joint"]) - 1
+        if not 0 <= j < q.shape[1]:
+            raise ValueError(
+                f"muscles: {name} moves joint {j + 1}, the trajectory has {q.shape[1]}"
+            )
+        mseed = seed + 7919 * (k + 1)
+        a = muscle_activation(subject, name, t, q[:, j], qd[:, j], mseed, fs)
+        cols.append(_signal(prof, a, t, qd[:, j], np.random.default_rng([seed, subject, 2, k]), fs))
     return Recording(
-        emg[:, None],
+        np.column_stack(cols),
         float(fs),
-        [f"synthetic subject {subject} biceps"],
-        ["mV"],
+        list(muscles),
+        ["mV"] * len(muscles),
         None,
         f"synthetic:{subject}",
-        [f"subject {subject}: {prof['description']}", f"seed {seed}"],
+        notes,
     )

@@ -107,8 +107,14 @@ def prepare(
     sc: Scenario, rig: Rig, rate: float | None = None, duration: float | None = None
 ) -> Prepared:
     """Check everything and build the runtime; sends nothing."""
-    from aanexo.sim import build
+    from aanexo.sim import build, multi_channel
 
+    if multi_channel(sc):
+        raise ScenarioError(
+            f"{sc.source}: several adapted joints or sEMG channels run in simulation only so far "
+            "(the runtime's log row and its live sEMG inlet carry one channel): use aanexo "
+            "simulate or aanexo study"
+        )
     if rig.emg and sc.has_emg:
         # The bench's amplifier and electrodes: their rails and noise floor, not the scenario's.
         sc = sc.with_overrides({f"emg.{k}": v for k, v in rig.emg.items()})

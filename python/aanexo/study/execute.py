@@ -107,7 +107,7 @@ def flatten(metrics: dict[str, Any]) -> dict[str, Any]:
     out: dict[str, Any] = {}
     for k, v in metrics.items():
         if isinstance(v, list):
-            out.update({f"{k}_j{j + 1}": float(x) for j, x in enumerate(v)})
+            out.update({f"{k}_j{j + 1}": None if x is None else float(x) for j, x in enumerate(v)})
         else:
             out[k] = None if v is None else float(v)
     return out

@@ -1,13 +1,19 @@
 //! The assist-as-needed controller of Figure 2, one tick at a time: trajectory ▸ sEMG effort ▸
 //! fuzzy `λ(e, α)` ▸ `Λ_jj = λ` ▸ sliding-mode law ▸ torque limits.
 //!
-//! The same controller drives the simulator and (later) the real-time runtime: it sees only the
-//! time, the measured joint state and the sEMG samples that arrived since the last tick.
+//! The same controller drives the simulator and the real-time runtime: it sees only the time,
+//! the measured joint state and the sEMG samples that arrived since the last tick.
 //!
-//! Safety: `Λ_jj` is the full-assistance value (the paper's 15) whenever the effort cannot be
-//! trusted — no sEMG at all, the calibration, any signal-quality flag, a stream that has sent
-//! nothing for `stale_s`, or any flag from the fuzzy system. A fault never leads to less
-//! assistance.
+//! Several joints may be adapted ([`AanUnit`], the paper's future work): each has its own fuzzy
+//! system and its effort from one or more sEMG channels, each channel its own pipeline (its own
+//! `β`), combined by a [`Combine`] rule. The paper's controller is one unit on the elbow fed by
+//! one channel ([`AanController::new`]).
+//!
+//! Safety, per adapted joint: `Λ_jj` is the full-assistance value (the paper's 15) whenever that
+//! joint's effort cannot be trusted — no sEMG at all, the calibration, any signal-quality flag on
+//! any channel that feeds it, a stream that has sent nothing for `stale_s`, or any flag from its
+//! fuzzy system. A fault never leads to less assistance, and a fault on one channel touches only
+//! the joints it feeds.
 
 use super::smc::SlidingMode;
 use super::trajectory::Trajectory;
@@ -21,7 +27,7 @@ pub const ASSIST_CALIBRATING: u32 = 2;
 pub const ASSIST_EMG_FAULT: u32 = 4;
 pub const ASSIST_FIS_FLAG: u32 = 8;
 
-/// How the fuzzy layer is attached.
+/// How the fuzzy layer is attached (one adapted joint fed by one channel: the paper's layout).
 #[derive(Clone, Debug)]
 pub struct AanConfig {
     /// `Λ` when the fuzzy layer is off or cannot be trusted (the paper: 15 on every joint).
@@ -48,6 +54,55 @@ impl AanConfig {
     }
 }
 
+/// How an adapted joint's effort comes from its channels' efforts `α_c`.
+#[derive(Clone, Debug, PartialEq)]
+pub enum Combine {
+    /// The largest `α_c` (with one channel: that channel).
+    Max,
+    /// The mean of the `α_c`.
+    Mean,
+    /// `Σ w_c α_c / Σ w_c`, one weight per channel of the unit.
+    Weighted(Vec<f64>),
+    /// The agonist's effort for the motion's current direction, the antagonist's for the other:
+    /// `w · max(α_agonist) + (1 − w) · max(α_antagonist)` with `w = smoothstep(s)`,
+    /// `s = (q̇_d / blend + 1) / 2` clamped to `[0, 1]`, `q̇_d` the joint's reference velocity.
+    /// Positive `q̇_d` (flexion) is the agonist's; within `±blend` rad/s the two are blended, so
+    /// the effort never steps at the switch. Indices are positions in the unit's channels.
+    Direction {
+        agonist: Vec<usize>,
+        antagonist: Vec<usize>,
+        blend: f64,
+    },
+}
+
+impl Combine {
+    /// The agonist's weight `w` at reference velocity `v` (1 when flexing, 0 when extending).
+    pub fn direction_weight(v: f64, blend: f64) -> f64 {
+        let s = (0.5 * (v / blend + 1.0)).clamp(0.0, 1.0);
+        s * s * (3.0 - 2.0 * s)
+    }
+}
+
+/// One adapted joint: its fuzzy system, which output is `λ`, and the channels it listens to.
+#[derive(Clone, Debug)]
+pub struct AanUnit {
+    /// 0-based joint whose `Λ` entry this unit sets.
+    pub joint: usize,
+    /// Which fuzzy output is `λ`.
+    pub output: usize,
+    /// Indices of the controller's sEMG channels (its pipelines) that feed this joint.
+    pub channels: Vec<usize>,
+    pub combine: Combine,
+    pub fis: FuzzySystem,
+}
+
+#[derive(Clone, Debug)]
+struct Unit {
+    cfg: AanUnit,
+    ws: Workspace,
+    y: Vec<f64>,
+}
+
 /// What one tick decided.
 #[derive(Clone, Debug, Default)]
 pub struct TickOutput {
@@ -56,17 +111,26 @@ pub struct TickOutput {
     pub q_des: Vec<f64>,
     pub qd_des: Vec<f64>,
     pub qdd_des: Vec<f64>,
-    /// `λ` used on the fuzzy joint.
+    /// `λ` used on the first adapted joint (the paper's elbow).
     pub lambda: f64,
-    /// The latest effort sample (α in [0, 1]; quality bits; calibrating).
+    /// The latest effort sample of channel 0 (α in [0, 1]; quality bits; calibrating).
     pub effort: Option<EffortSample>,
-    /// The fuzzy system's flag word at this tick (0 if it was not evaluated).
+    /// The first adapted joint's fuzzy flag word at this tick (0 if it was not evaluated).
     pub fis_flags: u32,
-    /// Why full assistance was used (0 if the fuzzy `λ` was).
+    /// Why the first adapted joint used full assistance (0 if the fuzzy `λ` was).
     pub assist: u32,
-    /// The quality bits of every sEMG sample of this tick, or-ed (`effort.quality` is the
-    /// last sample's only).
+    /// The quality bits of every sEMG sample of this tick, on every channel, or-ed
+    /// (`effort.quality` is channel 0's last sample's only).
     pub emg_quality_seen: u32,
+    /// Per adapted joint (in the order of the units): `λ`, why full assistance (0: the fuzzy
+    /// `λ`), the fuzzy flags, and the combined effort `α` (NaN until every channel it uses has
+    /// a sample).
+    pub lambdas: Vec<f64>,
+    pub assists: Vec<u32>,
+    pub unit_fis_flags: Vec<u32>,
+    pub alphas: Vec<f64>,
+    /// Per channel, its latest effort sample.
+    pub channel_effort: Vec<Option<EffortSample>>,
 }
 
 /// The controller.
@@ -74,26 +138,66 @@ pub struct TickOutput {
 pub struct AanController {
     smc: SlidingMode,
     trajectory: Trajectory,
-    fis: Option<(FuzzySystem, Workspace, Vec<f64>)>,
-    effort: Option<MuscleEffort>,
-    cfg: AanConfig,
+    units: Vec<Unit>,
+    efforts: Vec<MuscleEffort>,
+    lambda: Vec<f64>,
+    stale_s: f64,
+    primary: usize,
     limits: Vec<f64>,
     lambda_now: Vec<f64>,
     last_emg_t: f64,
-    /// Filtered sEMG of the samples pushed in the last tick.
+    /// Filtered sEMG of channel 0's samples pushed in the last tick.
     pub emg_filtered: Vec<f64>,
     pub out: TickOutput,
 }
 
 impl AanController {
-    /// `fis = None` is the plain sliding-mode controller (Section 5.1); `effort = None` means no
-    /// sEMG, hence full assistance throughout.
+    /// The paper's controller: `fis = None` is the plain sliding-mode controller (Section 5.1);
+    /// `effort = None` means no sEMG, hence full assistance throughout.
     pub fn new(
         smc: SlidingMode,
         trajectory: Trajectory,
         fis: Option<FuzzySystem>,
         effort: Option<MuscleEffort>,
         cfg: AanConfig,
+    ) -> Result<AanController, String> {
+        let units = match fis {
+            Some(fis) => vec![AanUnit {
+                joint: cfg.joint,
+                output: cfg.output,
+                channels: vec![0],
+                combine: Combine::Max,
+                fis,
+            }],
+            None => Vec::new(),
+        };
+        let n = smc.model().dof();
+        if cfg.joint >= n {
+            return Err(format!("aan.joint: must be a joint of the model (1..{n})"));
+        }
+        let mut c = Self::with_units(
+            smc,
+            trajectory,
+            units,
+            effort.into_iter().collect(),
+            cfg.lambda,
+            cfg.stale_s,
+        )?;
+        c.primary = cfg.joint;
+        c.out.lambda = c.lambda[cfg.joint];
+        Ok(c)
+    }
+
+    /// Several adapted joints (`units`, each joint at most once) fed by the sEMG channels whose
+    /// pipelines are `efforts`; `lambda` is `Λ` (also the full-assistance value). With no
+    /// `efforts` every unit runs at full assistance ([`ASSIST_NO_EMG`]).
+    pub fn with_units(
+        smc: SlidingMode,
+        trajectory: Trajectory,
+        units: Vec<AanUnit>,
+        efforts: Vec<MuscleEffort>,
+        lambda: Vec<f64>,
+        stale_s: f64,
     ) -> Result<AanController, String> {
         let n = smc.model().dof();
         if trajectory.dof() != n {
@@ -102,53 +206,58 @@ impl AanController {
                 trajectory.dof()
             ));
         }
-        if cfg.lambda.len() != n || cfg.lambda.iter().any(|l| !(l.is_finite() && *l > 0.0)) {
+        if lambda.len() != n || lambda.iter().any(|l| !(l.is_finite() && *l > 0.0)) {
             return Err(format!(
-                "controller.lambda: expected {n} positive values, got {:?}",
-                cfg.lambda
+                "controller.lambda: expected {n} positive values, got {lambda:?}"
             ));
         }
-        if cfg.joint >= n {
-            return Err(format!("aan.joint: must be a joint of the model (1..{n})"));
+        if !(stale_s.is_finite() && stale_s > 0.0) {
+            return Err(format!(
+                "aan: the sEMG timeout must be > 0 s, got {stale_s}"
+            ));
         }
-        let fis = match fis {
-            Some(f) => {
-                if f.n_inputs() != 2 || cfg.output >= f.n_outputs() {
-                    return Err(format!(
-                        "aan.fis: needs 2 inputs (error, effort %) and output {}, has {} and {}",
-                        cfg.output + 1,
-                        f.n_inputs(),
-                        f.n_outputs()
-                    ));
-                }
-                let ws = f.workspace();
-                let out = vec![0.0; f.n_outputs()];
-                Some((f, ws, out))
+        let mut seen = vec![false; n];
+        let mut built = Vec::with_capacity(units.len());
+        for (k, u) in units.into_iter().enumerate() {
+            let at = format!("aan[{}]", k + 1);
+            check_unit(&u, &at, n, efforts.len())?;
+            if seen[u.joint] {
+                return Err(format!(
+                    "{at}.joint: joint {} is adapted twice",
+                    u.joint + 1
+                ));
             }
-            None => None,
-        };
-        let limits = smc.model().effort_limits();
-        if !(cfg.stale_s.is_finite() && cfg.stale_s > 0.0) {
-            return Err(format!(
-                "aan: the sEMG timeout must be > 0 s, got {}",
-                cfg.stale_s
-            ));
+            seen[u.joint] = true;
+            let ws = u.fis.workspace();
+            let y = vec![0.0; u.fis.n_outputs()];
+            built.push(Unit { cfg: u, ws, y });
         }
+        let m = built.len();
+        let primary = built.first().map_or(n - 1, |u| u.cfg.joint);
+        let limits = smc.model().effort_limits();
         Ok(AanController {
-            lambda_now: cfg.lambda.clone(),
+            lambda_now: lambda.clone(),
             last_emg_t: f64::NEG_INFINITY,
             out: TickOutput {
                 tau: vec![0.0; n],
                 q_des: vec![0.0; n],
                 qd_des: vec![0.0; n],
                 qdd_des: vec![0.0; n],
+                lambda: lambda[primary],
+                lambdas: built.iter().map(|u| lambda[u.cfg.joint]).collect(),
+                assists: vec![0; m],
+                unit_fis_flags: vec![0; m],
+                alphas: vec![f64::NAN; m],
+                channel_effort: vec![None; efforts.len()],
                 ..TickOutput::default()
             },
             smc,
             trajectory,
-            fis,
-            effort,
-            cfg,
+            units: built,
+            efforts,
+            lambda,
+            stale_s,
+            primary,
             limits,
             emg_filtered: Vec::new(),
         })
@@ -159,7 +268,17 @@ impl AanController {
     }
 
     pub fn has_fis(&self) -> bool {
-        self.fis.is_some()
+        !self.units.is_empty()
+    }
+
+    /// The sEMG channels the controller takes per sample (at least 1).
+    pub fn channels(&self) -> usize {
+        self.efforts.len().max(1)
+    }
+
+    /// The adapted joints (0-based), in the order of [`TickOutput::lambdas`].
+    pub fn adapted_joints(&self) -> Vec<usize> {
+        self.units.iter().map(|u| u.cfg.joint).collect()
     }
 
     pub fn trajectory(&self) -> &Trajectory {
@@ -185,7 +304,8 @@ impl AanController {
     }
 
     /// One control tick at time `t` with the measured state and the sEMG samples received since
-    /// the last tick. Returns the decision; `emg_filtered` holds the filtered samples.
+    /// the last tick: row-major, [`AanController::channels`] values a sample. Returns the
+    /// decision; `emg_filtered` holds channel 0's filtered samples.
     pub fn tick(&mut self, t: f64, q: &[f64], qd: &[f64], emg: &[f64]) -> &TickOutput {
         self.tick_timed(t, q, qd, emg, &[])
     }
@@ -202,7 +322,6 @@ impl AanController {
         emg_t: &[f64],
     ) -> &TickOutput {
         let n = self.dof();
-        let timed = emg_t.len() == emg.len();
         self.trajectory.sample(
             t,
             &mut self.out.q_des,
@@ -211,46 +330,44 @@ impl AanController {
         );
         self.emg_filtered.clear();
         self.out.emg_quality_seen = 0;
-        if let Some(est) = self.effort.as_mut() {
-            for (i, &x) in emg.iter().enumerate() {
-                let s = est.push(x, if timed { Some(emg_t[i]) } else { None });
-                self.emg_filtered.push(s.filtered);
-                self.out.emg_quality_seen |= s.quality;
-                self.out.effort = Some(s);
-            }
-            if !emg.is_empty() {
-                self.last_emg_t = t;
-            }
-        }
-        let j = self.cfg.joint;
-        let full = self.cfg.lambda[j];
-        let mut assist = 0;
-        let mut fis_flags = 0;
-        let mut lam = full;
-        if let Some((fis, ws, y)) = self.fis.as_mut() {
-            match (&self.effort, self.out.effort) {
-                (None, _) | (_, None) => assist |= ASSIST_NO_EMG,
-                (Some(_), Some(s)) => {
-                    if s.calibrating {
-                        assist |= ASSIST_CALIBRATING;
-                    }
-                    // A flagged sample, or a stream that stopped, is a fault.
-                    if s.quality != 0 || t - self.last_emg_t > self.cfg.stale_s {
-                        assist |= ASSIST_EMG_FAULT;
-                    }
-                    if assist == 0 {
-                        let e = q[j] - self.out.q_des[j];
-                        fis_flags = fis.evaluate(&[e, 100.0 * s.alpha], y, ws);
-                        if fis_flags != 0 || !y[self.cfg.output].is_finite() {
-                            assist |= ASSIST_FIS_FLAG;
-                        } else {
-                            lam = y[self.cfg.output];
-                        }
+        let width = self.channels();
+        let rows = emg.len() / width;
+        let timed = emg_t.len() == rows;
+        if !self.efforts.is_empty() {
+            for i in 0..rows {
+                let stamp = if timed { Some(emg_t[i]) } else { None };
+                for (c, est) in self.efforts.iter_mut().enumerate() {
+                    let s = est.push(emg[i * width + c], stamp);
+                    self.out.emg_quality_seen |= s.quality;
+                    self.out.channel_effort[c] = Some(s);
+                    if c == 0 {
+                        self.emg_filtered.push(s.filtered);
                     }
                 }
             }
+            if rows > 0 {
+                self.last_emg_t = t;
+                self.out.effort = self.out.channel_effort[0];
+            }
         }
-        self.lambda_now[j] = lam;
+        let stale = t - self.last_emg_t > self.stale_s;
+        for (k, unit) in self.units.iter_mut().enumerate() {
+            let j = unit.cfg.joint;
+            let (lam, assist, flags, alpha) = decide(
+                unit,
+                &self.out.channel_effort,
+                self.efforts.is_empty(),
+                stale,
+                q[j] - self.out.q_des[j],
+                self.out.qd_des[j],
+                self.lambda[j],
+            );
+            self.lambda_now[j] = lam;
+            self.out.lambdas[k] = lam;
+            self.out.assists[k] = assist;
+            self.out.unit_fis_flags[k] = flags;
+            self.out.alphas[k] = alpha;
+        }
         let tau = self.smc.torque(
             q,
             qd,
@@ -263,11 +380,140 @@ impl AanController {
             let lim = self.limits[i];
             self.out.tau[i] = tau[i].clamp(-lim, lim);
         }
-        self.out.lambda = lam;
-        self.out.fis_flags = fis_flags;
-        self.out.assist = assist;
+        let first = !self.units.is_empty() && self.units[0].cfg.joint == self.primary;
+        self.out.lambda = self.lambda_now[self.primary];
+        self.out.fis_flags = if first { self.out.unit_fis_flags[0] } else { 0 };
+        self.out.assist = if first { self.out.assists[0] } else { 0 };
         &self.out
     }
+}
+
+fn check_unit(u: &AanUnit, at: &str, n: usize, channels: usize) -> Result<(), String> {
+    if u.joint >= n {
+        return Err(format!("{at}.joint: must be a joint of the model (1..{n})"));
+    }
+    if u.fis.n_inputs() != 2 || u.output >= u.fis.n_outputs() {
+        return Err(format!(
+            "{at}.fis: needs 2 inputs (error, effort %) and output {}, has {} and {}",
+            u.output + 1,
+            u.fis.n_inputs(),
+            u.fis.n_outputs()
+        ));
+    }
+    if u.channels.is_empty() {
+        return Err(format!("{at}.channels: needs at least one sEMG channel"));
+    }
+    if channels > 0 {
+        if let Some(c) = u.channels.iter().find(|&&c| c >= channels) {
+            return Err(format!(
+                "{at}.channels: channel {c} of {channels} (0-based)"
+            ));
+        }
+    }
+    let m = u.channels.len();
+    match &u.combine {
+        Combine::Max | Combine::Mean => {}
+        Combine::Weighted(w) => {
+            let ok = w.len() == m && w.iter().all(|x| x.is_finite() && *x >= 0.0);
+            if !ok || w.iter().sum::<f64>() <= 0.0 {
+                return Err(format!(
+                    "{at}.weights: expected {m} weights >= 0 with a positive sum, got {w:?}"
+                ));
+            }
+        }
+        Combine::Direction {
+            agonist,
+            antagonist,
+            blend,
+        } => {
+            let inside = |v: &Vec<usize>| !v.is_empty() && v.iter().all(|&i| i < m);
+            if !inside(agonist) || !inside(antagonist) {
+                return Err(format!(
+                    "{at}: direction needs agonist and antagonist channels among its {m}"
+                ));
+            }
+            if !(blend.is_finite() && *blend > 0.0) {
+                return Err(format!("{at}.blend: must be > 0 rad/s, got {blend}"));
+            }
+        }
+    }
+    Ok(())
+}
+
+/// The largest value; NaN if any is (a NaN effort is never hidden by a larger one).
+fn largest(values: impl Iterator<Item = f64>) -> f64 {
+    let mut m = f64::NEG_INFINITY;
+    for x in values {
+        if x.is_nan() {
+            return f64::NAN;
+        }
+        m = m.max(x);
+    }
+    m
+}
+
+/// One adapted joint's decision: `(λ, assist bits, fuzzy flags, combined α)`.
+fn decide(
+    unit: &mut Unit,
+    efforts: &[Option<EffortSample>],
+    no_emg: bool,
+    stale: bool,
+    e: f64,
+    qd_des: f64,
+    full: f64,
+) -> (f64, u32, u32, f64) {
+    let mut assist = 0;
+    let mut alpha = f64::NAN;
+    let samples = || {
+        unit.cfg
+            .channels
+            .iter()
+            .map(|&c| efforts.get(c).copied().flatten())
+    };
+    if no_emg || samples().any(|s| s.is_none()) {
+        return (full, ASSIST_NO_EMG, 0, alpha);
+    }
+    for s in samples().flatten() {
+        if s.calibrating {
+            assist |= ASSIST_CALIBRATING;
+        }
+        // A flagged sample on any channel of this joint, or a stream that stopped, is a fault.
+        if s.quality != 0 {
+            assist |= ASSIST_EMG_FAULT;
+        }
+    }
+    if stale {
+        assist |= ASSIST_EMG_FAULT;
+    }
+    let a = |i: usize| efforts[unit.cfg.channels[i]].map_or(f64::NAN, |s| s.alpha);
+    let m = unit.cfg.channels.len();
+    alpha = match &unit.cfg.combine {
+        Combine::Max => largest((0..m).map(a)),
+        Combine::Mean => (0..m).map(a).sum::<f64>() / m as f64,
+        Combine::Weighted(w) => (0..m).map(|i| w[i] * a(i)).sum::<f64>() / w.iter().sum::<f64>(),
+        Combine::Direction {
+            agonist,
+            antagonist,
+            blend,
+        } => {
+            let w = Combine::direction_weight(qd_des, *blend);
+            let ag = largest(agonist.iter().map(|&i| a(i)));
+            let an = largest(antagonist.iter().map(|&i| a(i)));
+            w * ag + (1.0 - w) * an
+        }
+    };
+    if assist != 0 {
+        return (full, assist, 0, alpha);
+    }
+    let flags = unit
+        .cfg
+        .fis
+        .evaluate(&[e, 100.0 * alpha], &mut unit.y, &mut unit.ws);
+    let lam = unit.y[unit.cfg.output];
+    if flags != 0 || !lam.is_finite() {
+        return (full, ASSIST_FIS_FLAG, flags, alpha);
+    }
+    (lam, 0, flags, alpha)
 }
 
 #[cfg(test)]
@@ -352,5 +598,237 @@ mod tests {
         c.tick(0.0, &[0.0, 0.0, 0.0, 1.5], &[0.0, 0.0, 0.0, 30.0], &[0.1]);
         assert!(c.smc().tau[3].abs() > 9.0);
         assert_eq!(c.out.tau[3].abs(), 9.0);
+    }
+
+    fn effort() -> MuscleEffort {
+        let mut cfg = EffortConfig::new(1000.0);
+        cfg.calibration = 500;
+        cfg.window = 50;
+        cfg.holdoff = 60;
+        MuscleEffort::new(cfg, &[[1.0, -1.0, 0.0, 1.0, -0.9, 0.0]]).unwrap()
+    }
+
+    /// The shoulder (joint 3) from channels 0 and 1, the elbow (joint 4) from channel 2.
+    fn two_joints(combine: Combine) -> AanController {
+        let model = Model::from_toml_str(PAPER_MODEL_TOML).unwrap();
+        let z = vec![0.0; 4];
+        let up = vec![0.0, 0.0, 0.5, 1.0];
+        let traj = Trajectory::new(&[z.clone(), up, z], &[0.3; 4], &[1.0; 4], 0.0, 3).unwrap();
+        let fis = FuzzySystem::from_fis_str(PAPER_FIS).unwrap();
+        let units = vec![
+            AanUnit {
+                joint: 2,
+                output: 0,
+                channels: vec![0, 1],
+                combine,
+                fis: fis.clone(),
+            },
+            AanUnit {
+                joint: 3,
+                output: 0,
+                channels: vec![2],
+                combine: Combine::Max,
+                fis,
+            },
+        ];
+        let smc = SlidingMode::new(model, SmcParams::paper()).unwrap();
+        AanController::with_units(
+            smc,
+            traj,
+            units,
+            vec![effort(), effort(), effort()],
+            vec![15.0; 4],
+            0.05,
+        )
+        .unwrap()
+    }
+
+    /// Three channels at 1 kHz, channel `c`'s amplitude `amp(k, c)`, square-wave noise.
+    fn run3(c: &mut AanController, from: usize, to: usize, amp: impl Fn(usize, usize) -> f64) {
+        let z = [0.0; 4];
+        for k in from..to {
+            let sign = if k % 2 == 0 { 1.0 } else { -1.0 };
+            let row = [sign * amp(k, 0), sign * amp(k, 1), sign * amp(k, 2)];
+            c.tick(k as f64 * 1e-3, &z, &z, &row);
+        }
+    }
+
+    #[test]
+    fn one_unit_on_one_channel_is_the_paper_controller() {
+        let mut a = controller();
+        let model = Model::from_toml_str(PAPER_MODEL_TOML).unwrap();
+        let z = vec![0.0; 4];
+        let traj = Trajectory::new(&[z.clone(), z], &[1.0; 4], &[1.0; 4], 0.0, 1).unwrap();
+        let unit = AanUnit {
+            joint: 3,
+            output: 0,
+            channels: vec![0],
+            combine: Combine::Max,
+            fis: FuzzySystem::from_fis_str(PAPER_FIS).unwrap(),
+        };
+        let smc = SlidingMode::new(model, SmcParams::paper()).unwrap();
+        let mut b =
+            AanController::with_units(smc, traj, vec![unit], vec![effort()], vec![15.0; 4], 0.05)
+                .unwrap();
+        let q = [0.0, 0.0, 0.0, 0.01];
+        for k in 0..1500 {
+            let x = [noisy(k) * (1.0 + (k as f64 * 1e-3).sin())];
+            let (ta, tb) = (
+                a.tick(k as f64 * 1e-3, &q, &q, &x),
+                b.tick(k as f64 * 1e-3, &q, &q, &x),
+            );
+            assert_eq!(ta.tau, tb.tau);
+            assert_eq!(
+                (ta.lambda.to_bits(), ta.assist),
+                (tb.lambda.to_bits(), tb.assist)
+            );
+        }
+    }
+
+    #[test]
+    fn a_fault_on_one_channel_gives_full_assistance_on_its_joints_only() {
+        let mut c = two_joints(Combine::Max);
+        run3(&mut c, 0, 1000, |_, _| 0.5);
+        assert_eq!(c.out.assists, vec![0, 0]);
+        assert!(c.out.lambdas.iter().all(|&l| l < 15.0));
+        // Channel 2 (the elbow's) goes NaN: the elbow to full assistance, the shoulder not.
+        run3(
+            &mut c,
+            1000,
+            1010,
+            |_, ch| if ch == 2 { f64::NAN } else { 0.5 },
+        );
+        assert_eq!(c.out.assists[1] & ASSIST_EMG_FAULT, ASSIST_EMG_FAULT);
+        assert_eq!(c.out.lambdas[1], 15.0);
+        assert_eq!(c.out.assists[0], 0);
+        assert!(c.out.lambdas[0] < 15.0);
+        // Channel 1 (one of the shoulder's two) goes NaN: the shoulder too.
+        run3(
+            &mut c,
+            1010,
+            1020,
+            |_, ch| if ch == 1 { f64::NAN } else { 0.5 },
+        );
+        assert_eq!(c.out.assists[0] & ASSIST_EMG_FAULT, ASSIST_EMG_FAULT);
+        assert_eq!(c.out.lambdas[0], 15.0);
+    }
+
+    #[test]
+    fn combination_rules() {
+        // Channel 0 drops to half its calibration level (α ≈ 0.5), channel 1 stays (α ≈ 1).
+        let amp = |k: usize, ch: usize| if ch == 0 && k > 600 { 0.25 } else { 0.5 };
+        let mut mx = two_joints(Combine::Max);
+        let mut mean = two_joints(Combine::Mean);
+        let mut w = two_joints(Combine::Weighted(vec![3.0, 1.0]));
+        for c in [&mut mx, &mut mean, &mut w] {
+            run3(c, 0, 1000, amp);
+        }
+        let a0 = mx.out.channel_effort[0].unwrap().alpha;
+        let a1 = mx.out.channel_effort[1].unwrap().alpha;
+        assert!(a1 > 1.5 * a0, "{a0} {a1}");
+        assert_eq!(mx.out.alphas[0], a1);
+        assert!((mean.out.alphas[0] - 0.5 * (a0 + a1)).abs() < 1e-12);
+        assert!((w.out.alphas[0] - (3.0 * a0 + a1) / 4.0).abs() < 1e-12);
+    }
+
+    #[test]
+    fn direction_aware_effort_follows_the_agonist_and_blends_at_the_switch() {
+        let blend = 0.05;
+        let dir = Combine::Direction {
+            agonist: vec![0],
+            antagonist: vec![1],
+            blend,
+        };
+        let mut c = two_joints(dir);
+        let z = [0.0; 4];
+        let mut steps = Vec::new();
+        let mut prev: Option<(f64, f64)> = None;
+        let (mut flexing, mut extending) = (0, 0);
+        for k in 0..12_000 {
+            let sign = if k % 2 == 0 { 1.0 } else { -1.0 };
+            // The antagonist drops to a fifth of its calibration level: α ≈ 1 against ≈ 0.2.
+            let an_amp = if k < 600 { 0.5 } else { 0.1 };
+            let row = [sign * 0.5, sign * an_amp, sign * 0.3];
+            let t = k as f64 * 1e-3;
+            c.tick(t, &z, &z, &row);
+            if k < 1000 {
+                continue;
+            }
+            let v = c.out.qd_des[2];
+            let (ag, an) = (
+                c.out.channel_effort[0].unwrap().alpha,
+                c.out.channel_effort[1].unwrap().alpha,
+            );
+            let a = c.out.alphas[0];
+            if v > blend {
+                assert_eq!(a, ag, "flexing: the agonist");
+                flexing += 1;
+            } else if v < -blend {
+                assert_eq!(a, an, "extending: the antagonist");
+                extending += 1;
+            } else {
+                let w = Combine::direction_weight(v, blend);
+                assert!((a - (w * ag + (1.0 - w) * an)).abs() < 1e-12);
+            }
+            if let Some((pa, pv)) = prev {
+                // The step in α is bounded by the blend's slope (0.75/blend per rad/s) times
+                // the change of the reference velocity, plus the channels' own change.
+                let bound = 0.75 / blend * (v - pv).abs() * (ag - an).abs() + 0.02;
+                steps.push(((a - pa).abs(), bound));
+            }
+            prev = Some((a, v));
+        }
+        assert!(
+            steps.iter().all(|(s, b)| s <= b),
+            "{:?}",
+            steps.iter().find(|(s, b)| s > b)
+        );
+        // And it did switch, with the two efforts far apart: both phases were seen.
+        assert!(flexing > 1000 && extending > 1000, "{flexing} {extending}");
+        let w = |v: f64| Combine::direction_weight(v, blend);
+        assert_eq!((w(1.0), w(-1.0), w(0.0)), (1.0, 0.0, 0.5));
+    }
+
+    #[test]
+    fn bad_units_are_refused() {
+        let model = Model::from_toml_str(PAPER_MODEL_TOML).unwrap();
+        let z = vec![0.0; 4];
+        let traj = Trajectory::new(&[z.clone(), z], &[1.0; 4], &[1.0; 4], 0.0, 1).unwrap();
+        let fis = FuzzySystem::from_fis_str(PAPER_FIS).unwrap();
+        let unit = |joint, channels: Vec<usize>, combine| AanUnit {
+            joint,
+            output: 0,
+            channels,
+            combine,
+            fis: fis.clone(),
+        };
+        let try_units = |units| {
+            let smc = SlidingMode::new(model.clone(), SmcParams::paper()).unwrap();
+            AanController::with_units(
+                smc,
+                traj.clone(),
+                units,
+                vec![effort(), effort()],
+                vec![15.0; 4],
+                0.05,
+            )
+            .err()
+            .unwrap_or_default()
+        };
+        assert!(try_units(vec![
+            unit(3, vec![0], Combine::Max),
+            unit(3, vec![1], Combine::Max)
+        ])
+        .contains("adapted twice"));
+        assert!(try_units(vec![unit(3, vec![2], Combine::Max)]).contains("channel 2 of 2"));
+        assert!(
+            try_units(vec![unit(3, vec![0, 1], Combine::Weighted(vec![1.0]))]).contains("weights")
+        );
+        let d = Combine::Direction {
+            agonist: vec![0],
+            antagonist: vec![2],
+            blend: 0.1,
+        };
+        assert!(try_units(vec![unit(3, vec![0, 1], d)]).contains("agonist and antagonist"));
     }
 }

@@ -5,6 +5,6 @@ pub mod aan;
 pub mod smc;
 pub mod trajectory;
 
-pub use aan::{AanConfig, AanController, TickOutput};
+pub use aan::{AanConfig, AanController, AanUnit, Combine, TickOutput};
 pub use smc::{SlidingMode, SmcParams};
 pub use trajectory::Trajectory;

@@ -117,7 +117,7 @@ mod tests {
             period: 2.0,
             phase: 0.0,
         };
-        let plant = Plant::new(plant_model, vec![d], None).unwrap();
+        let plant = Plant::new(plant_model, vec![d], vec![]).unwrap();
         let q0 = [0.0, 0.0, 0.0, 0.1];
         let sim = SimMotors::new(plant, motors(), &q0).unwrap();
         rt.start(&q0, &[0.24; 4], &[1.0; 4], 20.0).unwrap();

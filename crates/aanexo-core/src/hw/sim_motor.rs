@@ -162,7 +162,7 @@ impl SimMotors {
                 &mut self.q,
                 &mut self.qd,
                 &tau,
-                0.0,
+                &[],
             );
             self.tau = tau;
             self.t += h;

@@ -23,6 +23,12 @@ pub struct Log {
     pub assist: Vec<u32>,
     pub fis_flags: Vec<u32>,
     pub emg_filtered: Vec<f64>,
+    /// Row-major `ticks × units`: each adapted joint's `λ`, assist bits and combined effort.
+    pub lambdas: Vec<f64>,
+    pub assists: Vec<u32>,
+    pub alphas: Vec<f64>,
+    /// Row-major `ticks × n`: the human's torque (held over the tick, as its effort is).
+    pub tau_human: Vec<f64>,
 }
 
 #[derive(Clone, Debug)]
@@ -39,11 +45,18 @@ pub struct ClosedLoop {
     emg: Vec<f64>,
     emg_fs: f64,
     emg_pos: usize,
+    /// Per human torque: the adapted joint (position in the units) whose effort drives it, or
+    /// None for channel 0's effort.
+    human_unit: Vec<Option<usize>>,
+    human_alpha: Vec<f64>,
+    tau_human: Vec<f64>,
     pub log: Log,
 }
 
 impl ClosedLoop {
-    /// Start at the trajectory's first point, at rest. `emg` is the sEMG to replay at `emg_fs`.
+    /// Start at the trajectory's first point, at rest. `emg` is the sEMG to replay at `emg_fs`,
+    /// row-major, one value per controller channel a sample. A human torque on an adapted joint
+    /// follows that joint's combined effort; elsewhere, channel 0's.
     pub fn new(
         controller: AanController,
         plant: Plant,
@@ -70,6 +83,20 @@ impl ClosedLoop {
         if !emg.is_empty() && !rate_ok {
             return Err("emg: the sampling rate must be > 0".into());
         }
+        let width = controller.channels();
+        if emg.len() % width != 0 {
+            return Err(format!(
+                "emg: {} values are not whole samples of {width} channels",
+                emg.len()
+            ));
+        }
+        let joints = controller.adapted_joints();
+        let human_unit = plant
+            .human
+            .iter()
+            .map(|h| joints.iter().position(|&j| j == h.joint))
+            .collect();
+        let m = joints.len();
         let n_ticks = (duration / dt).round() as usize;
         let (mut q, mut qd, mut qdd) = (vec![0.0; n], vec![0.0; n], vec![0.0; n]);
         controller
@@ -88,8 +115,13 @@ impl ClosedLoop {
             calibrating: Vec::with_capacity(n_ticks),
             assist: Vec::with_capacity(n_ticks),
             fis_flags: Vec::with_capacity(n_ticks),
-            emg_filtered: Vec::with_capacity(emg.len()),
+            emg_filtered: Vec::with_capacity(emg.len() / width),
+            lambdas: Vec::with_capacity(n_ticks * m),
+            assists: Vec::with_capacity(n_ticks * m),
+            alphas: Vec::with_capacity(n_ticks * m),
+            tau_human: Vec::with_capacity(n_ticks * n),
         };
+        let humans = plant.human.len();
         Ok(ClosedLoop {
             controller,
             plant,
@@ -103,6 +135,9 @@ impl ClosedLoop {
             emg,
             emg_fs,
             emg_pos: 0,
+            human_unit,
+            human_alpha: vec![0.0; humans],
+            tau_human: vec![0.0; n],
             log,
         })
     }
@@ -126,16 +161,18 @@ impl ClosedLoop {
         while self.tick < end {
             let t = self.tick as f64 * self.dt;
             // The sEMG samples recorded up to now.
+            let width = self.controller.channels();
+            let samples = self.emg.len() / width;
             let upto = if self.emg.is_empty() {
                 0
             } else {
-                ((t * self.emg_fs + 1e-9).floor() as usize + 1).min(self.emg.len())
+                ((t * self.emg_fs + 1e-9).floor() as usize + 1).min(samples)
             };
             let from = self.emg_pos.min(upto);
             self.emg_pos = upto;
-            let out = self
-                .controller
-                .tick(t, &self.q, &self.qd, &self.emg[from..upto]);
+            let out =
+                self.controller
+                    .tick(t, &self.q, &self.qd, &self.emg[from * width..upto * width]);
             let log = &mut self.log;
             log.t.push(t);
             log.q.extend_from_slice(&self.q);
@@ -153,9 +190,18 @@ impl ClosedLoop {
             log.calibrating.push(cal);
             log.assist.push(out.assist);
             log.fis_flags.push(out.fis_flags);
+            log.lambdas.extend_from_slice(&out.lambdas);
+            log.assists.extend_from_slice(&out.assists);
+            log.alphas.extend_from_slice(&out.alphas);
+            for (a, unit) in self.human_alpha.iter_mut().zip(&self.human_unit) {
+                let v = unit.map_or(alpha, |k| out.alphas[k]);
+                *a = if v.is_finite() { v } else { 0.0 };
+            }
             log.emg_filtered
                 .extend_from_slice(&self.controller.emg_filtered);
-            let human_alpha = if alpha.is_finite() { alpha } else { 0.0 };
+            self.tau_human.fill(0.0);
+            self.plant.add_human(&self.human_alpha, &mut self.tau_human);
+            log.tau_human.extend_from_slice(&self.tau_human);
             let h = self.dt / self.substeps as f64;
             let tau = &self.controller.out.tau;
             for s in 0..self.substeps {
@@ -166,7 +212,7 @@ impl ClosedLoop {
                     &mut self.q,
                     &mut self.qd,
                     tau,
-                    human_alpha,
+                    &self.human_alpha,
                 );
             }
             self.tick += 1;

@@ -18,7 +18,7 @@ impl Rk4 {
         }
     }
 
-    /// Advance `(q, q̇)` from `t` by `h` under the motor torque `tau` and effort `alpha`.
+    /// Advance `(q, q̇)` from `t` by `h` under the motor torque `tau` and efforts `alpha` (one per human torque).
     #[allow(clippy::too_many_arguments)]
     pub fn step(
         &mut self,
@@ -28,7 +28,7 @@ impl Rk4 {
         q: &mut [f64],
         qd: &mut [f64],
         tau: &[f64],
-        alpha: f64,
+        alpha: &[f64],
     ) {
         let n = q.len();
         let [k1q, k1v, k2q, k2v, k3q, k3v, k4q, k4v] = &mut self.k;

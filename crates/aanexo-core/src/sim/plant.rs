@@ -32,7 +32,7 @@ pub struct Plant {
     model: Model,
     data: Data,
     pub disturbances: Vec<Disturbance>,
-    pub human: Option<HumanTorque>,
+    pub human: Vec<HumanTorque>,
     total: Vec<f64>,
 }
 
@@ -40,7 +40,7 @@ impl Plant {
     pub fn new(
         model: Model,
         disturbances: Vec<Disturbance>,
-        human: Option<HumanTorque>,
+        human: Vec<HumanTorque>,
     ) -> Result<Plant, String> {
         let n = model.dof();
         for d in &disturbances {
@@ -51,7 +51,7 @@ impl Plant {
                 ));
             }
         }
-        if let Some(h) = human {
+        for h in &human {
             if h.joint >= n || !h.gain.is_finite() {
                 return Err(format!("human: bad joint or gain: {h:?}"));
             }
@@ -70,19 +70,25 @@ impl Plant {
         &self.model
     }
 
-    /// The torque on the joints besides the motors' at time `t`: disturbances and human.
-    pub fn external(&self, t: f64, alpha: f64, out: &mut [f64]) {
+    /// The torque on the joints besides the motors' at time `t`: disturbances and human
+    /// (`alpha`: one effort per entry of [`Plant::human`]).
+    pub fn external(&self, t: f64, alpha: &[f64], out: &mut [f64]) {
         out.fill(0.0);
         for d in &self.disturbances {
             out[d.joint] += d.at(t);
         }
-        if let Some(h) = self.human {
-            out[h.joint] += h.gain * alpha;
+        self.add_human(alpha, out);
+    }
+
+    /// Adds the human's torque on each of its joints to `out`.
+    pub fn add_human(&self, alpha: &[f64], out: &mut [f64]) {
+        for (h, a) in self.human.iter().zip(alpha) {
+            out[h.joint] += h.gain * a;
         }
     }
 
     /// `q̈` under the motor torque `tau` (held over the step) at time `t`.
-    pub fn accel(&mut self, t: f64, q: &[f64], qd: &[f64], tau: &[f64], alpha: f64) -> &[f64] {
+    pub fn accel(&mut self, t: f64, q: &[f64], qd: &[f64], tau: &[f64], alpha: &[f64]) -> &[f64] {
         let mut total = std::mem::take(&mut self.total);
         self.external(t, alpha, &mut total);
         for (o, m) in total.iter_mut().zip(tau) {
