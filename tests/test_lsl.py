@@ -23,9 +23,10 @@ from aanexo.runtime.session import Session, prepare
 class Outlet:
     """An LSL outlet playing a recording in a thread, for the length of a ``with``."""
 
-    def __init__(self, x: np.ndarray, fs: float, faults=(), rails=None):
+    def __init__(self, x: np.ndarray, fs: float, faults=(), rails=None, labels=None):
         self.name = f"aanexo-test-{uuid.uuid4().hex[:8]}"
         self.x, self.fs, self.faults, self.rails = x, fs, list(faults), rails
+        self.labels = labels
         self.sent: list = []
         self.stop = threading.Event()
 
@@ -40,7 +41,7 @@ class Outlet:
                 10.0,
                 False,
                 self.faults,
-                None,
+                self.labels,
                 self.stop,
                 self.sent,
                 self.rails,

@@ -79,14 +79,7 @@ def test_direction_aware_effort_follows_the_agonist_in_each_phase():
 
 def test_a_fault_on_one_channel_gives_full_assistance_on_its_joints_only(tmp_path):
     sc = short("shoulder-elbow-s2")
-    muscles = list(sc.raw["emg"]["muscles"])
-    rec = synthetic(2, SHORT, trajectory=sim.build(sc).trajectory, muscles=muscles)
-    x = rec.samples.copy()
-    bad = (rec.t >= 14.0) & (rec.t < 14.5)
-    x[bad, muscles.index("triceps")] = np.nan  # the elbow's antagonist goes bad
-    path = tmp_path / "four.csv"
-    header = "time," + ",".join(muscles)
-    np.savetxt(path, np.column_stack([rec.t, x]), delimiter=",", header=header, comments="")
+    path, _ = four_channel_csv(tmp_path, sc, nan_in="triceps")  # the elbow's antagonist
     r = sim.simulate(sc.with_overrides({"emg.source": str(path), "emg.muscles": []}))
     window = (r.t >= 14.0) & (r.t < 14.5)
     elbow, shoulder = r.assists[:, 1], r.assists[:, 0]
@@ -150,9 +143,71 @@ def test_every_metrics_json_has_the_sharing_metrics(tmp_path):
     assert saved["lambdas"].shape == (len(r.t), 2) and saved["tau_human"].shape == r.tau.shape
 
 
-def test_the_runtime_refuses_a_multi_channel_scenario_in_one_line(capsys):
-    from aanexo.cli import main
+def four_channel_csv(tmp_path, sc: Scenario, nan_in: str | None = None, at=(14.0, 14.5)):
+    """The scenario's four muscles as a CSV recording, one of them NaN over ``at``."""
+    muscles = list(sc.raw["emg"]["muscles"])
+    rec = synthetic(2, sc.duration, trajectory=sim.build(sc).trajectory, muscles=muscles)
+    x = rec.samples.copy()
+    if nan_in:
+        x[(rec.t >= at[0]) & (rec.t < at[1]), muscles.index(nan_in)] = np.nan
+    path = tmp_path / "four.csv"
+    header = "time," + ",".join(muscles)
+    np.savetxt(path, np.column_stack([rec.t, x]), delimiter=",", header=header, comments="")
+    return path, rec
 
-    assert main(["run", "shoulder-elbow-s1", "--rig", "paper-x8", "--motors", "sim"]) == 2
-    err = capsys.readouterr().err.strip().splitlines()
-    assert len(err) == 1 and "simulation only so far" in err[0]
+
+def test_the_runtime_takes_a_multi_joint_scenario(tmp_path):
+    """On simulated motors in lock-step at the runtime's 250 Hz: each adapted joint's λ, effort
+    and assist bits in the log row; a fault on the elbow's triceps is full assistance on the
+    elbow only."""
+    from aanexo.runtime.rig import Rig
+    from aanexo.runtime.session import lockstep, prepare
+
+    sc = short("shoulder-elbow-s2", **{"controller.theta": 2.0})
+    path, _ = four_channel_csv(tmp_path, sc, nan_in="triceps")
+    recorded = sc.with_overrides({"emg.source": str(path), "emg.muscles": []})
+    p = prepare(recorded, Rig.load("paper-x8"))
+    assert {"lambda_j3", "alpha_j3", "assist_j3", "lambda_j4", "assist_j4"} <= set(p.names)
+    log = lockstep(p)
+    run = log["state"] <= 1
+    t = log["t"]
+    e = np.column_stack([log[f"q{j}"] - log[f"q_d{j}"] for j in range(1, 5)])[run]
+    assert np.abs(e).max() < 0.05
+    window = run & (t >= 14.0) & (t < 14.5)
+    assert (log["lambda_j4"][window] == 15).all()
+    assert (log["assist_j4"][window].astype(int) & _core.ASSIST_EMG_FAULT).all()
+    calibrated = run & (t > 10.5)
+    assert (log["assist_j3"][calibrated] == 0).all() and (log["lambda_j3"][calibrated] < 15).all()
+    assert (log["lambda_j4"][calibrated & (t > 16)] < 15).any()
+    # The paper's scenario keeps its row: one adapted joint, its columns beside the old ones.
+    one = prepare(Scenario.load("paper-aan-s2"), Rig.load("paper-x8"))
+    assert one.names[-3:] == ["lambda_j4", "alpha_j4", "assist_j4"]
+
+
+def test_a_live_multi_channel_stream_feeds_each_joint(tmp_path):
+    """Four channels from one LSL stream, picked by label in the controller's order."""
+    from test_lsl import Outlet
+    from test_runtime import rig
+
+    from aanexo.runtime.log import read_log
+    from aanexo.runtime.session import Session, prepare
+
+    sc = short("shoulder-elbow-s2", **{"controller.theta": 2.0, "emg.calibration_s": 1.0})
+    _, rec = four_channel_csv(tmp_path, sc)
+    out_path = tmp_path / "s.mcap"
+    with Outlet(rec.samples, rec.fs, labels=list(rec.channels)) as out:
+        p = prepare(sc, rig(), duration=3.0)
+        s = Session(p, motors="sim", emg=f"lsl:{out.name}", log=out_path, status=None)
+        summary = s.run()
+    assert summary.exit_status == 0
+    log = read_log(out_path)
+    x = np.concatenate([np.array(m["samples"], dtype=float) for m in log["topics"]["/emg"]])
+    assert x.shape[1] == 4
+    order = [rec.channels.index(c) for c in s.p.built.wiring.specs]
+    sent = np.concatenate([c for _, c in out.sent])[:, order]
+    first = int(np.flatnonzero(sent[:, 0] == x[0, 0])[0])
+    assert np.array_equal(x, sent[first : first + len(x)])
+    ticks = log["topics"]["/tick"]
+    lam3 = np.array([r["lambda_j3"] for r in ticks])
+    lam4 = np.array([r["lambda_j4"] for r in ticks])
+    assert (lam3 < 15).any() and (lam4 < 15).any()

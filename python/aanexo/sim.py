@@ -118,11 +118,13 @@ class Result:
     def sharing_metrics(self) -> dict:
         """Who did the work, per joint: the exoskeleton's share of the positive work and of the
         torque impulse (exoskeleton + human; 1.0 on a joint the human does not drive, None where
-        neither did anything), and the mean assistance level over the adapted joints (λ over its
-        full-assistance value; 1.0 without adaptation)."""
+        neither did anything, and None throughout for a session on the robot, where the human's
+        torque is not measured), and the mean assistance level over the adapted joints (λ over
+        its full-assistance value; 1.0 without adaptation)."""
         n = self.q.shape[1]
         dt = float(self.t[1] - self.t[0]) if len(self.t) > 1 else 0.0
-        th = self.tau_human if self.tau_human is not None else np.zeros_like(self.tau)
+        known = self.tau_human is not None  # a session on the robot does not measure it
+        th = self.tau_human if known else np.zeros_like(self.tau)
         dq = np.diff(self.q, axis=0)  # the torques are held over a tick: work = τ_k Δq_k exactly
         w_exo = np.clip(self.tau[:-1] * dq, 0, None).sum(axis=0)
         w_hum = np.clip(th[:-1] * dq, 0, None).sum(axis=0)
@@ -145,11 +147,12 @@ class Result:
             level = float((self.lambdas / full[self.adapted_joints]).mean())
         else:
             level = 1.0
+        unknown = [None] * n
         return {
             "exo_positive_work": w_exo.tolist(),
-            "human_positive_work": w_hum.tolist(),
-            "exo_work_share": share(w_exo, w_hum, on),
-            "exo_impulse_share": share(i_exo, i_hum, on),
+            "human_positive_work": w_hum.tolist() if known else unknown,
+            "exo_work_share": share(w_exo, w_hum, on) if known else unknown,
+            "exo_impulse_share": share(i_exo, i_hum, on) if known else unknown,
             "assistance_mean": level,
         }
 
@@ -327,11 +330,13 @@ class Wiring:
 
     columns: list[int]  # recording column of each pipeline
     units: list[tuple]  # the controller's unit tuples (see _core.Controller.multi)
+    specs: list  # the channel (label or index) each pipeline was first named by
 
 
 def wiring(sc: Scenario, rec, fises: list, n: int) -> Wiring:
     """The scenario's adapted joints wired to the recording's channels (labels or indices)."""
     columns: list[int] = []
+    specs: list = []
 
     def pipe(spec, where: str) -> int:
         try:
@@ -340,6 +345,7 @@ def wiring(sc: Scenario, rec, fises: list, n: int) -> Wiring:
             raise ScenarioError(f"{sc.source}: {where}: {err}") from None
         if col not in columns:
             columns.append(col)
+            specs.append(spec)
         return columns.index(col)
 
     default = sc.raw["emg"]["channel"]
@@ -378,7 +384,7 @@ def wiring(sc: Scenario, rec, fises: list, n: int) -> Wiring:
                 float(u["blend"]),
             )
         )
-    return Wiring(columns, units)
+    return Wiring(columns, units, specs)
 
 
 @dataclass
@@ -399,6 +405,8 @@ class Built:
     emg_rails: tuple[float, float] | None = None
     #: Every channel's sEMG, ``(samples, channels)`` (``emg`` is channel 0's).
     emg_all: np.ndarray | None = None
+    #: The multi-joint wiring (None for the paper's one channel).
+    wiring: Wiring | None = None
 
 
 def build(sc: Scenario) -> Built:
@@ -510,6 +518,7 @@ def build_with_plant(sc: Scenario, plant: Model | None) -> Built:
         controller_model,
         file_rails[0],
         emg,
+        wired,
     )
 
 

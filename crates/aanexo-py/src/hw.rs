@@ -6,7 +6,7 @@
 
 use super::{disturbance_list, PyController, PyModel};
 use aanexo_core::hw::rmd::{self, Reply};
-use aanexo_core::hw::runtime::{ROW_JOINT, ROW_SCALARS};
+use aanexo_core::hw::runtime::row_names;
 use aanexo_core::hw::supervisor::{start_problems, Probe};
 use aanexo_core::hw::{
     lockstep, Cause, Frame, MotorConfig, MotorFault, Runtime, RuntimeConfig, SafetyConfig,
@@ -188,11 +188,18 @@ impl PyRuntime {
         let times = emg_t
             .as_slice()
             .map_err(|_| PyValueError::new_err("emg_t: must be contiguous"))?;
-        if !times.is_empty() && times.len() != samples.len() {
+        let width = self.inner.emg_channels();
+        if samples.len() % width != 0 {
+            return Err(PyValueError::new_err(format!(
+                "emg: {} values are not whole samples of {width} channels",
+                samples.len()
+            )));
+        }
+        if !times.is_empty() && times.len() != samples.len() / width {
             return Err(PyValueError::new_err(format!(
                 "emg_t: {} time stamps for {} samples",
                 times.len(),
-                samples.len()
+                samples.len() / width
             )));
         }
         let tx = self.inner.tick(t, &self.rx, samples, times, late);
@@ -400,16 +407,11 @@ fn lockstep_run<'py>(
         .into_pyarray(py)
 }
 
-/// The log row's column names for `n` joints.
+/// The log row's column names for `n` joints and the adapted joints (0-based).
 #[pyfunction]
-fn runtime_row_names(n: usize) -> Vec<String> {
-    let mut v: Vec<String> = ROW_SCALARS.iter().map(|s| s.to_string()).collect();
-    for c in ROW_JOINT {
-        for j in 0..n {
-            v.push(format!("{c}{}", j + 1));
-        }
-    }
-    v
+#[pyo3(signature = (n, adapted = Vec::new()))]
+fn runtime_row_names(n: usize, adapted: Vec<usize>) -> Vec<String> {
+    row_names(n, &adapted)
 }
 
 /// A V3 request with no argument (`cmd`), or 0xA1 with `value` (0.01 A), or 0xB3 with `value`

@@ -101,7 +101,7 @@ class LslInlet:
     time, in order, each once; the session times are the ones the pipeline checks for gaps.
     ``fs`` is checked against the stream's nominal rate."""
 
-    def __init__(self, spec: str, fs: float, channel=None, timeout: float = 5.0):
+    def __init__(self, spec: str, fs: float, channel=None, timeout: float = 5.0, channels=None):
         import pylsl
 
         info = resolve(spec, timeout)
@@ -121,8 +121,12 @@ class LslInlet:
         full = self.inlet.info(timeout)  # with the metadata a resolve does not carry
         self.labels = channel_labels(full)
         self.channel = 0 if channel is None else channel_index(self.labels, channel, spec)
-        #: The channel's rails from the stream's metadata, or None.
-        self.rails = channel_rails(full)[self.channel]
+        #: Several channels (labels or indices, in the controller's order): rows of them.
+        self.columns = (
+            None if channels is None else [channel_index(self.labels, c, spec) for c in channels]
+        )
+        #: The channel's rails from the stream's metadata, or None (several channels: None).
+        self.rails = channel_rails(full)[self.channel] if channels is None else None
         self.clock = pylsl.local_clock
         self.offset = self._offset()
         self.origin = 0.0
@@ -165,7 +169,8 @@ class LslInlet:
                 time.sleep(0.05)
                 continue
             if stamps:
-                x = np.asarray(chunk, dtype=float)[:, self.channel]
+                pick = self.channel if self.columns is None else self.columns
+                x = np.asarray(chunk, dtype=float)[:, pick]
                 raw = np.asarray(stamps, dtype=float)
                 with self.lock:
                     self.pending.append((x, raw, self._regular(raw)))

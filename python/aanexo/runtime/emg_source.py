@@ -50,10 +50,10 @@ class Played(EmgSource):
 class Live(EmgSource):
     """A live stream (Lab Streaming Layer): :class:`aanexo.emg.lsl.LslInlet`."""
 
-    def __init__(self, spec: str, fs: float, channel):
+    def __init__(self, spec: str, fs: float, channel, channels=None):
         from aanexo.emg.lsl import LslInlet
 
-        self.inlet = LslInlet(spec, fs, channel)
+        self.inlet = LslInlet(spec, fs, channel, channels=channels)
         self.name, self.fs = self.inlet.name, self.inlet.fs
         self.rails = self.inlet.rails
 
@@ -77,17 +77,26 @@ def open_source(spec: str | None, sc: Scenario, built, duration: float, channel=
     from aanexo.emg.recording import RecordingError
     from aanexo.sim import emg_recording
 
+    wired = built.wiring
+    several = built.controller.channels > 1
+    if several and channel is not None:
+        raise ScenarioError(
+            "--emg-channel: the scenario names its channels in its [[aan]] tables "
+            f"({', '.join(map(str, wired.specs))})"
+        )
     if spec is not None and spec.startswith("lsl:"):
         if not sc.has_emg:
             raise ScenarioError(f"--emg {spec}: the scenario has no [emg] table")
         try:
-            return Live(spec, float(sc.raw["emg"]["fs"]), channel)
+            channels = wired.specs if several else None
+            return Live(spec, float(sc.raw["emg"]["fs"]), channel, channels)
         except RecordingError as e:
             raise ScenarioError(f"--emg {e}") from None
     if spec is None:
         if not sc.has_emg:
             return EmgSource()
-        return Played(built.emg, built.emg_fs, sc.raw["emg"]["source"])
+        x = built.emg_all if several else built.emg
+        return Played(x, built.emg_fs, sc.raw["emg"]["source"])
     if spec == "none":
         return EmgSource()
     if spec.startswith("synthetic:") or spec.startswith("file:"):
@@ -99,11 +108,17 @@ def open_source(spec: str | None, sc: Scenario, built, duration: float, channel=
         raw = dict(sc.raw)
         raw["emg"] = {**sc.raw["emg"], "source": value}
         other = Scenario(sc.name, raw, sc.source, sc.base_dir)
-        rec = emg_recording(other, duration, built.trajectory)
+        rec = emg_recording(other, duration, built.trajectory, whole=several)
         if abs(rec.fs - built.emg_fs) > 1e-9 * rec.fs:
             raise ScenarioError(
                 f"--emg {spec}: recorded at {rec.fs:g} Hz but the scenario's pipeline runs at "
                 f"{built.emg_fs:g} Hz (set emg.fs to match)"
             )
+        if several:
+            try:
+                cols = [rec.channel_index(c) for c in wired.specs]
+            except RecordingError as e:
+                raise ScenarioError(f"--emg {spec}: {e}") from None
+            return Played(rec.samples[:, cols].astype(float), rec.fs, spec)
         return Played(rec.samples[:, 0].astype(float), rec.fs, spec)
     raise ScenarioError(f"--emg: expected none, synthetic:N, file:PATH or lsl:NAME, got '{spec}'")

@@ -25,6 +25,7 @@ import time
 from pathlib import Path
 from typing import Any
 
+import numpy as np
 from mcap.writer import CompressionType, Writer
 
 FLUSH_S = 0.5
@@ -120,11 +121,12 @@ class SessionLog:
             self.w.add_message(self.ch_tick, stamp, json.dumps(rec).encode(), stamp)
         elif kind == "emg":
             _, t, times, stamps, samples = item
+            # One value a sample, or (several channels) one row of values a sample.
             rec = {
                 "t": t,
                 "times": [float(x) for x in times],
                 "stamps": [float(x) for x in stamps],
-                "samples": [float(x) if x == x else None for x in samples],
+                "samples": _json_values(samples),
             }
             self.counts["emg_samples"] += len(rec["samples"])
             stamp = self._stamp(t)
@@ -163,6 +165,14 @@ class SessionLog:
                 self._write(item)
         self.w.finish()
         self.file.close()
+
+
+def _json_values(x) -> list:
+    """Numbers (or rows of numbers) for JSON, NaN as null."""
+    return [
+        _json_values(v) if isinstance(v, list | np.ndarray) else (float(v) if v == v else None)
+        for v in x
+    ]
 
 
 def read_log(path: str | Path) -> dict[str, Any]:

@@ -76,7 +76,8 @@ def load(path: str | Path) -> Recorded:
     emg = log["topics"].get("/emg", [])
 
     def cat(key):
-        parts = [np.array([np.nan if v is None else v for v in m[key]], float) for m in emg]
+        # Samples are values, or rows of one value per channel; null is NaN.
+        parts = [np.array(m[key], dtype=float) for m in emg if len(m[key])]
         return np.concatenate(parts) if parts else np.zeros(0)
 
     n = sum(1 for k in names if k.startswith("q_d") and k[3:].isdigit())
@@ -106,6 +107,16 @@ def to_result(rec: Recorded):
     fs = float(rec.meta.get("emg_fs", "0") or 0)
     t = rec.ticks["t"][run]
     keep = rec.emg_times <= (t[-1] if len(t) else 0)
+    first = rec.emg[keep] if rec.emg.ndim == 1 else rec.emg[keep, 0]  # channel 0's samples
+    adapted = sorted(
+        (int(k[len("lambda_j") :]) - 1 for k in rec.ticks if k.startswith("lambda_j")),
+        key=lambda j: list(rec.ticks).index(f"lambda_j{j + 1}"),
+    )
+
+    def per_unit(name: str) -> np.ndarray:
+        cols = [rec.ticks[f"{name}_j{j + 1}"][run] for j in adapted]
+        return np.column_stack(cols) if cols else np.zeros((int(run.sum()), 0))
+
     r = Result(
         rec.scenario,
         t,
@@ -121,10 +132,14 @@ def to_result(rec: Recorded):
         rec.ticks["calibrating"][run].astype(bool),
         rec.ticks["fis_flags"][run].astype(np.uint32),
         fs,
-        rec.emg[keep],
+        first,
         np.zeros(int(keep.sum())),
         float(t[-1] - t[0]) if len(t) > 1 else 0.0,
-        int(rec.scenario.raw["aan"]["joint"]) - 1 if rec.scenario.aan else rec.n - 1,
+        rec.scenario.aan_units[0]["joint"] - 1 if rec.scenario.aan else rec.n - 1,
+        adapted_joints=adapted,
+        lambdas=per_unit("lambda"),
+        alphas=per_unit("alpha"),
+        assists=per_unit("assist").astype(np.uint32),
     )
     r.compute_metrics()
     return r
@@ -270,7 +285,15 @@ def tables(rec: Recorded) -> dict[str, dict[str, np.ndarray | list]]:
     )
     return {
         "ticks": dict(rec.ticks),
-        "emg": {"t": rec.emg_times, "lsl_stamp": stamps, "sample": rec.emg},
+        "emg": {
+            "t": rec.emg_times,
+            "lsl_stamp": stamps,
+            **(
+                {"sample": rec.emg}
+                if rec.emg.ndim == 1
+                else {f"sample_{k + 1}": rec.emg[:, k] for k in range(rec.emg.shape[1])}
+            ),
+        },
         "events": {
             "t": [float(ev["t"]) for ev in rec.events],
             "kind": [str(ev["kind"]) for ev in rec.events],
@@ -319,7 +342,11 @@ def replay(path: str | Path) -> dict:
     prep = prepare(rec.scenario, rig, rate=rate, duration=duration)
     if len(rec.emg):
         # The logged samples from session time 0 on, as the loop received them.
-        prep.built.emg = rec.emg[rec.emg_times >= -1e-9]
+        logged = rec.emg[rec.emg_times >= -1e-9]
+        if logged.ndim == 2:
+            prep.built.emg_all, prep.built.emg = logged, logged[:, 0]
+        else:
+            prep.built.emg = logged
     q0 = rec.joint("q")[0]
     sim = lockstep(prep, q0=q0)
     run = rec.ticks["state"] <= 1

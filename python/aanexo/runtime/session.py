@@ -107,14 +107,8 @@ def prepare(
     sc: Scenario, rig: Rig, rate: float | None = None, duration: float | None = None
 ) -> Prepared:
     """Check everything and build the runtime; sends nothing."""
-    from aanexo.sim import build, multi_channel
+    from aanexo.sim import build
 
-    if multi_channel(sc):
-        raise ScenarioError(
-            f"{sc.source}: several adapted joints or sEMG channels run in simulation only so far "
-            "(the runtime's log row and its live sEMG inlet carry one channel): use aanexo "
-            "simulate or aanexo study"
-        )
     if rig.emg and sc.has_emg:
         # The bench's amplifier and electrodes: their rails and noise floor, not the scenario's.
         sc = sc.with_overrides({f"emg.{k}": v for k, v in rig.emg.items()})
@@ -161,7 +155,7 @@ def prepare(
         float(rt_cfg["velocity_bandwidth_hz"]),
     )
     warnings = [ch.describe(rate) for ch in checks if not ch.ok]
-    names = _core.runtime_row_names(n)
+    names = _core.runtime_row_names(n, list(b.controller.adapted_joints))
     return Prepared(sc, rig, runtime, b, rate, dur, loads, warnings, names)
 
 
@@ -539,7 +533,7 @@ class Session:
                 # A live stream's session times (on its sample count) let the pipeline flag
                 # lost samples; a recording's are regular and need no check.
                 timed = times if len(stamps) else stamps
-                tx = rt.tick(t, frames.buf, n_rx, samples, timed, late, row)
+                tx = rt.tick(t, frames.buf, n_rx, np.ravel(samples), timed, late, row)
                 frames.send(tx)
                 end = self.clock()
                 if i < cap:
@@ -687,5 +681,6 @@ def lockstep(prep: Prepared, latency: float = 3e-4, q0=None, faults=()) -> dict[
         prep.duration,
     )
     ticks = int((rt.end_time + 3 * prep.rig.safety["stop_ramp_s"]) * prep.rate) + 2
-    rows = _core.lockstep_run(rt, sim, b.emg.tolist(), b.emg_fs, latency, ticks)
+    emg = b.emg_all if b.emg_all is not None and len(b.emg_all) else b.emg
+    rows = _core.lockstep_run(rt, sim, np.ravel(emg).tolist(), b.emg_fs, latency, ticks)
     return {name: rows[:, i] for i, name in enumerate(prep.names)}

@@ -11,7 +11,8 @@ use super::Frame;
 /// Run ticks at the schedule's rate until the supervisor is off or `max_ticks` have run. Each
 /// tick's requests reach the motors `latency` s after the tick; their replies are read at the
 /// next tick (a reply later than a whole tick is read at the tick after). `emg` is the sEMG at
-/// `emg_fs`, handed over as it would have arrived. Returns the log rows, one after another.
+/// `emg_fs` (row-major, the controller's channels a sample), handed over as it would have
+/// arrived. Returns the log rows, one after another.
 pub fn run(
     rt: &mut Runtime,
     sim: &mut SimMotors,
@@ -22,6 +23,7 @@ pub fn run(
 ) -> Vec<f64> {
     let dt = 1.0 / rt.config().schedule.rate_hz;
     let width = rt.row().len();
+    let width_emg = rt.emg_channels();
     let mut rows = Vec::with_capacity(width * max_ticks.min(1 << 22));
     let mut inbox: Vec<(f64, Frame)> = Vec::new();
     let mut rx: Vec<Frame> = Vec::new();
@@ -43,11 +45,11 @@ pub fn run(
         let upto = if emg.is_empty() {
             0
         } else {
-            ((t * emg_fs + 1e-9).floor() as usize + 1).min(emg.len())
+            ((t * emg_fs + 1e-9).floor() as usize + 1).min(emg.len() / width_emg)
         };
         let from = emg_pos.min(upto);
         emg_pos = upto;
-        let tx = rt.tick(t, &rx, &emg[from..upto], &[], false);
+        let tx = rt.tick(t, &rx, &emg[from * width_emg..upto * width_emg], &[], false);
         let arrive = t + latency;
         for f in tx {
             if let Some(r) = sim.handle(arrive, f) {

@@ -65,6 +65,25 @@ pub const ROW_SCALARS: [&str; 15] = [
 ];
 /// Per joint: estimated angle and velocity, reference, torque sent, current sent and measured.
 pub const ROW_JOINT: [&str; 7] = ["q", "qd", "q_d", "qd_d", "tau", "current", "current_meas"];
+/// Then, per adapted joint `J` (1-based, in the controller's order): its `λ`, its combined
+/// effort and why it used full assistance — `lambda_jJ`, `alpha_jJ`, `assist_jJ`.
+pub const ROW_UNIT: [&str; 3] = ["lambda_j", "alpha_j", "assist_j"];
+
+/// The log row's column names for `n` joints and the adapted joints (0-based).
+pub fn row_names(n: usize, adapted: &[usize]) -> Vec<String> {
+    let mut v: Vec<String> = ROW_SCALARS.iter().map(|s| s.to_string()).collect();
+    for c in ROW_JOINT {
+        for j in 0..n {
+            v.push(format!("{c}{}", j + 1));
+        }
+    }
+    for &j in adapted {
+        for c in ROW_UNIT {
+            v.push(format!("{c}{}", j + 1));
+        }
+    }
+    v
+}
 
 const MAX_BUSES: usize = 8;
 
@@ -101,6 +120,7 @@ pub struct Runtime {
 impl Runtime {
     pub fn new(ctrl: AanController, cfg: RuntimeConfig) -> Result<Runtime, String> {
         let n = ctrl.dof();
+        let units = ctrl.adapted_joints().len();
         let model = ctrl.smc().model().clone();
         if cfg.motors.len() != n {
             return Err(format!(
@@ -180,7 +200,7 @@ impl Runtime {
             lead_in_s: 0.0,
             end_s: f64::INFINITY,
             tx: Vec::with_capacity(4 * n + 8),
-            row: vec![0.0; ROW_SCALARS.len() + ROW_JOINT.len() * n],
+            row: vec![0.0; ROW_SCALARS.len() + ROW_JOINT.len() * n + ROW_UNIT.len() * units],
             off_sent: false,
             tau_ctrl: vec![0.0; n],
             nan_at: f64::INFINITY,
@@ -251,6 +271,16 @@ impl Runtime {
     /// Stop at the next tick (a signal, a key, an exception).
     pub fn request_stop(&mut self, cause: Cause) {
         self.sup.request(cause);
+    }
+
+    /// The sEMG values a sample the controller takes (one per channel).
+    pub fn emg_channels(&self) -> usize {
+        self.ctrl.channels()
+    }
+
+    /// The names of [`Runtime::row`]'s columns ([`row_names`]).
+    pub fn row_names(&self) -> Vec<String> {
+        row_names(self.dof(), &self.ctrl.adapted_joints())
     }
 
     pub fn row(&self) -> &[f64] {
@@ -457,6 +487,13 @@ impl Runtime {
             for (k, v) in cols.iter().enumerate() {
                 r[base + k * n + j] = *v;
             }
+        }
+        let base = base + ROW_JOINT.len() * n;
+        for k in 0..out.lambdas.len() {
+            let at = base + ROW_UNIT.len() * k;
+            r[at] = out.lambdas[k];
+            r[at + 1] = out.alphas[k];
+            r[at + 2] = out.assists[k] as f64;
         }
         self.tick += 1;
         &self.tx
