@@ -18,10 +18,6 @@ from __future__ import annotations
 
 import argparse
 import os
-import signal
-import socket
-import subprocess
-import sys
 import tempfile
 import time
 from pathlib import Path
@@ -29,6 +25,7 @@ from pathlib import Path
 import numpy as np
 
 from aanexo.study import parse, run_study
+from aanexo.study.cluster import local_cluster
 from aanexo.study.execute import Task, run_one
 from aanexo.study.report import load_results
 
@@ -42,41 +39,6 @@ seed = 1
 [plant]
 rho = 0.2
 """
-
-
-def cluster(port: int) -> list[subprocess.Popen]:
-    bin_dir = Path(sys.executable).parent
-    quiet = {"stdout": subprocess.DEVNULL, "stderr": subprocess.DEVNULL}
-    procs = [
-        subprocess.Popen(
-            [str(bin_dir / "dask"), "scheduler", "--host", "127.0.0.1", "--port", str(port)]
-            + ["--no-dashboard", "--no-show"],
-            **quiet,
-        )
-    ]
-    for _ in range(2):
-        procs.append(
-            subprocess.Popen(
-                [str(bin_dir / "dask"), "worker", f"tcp://127.0.0.1:{port}", "--host"]
-                + ["127.0.0.1", "--nthreads", "1", "--no-dashboard"],
-                **quiet,
-            )
-        )
-    from distributed import Client
-
-    with Client(f"tcp://127.0.0.1:{port}", timeout=60) as c:
-        c.wait_for_workers(2, timeout=60)
-    return procs
-
-
-def stop(procs: list[subprocess.Popen]) -> None:
-    for p in reversed(procs):
-        p.send_signal(signal.SIGINT)
-    for p in reversed(procs):
-        try:
-            p.wait(timeout=20)
-        except subprocess.TimeoutExpired:
-            p.kill()
 
 
 def overhead(out: Path, wall: float, workers: int) -> tuple[float, float]:
@@ -108,16 +70,10 @@ def main() -> None:
             f"aanexo study, 2 local workers: {local:.1f} s, {serial / local:.2f}x one by one; "
             f"overhead {100 * oh:.1f} % of a run ({per * 1e3:.0f} ms a run in a worker)"
         )
-        with socket.socket() as s:
-            s.bind(("127.0.0.1", 0))
-            port = s.getsockname()[1]
-        procs = cluster(port)
-        try:
+        with local_cluster(2) as address:
             t0 = time.perf_counter()
-            run_study(study, Path(d) / "dask", dask=f"tcp://127.0.0.1:{port}")
+            run_study(study, Path(d) / "dask", dask=address)
             dask = time.perf_counter() - t0
-        finally:
-            stop(procs)
         oh, per = overhead(Path(d) / "dask", dask, 2)
         print(
             f"aanexo study --dask, 2 workers: {dask:.1f} s, {serial / dask:.2f}x one by one; "

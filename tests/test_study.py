@@ -6,7 +6,6 @@ from __future__ import annotations
 import json
 import os
 import signal
-import socket
 import subprocess
 import sys
 import time
@@ -262,80 +261,24 @@ def test_a_study_killed_half_way_and_resumed_has_every_run_exactly_once(tmp_path
         run_study(study(other.read_text(), tmp_path), out, resume=True)
 
 
-def _free_port() -> int:
-    with socket.socket() as s:
-        s.bind(("127.0.0.1", 0))
-        return s.getsockname()[1]
-
-
 def test_local_and_dask_give_identical_results(tmp_path):
     """A real ``dask scheduler`` and two ``dask worker`` processes on loopback."""
     pytest.importorskip("distributed")
-    port = _free_port()
-    address = f"tcp://127.0.0.1:{port}"
-    bin_dir = Path(sys.executable).parent
-    env = {**os.environ, "DASK_DISTRIBUTED__WORKER__DAEMON": "False"}
-    procs = [
-        subprocess.Popen(
-            [
-                str(bin_dir / "dask"),
-                "scheduler",
-                "--host",
-                "127.0.0.1",
-                "--port",
-                str(port),
-                "--no-dashboard",
-                "--no-show",
-            ],
-            stdout=subprocess.DEVNULL,
-            stderr=subprocess.DEVNULL,
-            env=env,
-        )
-    ]
-    try:
-        for _ in range(2):
-            procs.append(
-                subprocess.Popen(
-                    [
-                        str(bin_dir / "dask"),
-                        "worker",
-                        address,
-                        "--host",
-                        "127.0.0.1",
-                        "--nthreads",
-                        "1",
-                        "--no-dashboard",
-                        "--memory-limit",
-                        "2GB",
-                    ],
-                    stdout=subprocess.DEVNULL,
-                    stderr=subprocess.DEVNULL,
-                    env=env,
-                )
-            )
-        from distributed import Client
+    from aanexo.study.cluster import local_cluster
 
-        with Client(address, timeout=60) as c:
-            c.wait_for_workers(2, timeout=60)
-        s = study(tmp=tmp_path)
+    s = study(tmp=tmp_path)
+    with local_cluster(2) as address:
         run_study(s, tmp_path / "dask", dask=address)
-        run_study(s, tmp_path / "local", workers=2)
-        assert_same(comparable(tmp_path / "dask"), comparable(tmp_path / "local"))
-        assert len(comparable(tmp_path / "dask")["run_id"]) == 6
-    finally:
-        for p in reversed(procs):
-            p.send_signal(signal.SIGINT)
-        for p in reversed(procs):
-            try:
-                p.wait(timeout=20)
-            except subprocess.TimeoutExpired:
-                p.kill()
-                p.wait()
+    run_study(s, tmp_path / "local", workers=2)
+    assert_same(comparable(tmp_path / "dask"), comparable(tmp_path / "local"))
+    assert len(comparable(tmp_path / "dask")["run_id"]) == 6
 
 
 def test_no_scheduler_is_a_clear_error(tmp_path):
     pytest.importorskip("distributed")
-    address = f"tcp://127.0.0.1:{_free_port()}"
+    from aanexo.study.cluster import free_port
+
+    address = f"tcp://127.0.0.1:{free_port()}"
     with pytest.raises(StudyError, match=f"--dask {address}: no scheduler answered"):
         run_study(study(tmp=tmp_path), tmp_path / "out", dask=address)
 

@@ -25,21 +25,12 @@ def _within(lo: float, hi: float, a: float, b: float) -> bool:
     return a <= lo and hi <= b
 
 
-def run_all(out: Path, progress: bool = True) -> dict[str, sim.Result]:
+def run_all(out: Path, progress: bool = True, names=PAPER_SCENARIOS) -> dict[str, sim.Result]:
+    """Simulate bundled scenarios (the paper's by default), saving each run into ``out/runs``."""
     results = {}
-    for name in PAPER_SCENARIOS:
-        bar = sim.progress_bar(f"{name:<13}") if progress else None
-        r = sim.simulate(Scenario.load(name), progress=bar)
-        r.save(out / "runs")
-        results[name] = r
-    return results
-
-
-def multi_joint(out: Path, progress: bool = True) -> dict[str, sim.Result]:
-    """The paper's future work: shoulder and elbow adapted from four muscles, subjects 1–4."""
-    results = {}
-    for name in MULTI_JOINT_SCENARIOS:
-        bar = sim.progress_bar(f"{name:<18}") if progress else None
+    width = max(len(n) for n in names) + 1
+    for name in names:
+        bar = sim.progress_bar(f"{name:<{width}}") if progress else None
         r = sim.simulate(Scenario.load(name), progress=bar)
         r.save(out / "runs")
         results[name] = r
@@ -593,7 +584,8 @@ def reproduce(
     heavy = heavier_plant_check()
     figs = figures(results, out / "figures")
     runtime = runtime_check(out / "figures")
-    multi = multi_joint(out, progress)
+    # The paper's future work: shoulder and elbow adapted from four muscles, subjects 1–4.
+    multi = run_all(out, progress, MULTI_JOINT_SCENARIOS)
     multi_fig = _multi_joint_figure(multi["shoulder-elbow-s2"], out / "figures")
     robust = None
     if robustness_runs:
