@@ -127,8 +127,12 @@ class Result:
         th = self.tau_human if known else np.zeros_like(self.tau)
         dq = np.diff(self.q, axis=0)  # the torques are held over a tick: work = τ_k Δq_k exactly
         w_exo = np.clip(self.tau[:-1] * dq, 0, None).sum(axis=0)
-        w_hum = np.clip(th[:-1] * dq, 0, None).sum(axis=0)
-        i_exo, i_hum = np.abs(self.tau).sum(axis=0) * dt, np.abs(th).sum(axis=0) * dt
+        i_exo = np.abs(self.tau).sum(axis=0) * dt
+        if th.any():
+            w_hum = np.clip(th[:-1] * dq, 0, None).sum(axis=0)
+            i_hum = np.abs(th).sum(axis=0) * dt
+        else:  # no human torque (the paper's runs): nothing to add up
+            w_hum = i_hum = np.zeros(n)
 
         def share(a, b, human_on) -> list:
             out = []

@@ -67,9 +67,9 @@ def run_one(study: Study, task: Task) -> dict[str, Any]:
         row.update(error=f"{type(e).__name__}: {e}", passed=False, wall_time_s=0.0)
         return {"row": row, "envelope": None, "series": None}
     wall = time.perf_counter() - t0
-    e, tau = r.e, r.tau
-    lo = {"error": e.min(axis=0), "torque": tau.min(axis=0)}
-    hi = {"error": e.max(axis=0), "torque": tau.max(axis=0)}
+    m = r.metrics  # simulate's ranges: the criteria need nothing recomputed
+    lo = {"error": np.array(m["error_min"]), "torque": np.array(m["torque_min"])}
+    hi = {"error": np.array(m["error_max"]), "torque": np.array(m["torque_max"])}
     fails = []
     for c in study.criteria:
         why = c.check(lo[c.metric], hi[c.metric])
@@ -77,13 +77,13 @@ def run_one(study: Study, task: Task) -> dict[str, Any]:
         if why:
             fails.append(why)
     row.update(flatten(r.metrics))
-    row["max_abs_error"] = float(np.abs(e).max())
-    row["max_abs_torque"] = float(np.abs(tau).max())
+    row["max_abs_error"] = float(max(-lo["error"].min(), hi["error"].max()))
+    row["max_abs_torque"] = float(max(-lo["torque"].min(), hi["torque"].max()))
     row.update(passed=not fails, failed=" | ".join(fails), error="", wall_time_s=wall)
     keep = task.keep_series or (bool(fails) and study.series_failures)
     return {
         "row": row,
-        "envelope": envelope(r.t, e, tau, study.envelope_s),
+        "envelope": envelope(r.t, r.e, r.tau, study.envelope_s),
         "series": series(r, study.decimate) if keep else None,
     }
 
