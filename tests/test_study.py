@@ -347,3 +347,19 @@ def test_the_robustness_section_of_reproduce(tmp_path):
     text = "\n".join(robustness_lines(rb, "rb"))
     assert "4 random plants" in text and "§5.1 joint-4 error range" in text
     assert (tmp_path / "rb" / "figures" / "envelope.png").exists()
+
+
+@pytest.mark.parametrize("name", ["paper-smc-robustness", "theta-sweep", "cohort"])
+def test_the_bundled_studies_check(name):
+    from aanexo.study import load
+
+    s = load(name)
+    s.check()
+    assert s.n_runs >= 100
+
+
+def test_a_study_that_is_not_toml_is_refused(tmp_path):
+    from aanexo.study import load
+
+    with pytest.raises(StudyError, match="expected a .toml study file or a bundled study"):
+        load(tmp_path / "study.txt")

@@ -174,54 +174,19 @@ def heavier_plant_check() -> dict:
     }
 
 
-ROBUSTNESS_STUDY = """
-[study]
-name = "paper-smc-robustness"
-scenario = "paper-smc"
-runs = {runs}
-seed = 1
-
-[plant]
-rho = 0.2
-
-[[criteria]]
-name = "paper_bounds_error"
-metric = "error"
-min = -0.05
-max = 0.05
-
-[[criteria]]
-name = "paper_bounds_torque"
-metric = "torque"
-min = -5.0
-max = 5.0
-
-[[criteria]]
-name = "s5_1_error_j4"
-metric = "error"
-joint = 4
-min = -0.020
-max = 0.004
-
-[[criteria]]
-name = "s5_1_torque_j4"
-metric = "torque"
-joint = 4
-min = -0.5
-max = 1.5
-"""
-
-
 def robustness_check(out: Path, runs: int = 1000, progress: bool = True) -> dict:
     """paper-smc over ``runs`` random plants (every link's mass, COM and inertia within ±20 %,
     ``[plant]`` of a study): the pass rate of the paper's bounds and of Section 5.1's ranges,
     with the study's own report in ``out``."""
+    import re
     import shutil
 
     from aanexo.study import parse, report, run_study
     from aanexo.study.execute import progress_line
+    from aanexo.study.spec import bundled_text
 
-    study = parse(ROBUSTNESS_STUDY.format(runs=runs), "paper-smc-robustness.toml")
+    text = re.sub(r"(?m)^runs = \d+", f"runs = {runs}", bundled_text("paper-smc-robustness"))
+    study = parse(text, "paper-smc-robustness.toml")
     shutil.rmtree(out, ignore_errors=True)
     run_study(study, out, progress=progress_line(study.name) if progress else None)
     report(out)

@@ -6,12 +6,13 @@ import argparse
 import sys
 from pathlib import Path
 
-HELP = """Run every run of a study file (docs/study.md) and write DIR/runs/*.parquet (one row per
-run: parameters, metrics, pass/fail, wall time), DIR/envelope/, DIR/series/, and the report
-(DIR/report.md, DIR/summary.json, DIR/figures/). Runs go to all cores by default, or to a running
-Dask scheduler (--dask tcp://HOST:PORT). A study stopped or killed keeps the runs it finished;
---resume does only what is missing (and with nothing missing, re-makes the report). --run ID
-re-does one run and writes it as `aanexo simulate` would."""
+HELP = """Run every run of a study file or bundled study (docs/study.md) and write
+DIR/runs/*.parquet (one row per run: parameters, metrics, pass/fail, wall time),
+DIR/envelope/, DIR/series/, and the report (DIR/report.md, DIR/summary.json, DIR/figures/).
+Runs go to all cores by default, or to a running Dask scheduler (--dask tcp://HOST:PORT). A
+study stopped or killed keeps the runs it finished; --resume does only what is missing (and
+with nothing missing, re-makes the report). --run ID re-does one run and writes it as `aanexo
+simulate` would."""
 
 
 def study(args: argparse.Namespace) -> int:
@@ -55,7 +56,11 @@ def register(sub) -> None:
         help="Monte-Carlo robustness, sweeps and cohorts: many runs, Parquet results, a report",
         description=HELP,
     )
-    p.add_argument("study", metavar="STUDY.toml", help="the study file")
+    p.add_argument(
+        "study",
+        metavar="STUDY",
+        help="a study file (.toml) or a bundled study: paper-smc-robustness, theta-sweep, cohort",
+    )
     p.add_argument("--out", required=True, metavar="DIR", help="folder for the results")
     p.add_argument("--workers", type=int, metavar="N", help="local processes (default: all cores)")
     p.add_argument("--dask", metavar="ADDRESS", help="a Dask scheduler, e.g. tcp://127.0.0.1:8786")

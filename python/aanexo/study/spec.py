@@ -251,9 +251,25 @@ def _keys(table: dict, allowed: set[str], where: str) -> None:
             raise StudyError(f"{where}: unknown key '{k}' (expected: {', '.join(sorted(allowed))})")
 
 
+#: Studies shipped with aanexo (``data/studies/``), by name.
+BUNDLED_STUDIES = ("paper-smc-robustness", "theta-sweep", "cohort")
+
+
+def bundled_text(name: str) -> str:
+    from importlib import resources
+
+    return resources.files("aanexo.data").joinpath("studies", f"{name}.toml").read_text("utf-8")
+
+
 def load(path: str | Path) -> Study:
-    """Read and check a study file (``.toml``)."""
+    """Read a study file (``.toml``), or a bundled study by name (:data:`BUNDLED_STUDIES`)."""
+    if str(path) in BUNDLED_STUDIES:
+        return parse(bundled_text(str(path)), f"{path}.toml", Path.cwd())
     p = Path(path)
+    if p.suffix.lower() != ".toml":
+        raise StudyError(
+            f"{p}: expected a .toml study file or a bundled study ({', '.join(BUNDLED_STUDIES)})"
+        )
     text = read_text(p, StudyError, "a study file")
     return parse(text, str(p), p.resolve().parent)
 
