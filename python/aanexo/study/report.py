@@ -42,6 +42,7 @@ def load_results(out: str | Path):
         raise StudyError(f"{out}: not a study's output folder (no study.toml and runs/)")
     meta = json.loads((out / "study.json").read_text())
     study = parse((out / "study.toml").read_text(), str(out / "study.toml"), Path(meta["base_dir"]))
+    study.name = meta.get("study", study.name)  # a name from the file's own name, not the copy's
     parts = sorted((out / RUNS).glob("part-*.parquet"))
     if not parts:
         raise StudyError(f"{out}: no finished runs yet")
