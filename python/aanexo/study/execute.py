@@ -317,7 +317,7 @@ def _on_dask(jobs: list[Batch], address: str) -> Iterable[list[dict]]:
 
 
 def progress_line(name: str, stream=sys.stderr) -> Callable[[int, int, int], None]:
-    """``name [#####.....] 420/1000 runs  8.1 runs/s  71 s left  3 failed`` on one line (a
+    """``name [#####.....] 420/1000 runs  8.1 runs/s  71 s left  3 outside a bound`` on one line (a
     terminal), or a line every tenth of the way (a log file)."""
     start = time.perf_counter()
     tty = hasattr(stream, "isatty") and stream.isatty()
@@ -335,7 +335,7 @@ def progress_line(name: str, stream=sys.stderr) -> Callable[[int, int, int], Non
         cr = "\r" if tty else ""
         stream.write(
             f"{cr}{name} [{'#' * n}{'.' * (30 - n)}] {done}/{total} runs "
-            f"{rate:5.1f} runs/s {left:6.0f} s left {failed} failed"
+            f"{rate:5.1f} runs/s {left:6.0f} s left {failed} outside a bound"
             + ("\n" if done == total or not tty else "")
         )
         stream.flush()
