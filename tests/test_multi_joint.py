@@ -211,3 +211,25 @@ def test_a_live_multi_channel_stream_feeds_each_joint(tmp_path):
     lam3 = np.array([r["lambda_j3"] for r in ticks])
     lam4 = np.array([r["lambda_j4"] for r in ticks])
     assert (lam3 < 15).any() and (lam4 < 15).any()
+
+
+def test_every_field_of_the_foxglove_layout_is_a_column_of_the_log_row():
+    import json
+    from pathlib import Path
+
+    from aanexo.runtime.rig import Rig
+    from aanexo.runtime.session import prepare
+
+    layout = json.loads((Path(__file__).parents[1] / "docs" / "foxglove_layout.json").read_text())
+    fields = {
+        p["value"].split(".", 1)[1]
+        for panel in layout["configById"].values()
+        for p in panel.get("paths", [])
+        if p["value"].startswith("/tick.")
+    }
+    rig = Rig.load("paper-x8")
+    theta = {"controller.theta": 2.0}
+    names = set(prepare(Scenario.load("paper-aan-s2").with_overrides(theta), rig).names)
+    multi = set(prepare(Scenario.load("shoulder-elbow-s1").with_overrides(theta), rig).names)
+    assert fields <= names | multi, fields - names - multi
+    assert {"lambda_j3", "lambda_j4", "assist_j3"} <= fields & multi
