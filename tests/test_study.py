@@ -363,3 +363,15 @@ def test_a_study_that_is_not_toml_is_refused(tmp_path):
 
     with pytest.raises(StudyError, match="expected a .toml study file or a bundled study"):
         load(tmp_path / "study.txt")
+
+
+def test_a_run_that_raised_keeps_the_other_rows_metrics(tmp_path):
+    from aanexo.study.execute import _write
+
+    rows = [
+        {"run_id": 0, "passed": False, "error": "ValueError: bad"},
+        {"run_id": 1, "passed": True, "error": "", "error_max_j4": 0.01},
+    ]
+    _write(tmp_path / "part.parquet", rows)
+    back = pq.read_table(tmp_path / "part.parquet").to_pylist()
+    assert back[1]["error_max_j4"] == 0.01 and back[0]["error_max_j4"] is None

@@ -153,7 +153,13 @@ def _write(path: Path, columns: dict[str, Any] | list[dict[str, Any]]) -> None:
     import pyarrow as pa
     import pyarrow.parquet as pq
 
-    table = pa.Table.from_pylist(columns) if isinstance(columns, list) else pa.table(columns)
+    if isinstance(columns, list):
+        # Every key of every row (a run that raised has no metrics; pyarrow would take the
+        # first row's keys for all of them).
+        keys = list(dict.fromkeys(k for row in columns for k in row))
+        table = pa.Table.from_pylist([{k: row.get(k) for k in keys} for row in columns])
+    else:
+        table = pa.table(columns)
     tmp = path.with_name("_" + path.name)
     pq.write_table(table, tmp)
     os.replace(tmp, path)
