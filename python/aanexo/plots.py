@@ -141,10 +141,16 @@ def plot_effort(trace, path: str | os.PathLike | None = None, *, title: str = ""
     return fig
 
 
+def save_figure(fig, path, dpi: int = 110):
+    """Write a figure and close it; returns ``path``."""
+    fig.savefig(path, dpi=dpi)
+    plt.close(fig)
+    return path
+
+
 def _save(fig, path):
     if path is not None:
-        fig.savefig(path, dpi=110)
-        plt.close(fig)
+        save_figure(fig, path)
     return fig
 
 

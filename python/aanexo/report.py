@@ -38,10 +38,7 @@ def run_all(out: Path, progress: bool = True, names=PAPER_SCENARIOS) -> dict[str
 
 
 def _multi_joint_figure(r: sim.Result, fig_dir: Path) -> str:
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
+    from aanexo.plots import plt, save_figure
 
     fig, ax = plt.subplots(3, 1, figsize=(9, 7), sharex=True)
     for k, j in enumerate(r.adapted_joints):
@@ -60,8 +57,7 @@ def _multi_joint_figure(r: sim.Result, fig_dir: Path) -> str:
     fig.tight_layout()
     fig_dir.mkdir(parents=True, exist_ok=True)
     path = fig_dir / f"{r.scenario.name}.png"
-    fig.savefig(path, dpi=120)
-    plt.close(fig)
+    save_figure(fig, path, dpi=120)
     return f"figures/{path.name}"
 
 
@@ -286,10 +282,7 @@ def runtime_check(fig_dir: Path | None = None) -> dict:
 
 
 def _runtime_figure(traces: dict, fig_dir: Path) -> str:
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
+    from aanexo.plots import plt, save_figure
 
     fig_dir.mkdir(parents=True, exist_ok=True)
     off = sim.simulate(Scenario.load("paper-smc"))
@@ -310,8 +303,7 @@ def _runtime_figure(traces: dict, fig_dir: Path) -> str:
     ax[0].set_title("paper-smc on simulated RMD-X8 motors: the paper's θ chatters at 250 Hz")
     fig.tight_layout()
     path = fig_dir / "runtime_paper_smc.png"
-    fig.savefig(path, dpi=120)
-    plt.close(fig)
+    save_figure(fig, path, dpi=120)
     return f"figures/{path.name}"
 
 

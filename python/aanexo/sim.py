@@ -470,8 +470,6 @@ def build_with_plant(sc: Scenario, plant: Model | None) -> Built:
             efforts = [muscle_effort(sc, emg_fs, r).pipeline() for r in file_rails]
         except ValueError as err:
             raise ScenarioError(f"{sc.source}: emg: {err}") from None
-    elif multi:
-        wired = wiring(sc, _NoRecording(), fises, n)
     units = sc.aan_units
     joint = units[0]["joint"] - 1 if units else 3
     if not 0 <= joint < n:
@@ -524,15 +522,6 @@ def build_with_plant(sc: Scenario, plant: Model | None) -> Built:
         emg,
         wired,
     )
-
-
-class _NoRecording:
-    """Stands for the recording of a scenario without sEMG: channels by index only."""
-
-    channels = ["ch1"]
-
-    def channel_index(self, which) -> int:
-        return 0
 
 
 def human_torques(sc: Scenario) -> list[tuple[int, float]]:

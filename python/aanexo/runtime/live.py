@@ -23,7 +23,7 @@ from multiprocessing import resource_tracker, shared_memory
 import numpy as np
 
 from aanexo.runtime.errors import SessionError
-from aanexo.runtime.log import INTEGER_FIELDS
+from aanexo.runtime.log import is_integer
 
 DISPLAY_HZ = 50.0
 
@@ -55,7 +55,8 @@ def _serve(shm_name: str, names: list[str], port: int, rate_hz: float) -> None:
         print(f"error: {e}", flush=True)
         shm.close()
         return
-    props = {n: {"type": "integer" if n in INTEGER_FIELDS else "number"} for n in names}
+    ints = {n for n in names if is_integer(n)}
+    props = {n: {"type": "integer" if n in ints else "number"} for n in names}
     tick = foxglove.Channel(
         "/tick", schema={"title": "aanexo.Tick", "type": "object", "properties": props}
     )
@@ -86,7 +87,7 @@ def _serve(shm_name: str, names: list[str], port: int, rate_hz: float) -> None:
                 continue  # nothing new, a row being written, or nobody watching
             last_seq = seq
             msg = {
-                n: (int(v) if n in INTEGER_FIELDS else (float(v) if v == v else None))
+                n: (int(v) if n in ints else (float(v) if v == v else None))
                 for n, v in zip(names, row, strict=True)
             }
             tick.log(msg, log_time=time.time_ns())

@@ -48,6 +48,12 @@ INTEGER_FIELDS = frozenset(
 )
 
 
+def is_integer(name: str) -> bool:
+    """Whether a /tick field is a count, code or bit word (also each adapted joint's
+    ``assist_jJ``)."""
+    return name in INTEGER_FIELDS or name.startswith("assist_j")
+
+
 def _schema(title: str, props: dict[str, str]) -> bytes:
     return json.dumps(
         {"title": title, "type": "object", "properties": {k: {"type": t} for k, t in props.items()}}
@@ -71,8 +77,8 @@ class SessionLog:
         self.w = Writer(self.file, compression=CompressionType.ZSTD, chunk_size=4 << 20)
         self.w.start(profile="", library="aanexo")
         self.names = list(tick_names) + ["period_us", "wake_us", "compute_us", "miss"]
-        ints = INTEGER_FIELDS
-        props = {n: ("integer" if n in ints else "number") for n in self.names}
+        self.ints = {n for n in self.names if is_integer(n)}
+        props = {n: ("integer" if n in self.ints else "number") for n in self.names}
         self.ch_tick = self._channel("/tick", "aanexo.Tick", props)
         self.ch_emg = self._channel(
             "/emg",
@@ -116,7 +122,7 @@ class SessionLog:
             vals = [float(v) for v in row] + [timing[0], timing[1], timing[2], timing[3]]
             rec = {}
             for n, v in zip(self.names, vals, strict=True):
-                rec[n] = int(v) if n in INTEGER_FIELDS else (v if v == v else None)
+                rec[n] = int(v) if n in self.ints else (v if v == v else None)
             stamp = self._stamp(vals[0])
             self.w.add_message(self.ch_tick, stamp, json.dumps(rec).encode(), stamp)
         elif kind == "emg":

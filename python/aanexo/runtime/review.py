@@ -162,10 +162,7 @@ def timing(rec: Recorded) -> dict:
 
 
 def _figures(rec: Recorded, result, fig_dir: Path) -> list[Path]:
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
+    from aanexo.plots import plt, save_figure
 
     fig_dir.mkdir(parents=True, exist_ok=True)
     paths = list(result.plot(fig_dir))
@@ -181,8 +178,7 @@ def _figures(rec: Recorded, result, fig_dir: Path) -> list[Path]:
     ax[1].set_title("the loop's own time")
     fig.tight_layout()
     p = fig_dir / "timing.png"
-    fig.savefig(p, dpi=110)
-    plt.close(fig)
+    save_figure(fig, p)
     paths.append(p)
     fig, ax = plt.subplots(2, 1, figsize=(10, 4), sharex=True)
     t = tk["t"]
@@ -198,8 +194,7 @@ def _figures(rec: Recorded, result, fig_dir: Path) -> list[Path]:
     ax[1].set_title("supervisor state")
     fig.tight_layout()
     p = fig_dir / "quality_and_state.png"
-    fig.savefig(p, dpi=110)
-    plt.close(fig)
+    save_figure(fig, p)
     paths.append(p)
     return paths
 

@@ -233,10 +233,7 @@ def sensitivity(study: Study, runs: dict, metrics: list[str]) -> dict[str, dict]
 
 
 def figures(study: Study, runs: dict, env, fig_dir: Path) -> dict[str, str]:
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
+    from aanexo.plots import plt, save_figure
 
     figs: dict[str, str] = {}
     if env is not None and env.num_rows:
@@ -258,8 +255,7 @@ def figures(study: Study, runs: dict, env, fig_dir: Path) -> dict[str, str]:
         n = len(runs["run_id"])
         fig.suptitle(f"{study.name}: min/max over {n} runs (dashed: the paper's bounds)")
         fig.tight_layout()
-        fig.savefig(fig_dir / "envelope.png", dpi=110)
-        plt.close(fig)
+        save_figure(fig, fig_dir / "envelope.png")
         figs["envelope"] = "figures/envelope.png"
     ok = runs["error"] == ""
     metrics = [m for m in HEADLINE if m in runs]
@@ -270,7 +266,6 @@ def figures(study: Study, runs: dict, env, fig_dir: Path) -> dict[str, str]:
             ax.set_title(m, fontsize=9)
             ax.grid(alpha=0.3)
         fig.tight_layout()
-        fig.savefig(fig_dir / "distributions.png", dpi=110)
-        plt.close(fig)
+        save_figure(fig, fig_dir / "distributions.png")
         figs["distributions"] = "figures/distributions.png"
     return figs
