@@ -190,7 +190,7 @@ def _prepare_out(study: Study, out: Path, resume: bool) -> set[int]:
             )
         if not resume:
             raise StudyError(f"{out}: holds results of this study: --resume to finish it")
-    elif any(out.glob("*")) if out.exists() else False:
+    elif out.exists() and any(out.iterdir()):
         raise StudyError(f"{out}: not empty and not a study's folder: use another --out")
     for sub in (RUNS, ENVELOPE, SERIES):
         (out / sub).mkdir(parents=True, exist_ok=True)

@@ -530,18 +530,13 @@ mod tests {
         let params = SmcParams::paper();
         let z = vec![0.0; 4];
         let traj = Trajectory::new(&[z.clone(), z], &[1.0; 4], &[1.0; 4], 0.0, 1).unwrap();
-        let mut cfg = EffortConfig::new(1000.0);
-        cfg.calibration = 500;
-        cfg.window = 50;
-        cfg.holdoff = 60;
-        let effort = MuscleEffort::new(cfg, &[[1.0, -1.0, 0.0, 1.0, -0.9, 0.0]]).unwrap();
         let aan = AanConfig::paper();
         let fis = FuzzySystem::from_fis_str(PAPER_FIS).unwrap();
         AanController::new(
             SlidingMode::new(model, params).unwrap(),
             traj,
             Some(fis),
-            Some(effort),
+            Some(effort()),
             aan,
         )
         .unwrap()
@@ -600,6 +595,7 @@ mod tests {
         assert_eq!(c.out.tau[3].abs(), 9.0);
     }
 
+    /// A pipeline at 1 kHz with a short calibration (0.5 s) and window (50 ms).
     fn effort() -> MuscleEffort {
         let mut cfg = EffortConfig::new(1000.0);
         cfg.calibration = 500;
