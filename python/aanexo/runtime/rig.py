@@ -2,14 +2,17 @@
 
 A rig names its CAN bus or buses, one motor per joint of the model (CAN id, motor model or
 ``kt``, direction, zero offset, brake), the safety settings and the runtime's rate and polling.
-Everything is checked before anything is sent: a bad file is a :class:`RigError` naming the file
-and the field.
+Everything is checked before anything is sent: a bad file is a :class:`RigError` naming the file,
+the field and the allowed range. A named motor model bounds ``kt`` (within 10 %) and
+``rated_torque`` (at most the model's); the safety settings have bounds, some in ticks of the
+rate in use (:meth:`Rig.check_rate`, at load with the rig's own rate and again for ``--rate``).
 """
 
 from __future__ import annotations
 
 import math
 import os
+import re
 import tomllib
 from dataclasses import dataclass, field
 from importlib import resources
@@ -40,6 +43,11 @@ MOTOR_KEYS = {
     "brake": bool,
     "bus": int,
 }
+#: A named model's ``kt`` may be replaced by a measured one this close to it (a fraction).
+KT_TOLERANCE = 0.10
+#: Without a model name: the largest rated torque (N*m) and the range of Kt (N*m/A) accepted.
+MAX_RATED_TORQUE = 100.0
+KT_RANGE = (0.05, 50.0)
 SAFETY_DEFAULTS: dict[str, float] = {
     "watchdog_ms": 20,
     "comm_loss_ms": 50,
@@ -49,7 +57,12 @@ SAFETY_DEFAULTS: dict[str, float] = {
     "overrun_streak": 25,
     "hold_kp": 20.0,
     "hold_kd": 2.0,
+    "lower_speed_dps": 15.0,
+    "torque_slew_ms": 50.0,
 }
+#: ``[safety]`` keys without a number for a default: ``rest_pose_deg`` (one angle a joint; by
+#: default the model's zero, moved inside the soft limits: see :meth:`Rig.safety_config`).
+SAFETY_LISTS = ("rest_pose_deg",)
 RUNTIME_DEFAULTS: dict[str, float] = {
     "rate_hz": 250.0,
     "fine_every": 1,
@@ -57,6 +70,25 @@ RUNTIME_DEFAULTS: dict[str, float] = {
     "velocity_bandwidth_hz": 25.0,
 }
 INTEGER_KEYS = {"comm_loss_ms", "overrun_streak", "fine_every", "status_every"}
+#: Fixed bounds: key -> (low, low included, high, high included). Bounds in ticks are in
+#: :meth:`Rig.check_rate` (the rate may come from ``aanexo run --rate``).
+MAX_COMM_LOSS_MS = 200
+BOUNDS: dict[str, tuple[float, bool, float, bool]] = {
+    "stop_ramp_s": (0.0, False, 5.0, True),
+    "soft_margin_deg": (0.0, True, 45.0, False),
+    "max_following_error_deg": (0.0, False, 45.0, True),
+    "hold_kp": (0.0, True, 500.0, True),
+    "hold_kd": (0.0, True, 50.0, True),
+    "lower_speed_dps": (0.0, False, 30.0, True),
+}
+UNITS = {
+    "stop_ramp_s": " s",
+    "soft_margin_deg": " deg",
+    "max_following_error_deg": " deg",
+    "hold_kp": " N*m/rad",
+    "hold_kd": " N*m*s/rad",
+    "lower_speed_dps": " deg/s",
+}
 
 
 @dataclass
@@ -78,6 +110,42 @@ class Motor:
     zero_deg: float = 0.0
     brake: bool = False
     bus: int = 1  # 1-based index into the rig's buses
+    family: str = ""  # the named model's family ("X8"), for the 0xB5 cross-check
+
+    def as_config(self) -> dict[str, Any]:
+        """The motor as the Rust runtime takes it (0-based joint and bus)."""
+        return {
+            "joint": self.joint - 1,
+            "can_id": self.can_id,
+            "bus": self.bus - 1,
+            "kt": float(self.kt),
+            "rated_torque": float(self.rated_torque),
+            "direction": float(self.direction),
+            "zero_deg": float(self.zero_deg),
+            "brake": bool(self.brake),
+        }
+
+    def check_reported_model(self, text: str) -> str | None:
+        """A one-line problem when the motor's 0xB5 model string (``"X8V2"``, ``"X8-Pro"``,
+        ``"X8-sim"``) names another motor family than the rig's ``model``; None when it agrees,
+        when the rig names no model, or when the string names no family this can read.
+
+        >>> m = Motor(4, 4, 2.09, 9.0, "rmd-x8-v2", family="X8")
+        >>> m.check_reported_model("X8-sim") is None
+        True
+        >>> print(m.check_reported_model("X10-100"))  # doctest: +ELLIPSIS
+        joint 4 (CAN id 4): the motor reports model 'X10-100', an X10, but the rig names ...
+        """
+        if not self.model or not self.family or not isinstance(text, str):
+            return None
+        reported = _family(text)
+        if reported is None or reported == _family(self.family):
+            return None
+        shown = text.replace("\0", "").strip()
+        return (
+            f"joint {self.joint} (CAN id {self.can_id}): the motor reports model '{shown}', "
+            f"an {reported}, but the rig names {self.model} (an {self.family})"
+        )
 
     def as_tuple(self) -> tuple:
         """The form the Rust runtime takes (0-based joint and bus)."""
@@ -165,7 +233,7 @@ class Rig:
                     f"(motors[{seen_id[key]}] has it)"
                 )
             seen_id[key] = k
-        safety = _settings(data.get("safety", {}), SAFETY_DEFAULTS, f"{src}: safety")
+        safety = _settings(data.get("safety", {}), SAFETY_DEFAULTS, f"{src}: safety", len(motors))
         runtime = _settings(data.get("runtime", {}), RUNTIME_DEFAULTS, f"{src}: runtime")
         emg = data.get("emg", {})
         if not isinstance(emg, dict) or set(emg) - {"rails", "noise_floor"}:
@@ -184,7 +252,119 @@ class Rig:
         rig_t = data.get("rig", {})
         if not isinstance(rig_t, dict) or set(rig_t) - {"name", "description"}:
             raise RigError(f"{src}: [rig]: expected name and description only")
-        return Rig(buses, motors, safety, runtime, str(rig_t.get("name", "")), src, emg=emg)
+        rig = Rig(buses, motors, safety, runtime, str(rig_t.get("name", "")), src, emg=emg)
+        rig.check_rate(runtime["rate_hz"])
+        return rig
+
+    def check_rate(self, rate_hz: float) -> None:
+        """Every bound of the ``[safety]`` and ``[runtime]`` settings at ``rate_hz`` (the rig's
+        own rate, or ``aanexo run --rate``): a :class:`RigError` naming the file, the field and
+        the allowed range at that rate."""
+        src, s, r = self.source, self.safety, self.runtime
+        try:
+            rate = float(rate_hz)
+        except (TypeError, ValueError, OverflowError):
+            rate = math.nan
+        if not (math.isfinite(rate) and rate > 0):
+            raise RigError(f"{src}: runtime.rate_hz: must be > 0 Hz, got {rate_hz}")
+        tick_ms = 1000.0 / rate
+        at = f"at {rate:g} Hz"
+
+        def ticks(k: int) -> str:
+            return f"{k * tick_ms:.3g} ms ({k} ticks {at})"
+
+        comm = s["comm_loss_ms"]
+        if not 3 * tick_ms <= comm <= MAX_COMM_LOSS_MS:
+            raise RigError(
+                f"{src}: safety.comm_loss_ms: must be from {ticks(3)} to {MAX_COMM_LOSS_MS} ms, "
+                f"got {comm}"
+            )
+        wd = s["watchdog_ms"]
+        if not 2 * tick_ms <= wd < comm:
+            raise RigError(
+                f"{src}: safety.watchdog_ms: must be from {ticks(2)} to below "
+                f"safety.comm_loss_ms ({comm} ms), got {wd}"
+            )
+        slew = s["torque_slew_ms"]
+        if not 2 * tick_ms <= slew <= 1000:
+            raise RigError(
+                f"{src}: safety.torque_slew_ms: must be from {ticks(2)} to 1000 ms, got {slew}"
+            )
+        half_s = max(1, int(rate / 2))
+        if not 1 <= s["overrun_streak"] <= half_s:
+            raise RigError(
+                f"{src}: safety.overrun_streak: must be from 1 to {half_s} (half a second of "
+                f"ticks {at}), got {s['overrun_streak']}"
+            )
+        for key in ("fine_every", "status_every"):
+            if not 1 <= r[key] <= rate:
+                raise RigError(
+                    f"{src}: runtime.{key}: must be from 1 to {int(rate)} ticks (once a second "
+                    f"{at}), got {r[key]}"
+                )
+        bw, top = r["velocity_bandwidth_hz"], rate / math.pi
+        if not 0 < bw < top:
+            raise RigError(
+                f"{src}: runtime.velocity_bandwidth_hz: must be > 0 and below {top:.4g} Hz "
+                f"(rate / pi {at}), got {bw}"
+            )
+
+    def safety_config(self, limits) -> dict[str, Any]:
+        """The ``[safety]`` settings in SI units for the runtime, with the rest pose resolved
+        against ``limits``: one ``(lower, upper, velocity, effort)`` a joint (rad, rad/s, N*m),
+        the model's limits or the subject's within them (:func:`aanexo.runtime.subject.
+        effective_limits`).
+
+        The rest pose is ``rest_pose_deg`` or, by default, the model's zero moved inside the soft
+        limits ``[lower + soft_margin, upper - soft_margin]``; a given one outside them is a
+        :class:`RigError` naming the joint. The lowering speed is ``lower_speed_dps``, or the
+        slowest joint's velocity limit when that is lower."""
+        src, s = self.source, self.safety
+        lim = [tuple(float(x) for x in row) for row in limits]
+        if any(len(row) != 4 for row in lim):
+            raise RigError(f"{src}: safety_config: expected (lower, upper, velocity, effort) rows")
+        margin = math.radians(s["soft_margin_deg"])
+        given = s.get("rest_pose_deg")
+        if given is not None and len(given) != len(lim):
+            raise RigError(
+                f"{src}: safety.rest_pose_deg: expected {len(lim)} angles (one a joint), "
+                f"got {len(given)}"
+            )
+        rest = []
+        for j, (lo, hi, _, _) in enumerate(lim):
+            a, b = lo + margin, hi - margin
+            span = f"{math.degrees(lo):.4g}..{math.degrees(hi):.4g} deg"
+            if not a <= b:
+                raise RigError(
+                    f"{src}: safety.soft_margin_deg: joint {j + 1}'s range {span} is narrower "
+                    f"than twice the margin ({s['soft_margin_deg']} deg)"
+                )
+            if given is None:
+                rest.append(min(max(0.0, a), b))
+                continue
+            q = math.radians(given[j])
+            if not a <= q <= b:
+                raise RigError(
+                    f"{src}: safety.rest_pose_deg[{j}]: joint {j + 1} at {given[j]} deg is "
+                    f"outside its soft limits {math.degrees(a):.4g}..{math.degrees(b):.4g} deg "
+                    f"({span} less soft_margin_deg)"
+                )
+            rest.append(q)
+        lower = math.radians(s["lower_speed_dps"])
+        slowest = min((v for _, _, v, _ in lim), default=lower)
+        return {
+            "watchdog_s": s["watchdog_ms"] / 1000.0,
+            "comm_loss_ms": int(s["comm_loss_ms"]),
+            "stop_ramp_s": float(s["stop_ramp_s"]),
+            "soft_margin": margin,
+            "max_following_error": math.radians(s["max_following_error_deg"]),
+            "overrun_streak": int(s["overrun_streak"]),
+            "hold_kp": float(s["hold_kp"]),
+            "hold_kd": float(s["hold_kd"]),
+            "lower_speed": min(lower, slowest),
+            "rest_pose": rest,
+            "torque_slew_s": s["torque_slew_ms"] / 1000.0,
+        }
 
     def check_model(self, dof: int) -> None:
         """Every joint of a ``dof``-joint model has exactly one motor."""
@@ -270,27 +450,59 @@ def _motor(m, where: str, table: dict, n_buses: int) -> Motor:
                 f"(known: {', '.join(table)}; or give kt)"
             )
         spec = table[m["model"]]
-    kt = m.get("kt", spec.get("kt"))
-    if kt is None:
-        raise RigError(
-            f'{where}: missing kt: name the motor (model = "rmd-x8-v2", ...) or give kt '
-            "(N*m/A, output side)"
-        )
-    rated = m.get("rated_torque", spec.get("rated_torque"))
-    if rated is None:
-        raise RigError(f"{where}.rated_torque: missing (needed with an explicit kt and no model)")
-    for key, v in (("kt", kt), ("rated_torque", rated)):
-        if not (math.isfinite(v) and v > 0):
-            raise RigError(f"{where}.{key}: must be > 0, got {v}")
+    for key in ("kt", "rated_torque"):
+        if key in m:
+            v = _finite(m[key], f"{where}.{key}")
+            if not v > 0:
+                raise RigError(f"{where}.{key}: must be > 0, got {m[key]}")
+    if spec:
+        name = m["model"]
+        kt = float(spec["kt"])
+        if "kt" in m:
+            lo, hi = kt * (1 - KT_TOLERANCE), kt * (1 + KT_TOLERANCE)
+            if not lo <= m["kt"] <= hi:
+                raise RigError(
+                    f"{where}.kt: must be within {KT_TOLERANCE * 100:g} % of {name}'s {kt:g} N*m/A "
+                    f"({lo:.4g}..{hi:.4g}), got {m['kt']}; for another motor drop model and "
+                    "give its kt and rated_torque"
+                )
+            kt = float(m["kt"])
+        rated = float(spec["rated_torque"])
+        if "rated_torque" in m:
+            if not m["rated_torque"] <= rated:
+                raise RigError(
+                    f"{where}.rated_torque: must be > 0 and at most {name}'s {rated:g} N*m, "
+                    f"got {m['rated_torque']}"
+                )
+            rated = float(m["rated_torque"])
+    else:
+        if "kt" not in m:
+            raise RigError(
+                f'{where}: missing kt: name the motor (model = "rmd-x8-v2", ...) or give kt '
+                "(N*m/A, output side)"
+            )
+        if "rated_torque" not in m:
+            raise RigError(
+                f"{where}.rated_torque: missing (needed with an explicit kt and no model)"
+            )
+        kt, rated = float(m["kt"]), float(m["rated_torque"])
+        if not KT_RANGE[0] <= kt <= KT_RANGE[1]:
+            raise RigError(
+                f"{where}.kt: must be from {KT_RANGE[0]:g} to {KT_RANGE[1]:g} N*m/A (output "
+                f"side), got {m['kt']}"
+            )
+        if not rated <= MAX_RATED_TORQUE:
+            raise RigError(
+                f"{where}.rated_torque: must be > 0 and at most {MAX_RATED_TORQUE:g} N*m, "
+                f"got {m['rated_torque']}"
+            )
     direction = m.get("direction", 1)
     if direction not in (1, -1):
         raise RigError(f"{where}.direction: expected 1 or -1, got {direction}")
     bus = m.get("bus", 1)
     if not 1 <= bus <= n_buses:
         raise RigError(f"{where}.bus: expected 1..{n_buses} (the rig's buses), got {bus}")
-    zero = float(m.get("zero_deg", 0.0))
-    if not math.isfinite(zero):
-        raise RigError(f"{where}.zero_deg: must be finite")
+    zero = _finite(m.get("zero_deg", 0.0), f"{where}.zero_deg")
     return Motor(
         m["joint"],
         m["can_id"],
@@ -301,19 +513,73 @@ def _motor(m, where: str, table: dict, n_buses: int) -> Motor:
         zero,
         m.get("brake", False),
         bus,
+        str(spec.get("family", "")),
     )
 
 
-def _settings(given, defaults: dict, where: str) -> dict:
+def _finite(v, where: str) -> float:
+    """``v`` as a finite float (a TOML integer may be too large for one)."""
+    try:
+        x = float(v)
+    except OverflowError:
+        x = math.inf
+    if not math.isfinite(x):
+        raise RigError(f"{where}: must be finite, got {v}")
+    return x
+
+
+def _range(lo: float, lo_in: bool, hi: float, hi_in: bool, unit: str) -> str:
+    return (
+        f"{'from' if lo_in else 'above'} {lo:g}{unit} {'to' if hi_in else 'to below'} {hi:g}{unit}"
+    )
+
+
+def _settings(given, defaults: dict, where: str, n_motors: int = 0) -> dict:
     if not isinstance(given, dict):
         raise RigError(f"{where}: expected a table")
-    out = dict(defaults)
+    lists = SAFETY_LISTS if defaults is SAFETY_DEFAULTS else ()
+    out: dict[str, Any] = dict(defaults)
+    out.update(dict.fromkeys(lists))
     for key, v in given.items():
+        if key in lists:
+            out[key] = _angles(v, f"{where}.{key}", n_motors)
+            continue
         if key not in defaults:
-            raise RigError(f"{where}: unknown key '{key}' (expected: {', '.join(defaults)})")
+            known = ", ".join([*defaults, *lists])
+            raise RigError(f"{where}: unknown key '{key}' (expected: {known})")
         want = int if key in INTEGER_KEYS else NUM
         _check(v, want, f"{where}.{key}")
-        if not (math.isfinite(v) and v > 0) and not (key == "soft_margin_deg" and v == 0):
+        x = _finite(v, f"{where}.{key}")
+        if key in BOUNDS:
+            lo, lo_in, hi, hi_in = BOUNDS[key]
+            if not ((lo <= x if lo_in else lo < x) and (x <= hi if hi_in else x < hi)):
+                span = _range(lo, lo_in, hi, hi_in, UNITS.get(key, ""))
+                raise RigError(f"{where}.{key}: must be {span}, got {v}")
+        elif not x > 0:
             raise RigError(f"{where}.{key}: must be > 0, got {v}")
         out[key] = v
     return out
+
+
+def _angles(v, where: str, n: int) -> list[float]:
+    """One finite angle (degrees) a joint."""
+    if not isinstance(v, list) or not all(
+        isinstance(x, NUM) and not isinstance(x, bool) for x in v
+    ):
+        raise RigError(f"{where}: expected a list of numbers (degrees, one a joint)")
+    if len(v) != n:
+        raise RigError(f"{where}: expected {n} angles (one a joint), got {len(v)}")
+    return [_finite(x, f"{where}[{k}]") for k, x in enumerate(v)]
+
+
+_FAMILY = re.compile(r"(?<![A-Z0-9])X(\d{1,2})(?!\d)")
+#: MyActuator's RMD-X families: a string naming none of them is not read as a disagreement.
+FAMILIES = ("X2", "X4", "X6", "X8", "X10", "X12", "X15")
+
+
+def _family(text: str) -> str | None:
+    """The motor family a model string names (``"X8V2"`` and ``"RMD-X8-Pro"`` -> ``"X8"``),
+    or None."""
+    found = _FAMILY.search(text.replace("\0", "").strip().upper())
+    family = f"X{int(found.group(1))}" if found else None
+    return family if family in FAMILIES else None
