@@ -7,3 +7,8 @@ class RigError(ValueError):
 
 class SessionError(ValueError):
     """A session that must not start: one line per problem; no torque was sent."""
+
+
+class SubjectError(RigError):
+    """A subject file (the person's own limits) that cannot be used: the message names the file
+    and the field. A :class:`RigError`, so the command line gives it exit status 2."""

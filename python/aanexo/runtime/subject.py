@@ -1,0 +1,282 @@
+"""Subject files: the person's own limits (``aanexo run … --subject SUBJECT.toml``,
+``docs/runtime.md``), measured by their therapist, separate from the rig and the scenario.
+
+.. code-block:: toml
+
+    [subject]
+    id = "S01"
+
+    [[joints]]
+    joint = 4
+    rom_deg = [0, 110]       # the person's range of motion
+    max_speed_dps = 60
+    max_torque_nm = 5        # the most this person may be given on this joint
+
+Each limit a joint gives narrows the model's: the soft and hard position limits, the velocity
+limit and the torque cap are the intersection of model and subject (:func:`effective_limits`).
+A joint the file does not list, and a limit it leaves out, keep the model's. A bad file is a
+:class:`SubjectError` (a :class:`RigError`: exit status 2) naming the file and the field.
+"""
+
+from __future__ import annotations
+
+import math
+import os
+import tomllib
+from dataclasses import dataclass, field
+from importlib import resources
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from aanexo._files import read_text
+from aanexo.runtime.errors import SubjectError
+
+BUNDLED_SUBJECTS = ("example",)
+SUBJECT_KEYS = {"id": str, "description": str}
+JOINT_KEYS = ("joint", "rom_deg", "max_speed_dps", "max_torque_nm")
+LIMIT_KEYS = JOINT_KEYS[1:]
+
+
+@dataclass(frozen=True)
+class SubjectJoint:
+    """One ``[[joints]]`` entry; a limit left out is None (the model's holds)."""
+
+    joint: int  # 1-based
+    index: int  # its place in the file's [[joints]], for messages
+    rom_deg: tuple[float, float] | None = None
+    max_speed_dps: float | None = None
+    max_torque_nm: float | None = None
+
+    def describe(self) -> str:
+        parts = []
+        if self.rom_deg is not None:
+            parts.append(f"rom_deg={self.rom_deg[0]:g}..{self.rom_deg[1]:g}")
+        if self.max_speed_dps is not None:
+            parts.append(f"max_speed_dps={self.max_speed_dps:g}")
+        if self.max_torque_nm is not None:
+            parts.append(f"max_torque_nm={self.max_torque_nm:g}")
+        return " ".join(parts)
+
+
+@dataclass
+class Subject:
+    """A person's limits: their ``id`` and one :class:`SubjectJoint` a listed joint. ``text`` is
+    the file as read (the session log attaches it)."""
+
+    id: str
+    joints: list[SubjectJoint] = field(default_factory=list)
+    source: str = "<text>"
+    text: str = ""
+    description: str = ""
+
+    @classmethod
+    def load(cls, path: str | os.PathLike) -> Subject:
+        """A subject file, or the bundled example by name (``example``)."""
+        if str(path) in BUNDLED_SUBJECTS:
+            res = resources.files("aanexo.data").joinpath("subjects", f"{path}.toml")
+            return cls.from_text(res.read_text("utf-8"), source=str(path))
+        p = Path(path)
+        if p.suffix.lower() != ".toml":
+            raise SubjectError(f"{p}: expected a .toml subject file")
+        return cls.from_text(read_text(p, SubjectError, "a subject file"), source=str(p))
+
+    @classmethod
+    def from_text(cls, text: str, source: str = "<text>") -> Subject:
+        try:
+            data = tomllib.loads(text)
+        except tomllib.TOMLDecodeError as e:
+            raise SubjectError(f"{source}: invalid TOML: {e}") from None
+        subject = _parse(data, source)
+        subject.text = text
+        return subject
+
+    def joint(self, j: int) -> SubjectJoint | None:
+        """The entry of joint ``j`` (1-based), or None."""
+        return next((x for x in self.joints if x.joint == j), None)
+
+    def check_model(self, dof: int) -> None:
+        """Every joint the file lists is a joint of a ``dof``-joint model."""
+        for x in self.joints:
+            if not 1 <= x.joint <= dof:
+                raise SubjectError(
+                    f"{self.source}: joints[{x.index}].joint: the model has joints 1..{dof}, "
+                    f"got {x.joint}"
+                )
+
+    def limits(self, model_limits) -> list[tuple[float, float, float, float]]:
+        """The model's limits ``(lower, upper, velocity, effort)`` a joint (rad, rad/s, N*m; an
+        n x 4 array such as :attr:`aanexo.Model.limits`) narrowed by the subject's: the
+        intersection of the ranges of motion, the lower speed and the lower torque."""
+        lim = _rows(model_limits, self.source)
+        self.check_model(len(lim))
+        out = []
+        for j, (lo, hi, vel, eff) in enumerate(lim, start=1):
+            x = self.joint(j)
+            if x is not None and x.rom_deg is not None:
+                a, b = (math.radians(v) for v in x.rom_deg)
+                if not (max(lo, a) < min(hi, b)):
+                    raise SubjectError(
+                        f"{self.source}: joints[{x.index}].rom_deg: joint {j}'s range of motion "
+                        f"{x.rom_deg[0]:g}..{x.rom_deg[1]:g} deg does not overlap the model's "
+                        f"{math.degrees(lo):.4g}..{math.degrees(hi):.4g} deg"
+                    )
+                lo, hi = max(lo, a), min(hi, b)
+            if x is not None and x.max_speed_dps is not None:
+                vel = min(vel, math.radians(x.max_speed_dps))
+            if x is not None and x.max_torque_nm is not None:
+                eff = min(eff, x.max_torque_nm)
+            out.append((lo, hi, vel, eff))
+        return out
+
+    def check_path(self, qs: np.ndarray, soft_margin_rad: float) -> None:
+        """Refuse a trajectory (``T x n`` joint angles, rad) that leaves a joint's range of
+        motion shrunk by the soft margin: a :class:`SubjectError` naming the joint, the angle it
+        would reach and the range."""
+        q = np.asarray(qs, dtype=float)
+        if q.ndim == 1:
+            q = q[None, :]
+        if q.ndim != 2:
+            raise SubjectError(
+                f"{self.source}: check_path: expected T x n joint angles, got shape {q.shape}"
+            )
+        margin = float(soft_margin_rad)
+        for x in self.joints:
+            if x.rom_deg is None:
+                continue
+            where = f"{self.source}: joints[{x.index}].rom_deg"
+            if x.joint > q.shape[1]:
+                raise SubjectError(
+                    f"{where}: the trajectory has {q.shape[1]} joints, the file lists {x.joint}"
+                )
+            col = q[:, x.joint - 1]
+            if col.size == 0:
+                continue
+            a, b = (math.radians(v) for v in x.rom_deg)
+            lo, hi = a + margin, b - margin
+            rom = (
+                f"the range of motion {x.rom_deg[0]:g}..{x.rom_deg[1]:g} deg less the soft "
+                f"margin ({math.degrees(lo):.4g}..{math.degrees(hi):.4g} deg)"
+            )
+            if not np.all(np.isfinite(col)):
+                raise SubjectError(f"{where}: the trajectory of joint {x.joint} is not finite")
+            low, high = float(col.min()), float(col.max())
+            eps = 1e-9
+            below, above = lo - low, high - hi
+            if below > eps or above > eps:
+                worst = low if below >= above else high
+                raise SubjectError(
+                    f"{where}: the trajectory takes joint {x.joint} to "
+                    f"{math.degrees(worst):.1f} deg, outside {rom}"
+                )
+
+    def meta(self) -> dict[str, str]:
+        """For the session log's metadata: the id and each listed joint's limits."""
+        out = {"subject_id": self.id}
+        for x in sorted(self.joints, key=lambda x: x.joint):
+            out[f"subject_joint{x.joint}"] = x.describe()
+        return out
+
+
+def effective_limits(model, subject: Subject | None) -> list[tuple[float, float, float, float]]:
+    """The limits ``(lower, upper, velocity, effort)`` a joint the session runs with: the
+    model's (an :class:`aanexo.Model` or its n x 4 ``limits``), narrowed by the subject's.
+
+    >>> from aanexo.model import Model
+    >>> s = Subject.from_text('[subject]\\nid = "S01"\\n[[joints]]\\njoint = 4\\nmax_torque_nm = 5')
+    >>> [round(x, 3) for x in effective_limits(Model.paper(), s)[3]]
+    [-0.175, 2.618, 10.0, 5.0]
+    >>> effective_limits(Model.paper(), None)[3][3]
+    9.0
+    """
+    lim = getattr(model, "limits", model)
+    if subject is None:
+        return [tuple(r) for r in _rows(lim, "model")]
+    return subject.limits(lim)
+
+
+def _rows(limits, src: str) -> list[tuple[float, float, float, float]]:
+    a = np.asarray(limits, dtype=float)
+    if a.ndim != 2 or a.shape[1] != 4:
+        raise SubjectError(
+            f"{src}: expected one (lower, upper, velocity, effort) row a joint, got shape {a.shape}"
+        )
+    return [(float(r[0]), float(r[1]), float(r[2]), float(r[3])) for r in a]
+
+
+def _parse(data: dict, src: str) -> Subject:
+    known = {"subject", "joints"}
+    for k in data:
+        if k not in known:
+            raise SubjectError(f"{src}: unknown table [{k}] (expected: subject, joints)")
+    head = data.get("subject")
+    if not isinstance(head, dict):
+        raise SubjectError(f'{src}: missing [subject] with id = "..."')
+    for k, v in head.items():
+        if k not in SUBJECT_KEYS:
+            raise SubjectError(
+                f"{src}: subject: unknown key '{k}' (expected: {', '.join(SUBJECT_KEYS)})"
+            )
+        if not isinstance(v, str):
+            raise SubjectError(f"{src}: subject.{k}: expected a string, got {type(v).__name__}")
+    if not head.get("id", "").strip():
+        raise SubjectError(f'{src}: subject.id: missing (id = "S01": who these limits are for)')
+    raw = data.get("joints", [])
+    if not isinstance(raw, list) or not all(isinstance(x, dict) for x in raw):
+        raise SubjectError(f"{src}: joints: expected [[joints]] tables")
+    joints: list[SubjectJoint] = []
+    seen: dict[int, int] = {}
+    for k, entry in enumerate(raw):
+        x = _joint(entry, f"{src}: joints[{k}]", k)
+        if x.joint in seen:
+            raise SubjectError(
+                f"{src}: joints[{k}].joint: joint {x.joint} already has joints[{seen[x.joint]}]"
+            )
+        seen[x.joint] = k
+        joints.append(x)
+    return Subject(head["id"].strip(), joints, src, description=head.get("description", ""))
+
+
+def _number(v: Any, where: str) -> float:
+    if isinstance(v, bool) or not isinstance(v, int | float):
+        raise SubjectError(f"{where}: expected a number, got {type(v).__name__}")
+    try:
+        x = float(v)
+    except OverflowError:
+        x = math.inf
+    if not math.isfinite(x):
+        raise SubjectError(f"{where}: must be finite, got {v}")
+    return x
+
+
+def _joint(entry: dict, where: str, k: int) -> SubjectJoint:
+    for key in entry:
+        if key not in JOINT_KEYS:
+            raise SubjectError(f"{where}: unknown key '{key}' (expected: {', '.join(JOINT_KEYS)})")
+    j = entry.get("joint")
+    if j is None:
+        raise SubjectError(f"{where}.joint: missing (1-based, the model's joint)")
+    if isinstance(j, bool) or not isinstance(j, int):
+        raise SubjectError(f"{where}.joint: expected an integer, got {type(j).__name__}")
+    if j < 1:
+        raise SubjectError(f"{where}.joint: joints are numbered from 1, got {j}")
+    if not any(key in entry for key in LIMIT_KEYS):
+        raise SubjectError(f"{where}: gives no limit (expected: {', '.join(LIMIT_KEYS)})")
+    rom = None
+    if "rom_deg" in entry:
+        r = entry["rom_deg"]
+        if not isinstance(r, list) or len(r) != 2:
+            raise SubjectError(f"{where}.rom_deg: expected [low, high] in degrees")
+        lo, hi = (_number(v, f"{where}.rom_deg") for v in r)
+        if not lo < hi:
+            raise SubjectError(f"{where}.rom_deg: expected low < high, got [{r[0]}, {r[1]}]")
+        rom = (lo, hi)
+    caps: dict[str, float] = {}
+    for key, unit in (("max_speed_dps", "deg/s"), ("max_torque_nm", "N*m")):
+        if key in entry:
+            v = _number(entry[key], f"{where}.{key}")
+            if not v > 0:
+                raise SubjectError(f"{where}.{key}: must be > 0 {unit}, got {entry[key]}")
+            caps[key] = v
+    return SubjectJoint(j, k, rom, caps.get("max_speed_dps"), caps.get("max_torque_nm"))
