@@ -13,22 +13,35 @@ Channels (JSON messages with a JSON schema, so Foxglove plots every field):
 Attachments: ``scenario.toml``, ``rig.toml``, ``model.toml``; metadata ``session``: versions,
 rate, schedule. A background thread writes; it flushes a chunk at least once a second, so a
 killed process loses at most the last second and the file still reads (:func:`read_log`).
+
+A log never overwrites: :class:`SessionLog` creates its file exclusively (an existing one is a
+:class:`SessionError`), and :func:`default_log_path` gives names that never collide. A write
+that fails (a full disk, an I/O error) never raises into the session: the writer stops and
+:attr:`SessionLog.error` says why, for the session to stop on. :meth:`SessionLog.close` flushes
+and fsyncs the file.
 """
 
 from __future__ import annotations
 
 import json
+import os
 import queue
+import re
 import struct
 import threading
 import time
+from collections.abc import Callable
 from pathlib import Path
-from typing import Any
+from typing import IO, Any
 
 import numpy as np
 from mcap.writer import CompressionType, Writer
 
+from aanexo.runtime.errors import SessionError
+
 FLUSH_S = 0.5
+#: How long :meth:`SessionLog.close` waits for the writer to write what is queued.
+CLOSE_WAIT_S = 30.0
 # The /tick fields that are counts, codes or bit words (integers in the JSON).
 INTEGER_FIELDS = frozenset(
     {
@@ -60,9 +73,25 @@ def _schema(title: str, props: dict[str, str]) -> bytes:
     ).encode()
 
 
+def _reason(e: BaseException) -> str:
+    if isinstance(e, OSError) and e.strerror:
+        return e.strerror
+    return f"{type(e).__name__}: {e}".splitlines()[0]
+
+
+def _create(path: Path) -> IO[bytes]:
+    return open(path, "xb")  # noqa: SIM115 - closed by SessionLog.close()
+
+
 class SessionLog:
     """The writer: :meth:`tick`, :meth:`emg` and :meth:`event` only queue; a thread encodes and
-    writes."""
+    writes.
+
+    ``path`` must not exist (:class:`SessionError` if it does, or cannot be created or written:
+    nothing of the session has happened yet). ``opener`` opens the file (a test's hook: a file
+    that fails after so many bytes); by default ``open(path, "xb")``. Once a write fails,
+    :attr:`error` holds one line (``"sessions/x.mcap: No space left on device"``) and nothing
+    more is written."""
 
     def __init__(
         self,
@@ -70,10 +99,43 @@ class SessionLog:
         tick_names: list[str],
         meta: dict[str, str],
         attachments: dict[str, str],
+        opener: Callable[[Path], IO[bytes]] | None = None,
     ):
         self.path = Path(path)
-        self.path.parent.mkdir(parents=True, exist_ok=True)
-        self.file = open(self.path, "wb")  # noqa: SIM115 - closed by close()
+        #: Why the log stopped recording (one line), or None while it records.
+        self.error: str | None = None
+        self._closed = False
+        self._lock = threading.Lock()
+        try:
+            self.path.parent.mkdir(parents=True, exist_ok=True)
+        except OSError as e:
+            raise SessionError(
+                f"{self.path}: cannot create the session log's folder: {_reason(e)}"
+            ) from None
+        try:
+            self.file = (opener or _create)(self.path)
+        except FileExistsError:
+            raise SessionError(
+                f"{self.path}: a session log of that name exists (--log never overwrites one)"
+            ) from None
+        except OSError as e:
+            raise SessionError(
+                f"{self.path}: cannot create the session log: {_reason(e)}"
+            ) from None
+        try:
+            self._begin(tick_names, meta, attachments)
+        except Exception as e:  # noqa: BLE001 - a full disk, an I/O error: refuse the start
+            try:
+                self.file.close()
+            except Exception:  # noqa: BLE001 - the write's error is the one to report
+                pass
+            if opener is None:
+                self.path.unlink(missing_ok=True)  # ours: created just now, exclusively
+            raise SessionError(f"{self.path}: cannot write the session log: {_reason(e)}") from None
+        self.thread = threading.Thread(target=self._run, daemon=True, name="session-log")
+        self.thread.start()
+
+    def _begin(self, tick_names: list[str], meta: dict[str, str], attachments: dict[str, str]):
         self.w = Writer(self.file, compression=CompressionType.ZSTD, chunk_size=4 << 20)
         self.w.start(profile="", library="aanexo")
         self.names = list(tick_names) + ["period_us", "wake_us", "compute_us", "miss"]
@@ -96,21 +158,27 @@ class SessionLog:
         self.q: queue.SimpleQueue = queue.SimpleQueue()
         self.t0_ns = now
         self.counts = {"tick": 0, "emg": 0, "event": 0, "emg_samples": 0}
-        self.thread = threading.Thread(target=self._run, daemon=True, name="session-log")
-        self.thread.start()
+
+    def _fail(self, e: BaseException) -> None:
+        with self._lock:
+            if self.error is None:
+                self.error = f"{self.path}: {_reason(e)}"
 
     def _channel(self, topic: str, name: str, props: dict[str, str]) -> int:
         sid = self.w.register_schema(name=name, encoding="jsonschema", data=_schema(name, props))
         return self.w.register_channel(topic=topic, message_encoding="json", schema_id=sid)
 
     def tick(self, row, timing: tuple[float, float, float, int]) -> None:
-        self.q.put(("tick", row, timing))
+        if self.error is None:
+            self.q.put(("tick", row, timing))
 
     def emg(self, t: float, times, stamps, samples) -> None:
-        self.q.put(("emg", t, times, stamps, samples))
+        if self.error is None:
+            self.q.put(("emg", t, times, stamps, samples))
 
     def event(self, t: float, kind: str, text: str) -> None:
-        self.q.put(("event", t, kind, text))
+        if self.error is None:
+            self.q.put(("event", t, kind, text))
 
     def _stamp(self, t: float) -> int:
         return self.t0_ns + int(max(t, 0.0) * 1e9)
@@ -146,31 +214,79 @@ class SessionLog:
 
     def _run(self) -> None:
         last = time.monotonic()
-        while True:
-            try:
-                item = self.q.get(timeout=FLUSH_S)
-            except queue.Empty:
-                item = None
-            if item == "close":
-                break
-            if item is not None:
-                self._write(item)
-            if time.monotonic() - last >= FLUSH_S:
-                self.w.flush()
-                last = time.monotonic()
+        try:
+            while True:
+                try:
+                    item = self.q.get(timeout=FLUSH_S)
+                except queue.Empty:
+                    item = None
+                if item == "close":
+                    break
+                if item is not None:
+                    self._write(item)
+                if time.monotonic() - last >= FLUSH_S:
+                    self.w.flush()  # to the OS: a full disk shows within FLUSH_S
+                    last = time.monotonic()
+        except Exception as e:  # noqa: BLE001 - the session must outlive its log
+            self._fail(e)
 
     def close(self) -> None:
+        """Write what is queued, finish the file, flush and fsync it, and close it. Never
+        raises: a failure goes to :attr:`error`. Safe to call again, and after a failure."""
+        with self._lock:
+            if self._closed:
+                return
+            self._closed = True
         self.q.put("close")
-        self.thread.join()
-        while True:
-            try:
-                item = self.q.get_nowait()
-            except queue.Empty:
-                break
-            if item != "close":
-                self._write(item)
-        self.w.finish()
-        self.file.close()
+        self.thread.join(timeout=CLOSE_WAIT_S)
+        if self.thread.is_alive():
+            self._fail(TimeoutError(f"the writer did not finish within {CLOSE_WAIT_S:g} s"))
+            return  # it still holds the file: leave it to the OS at exit
+        try:
+            if self.error is None:
+                while True:
+                    try:
+                        item = self.q.get_nowait()
+                    except queue.Empty:
+                        break
+                    if item != "close":
+                        self._write(item)
+                self.w.finish()
+                self.file.flush()
+                os.fsync(self.file.fileno())
+        except Exception as e:  # noqa: BLE001 - closing must not end the session's summary
+            self._fail(e)
+        try:
+            self.file.close()
+        except Exception as e:  # noqa: BLE001
+            self._fail(e)
+
+
+_issued: set[Path] = set()
+_issued_lock = threading.Lock()
+
+
+def default_log_path(scenario_name: str, directory: str | os.PathLike = "sessions") -> Path:
+    """``DIRECTORY/NAME-YYYYmmdd-HHMMSS-PID.mcap`` (the directory created): a name no other
+    session takes, in this process (a counter) or another (the process id), nor one whose file
+    exists.
+
+    >>> import tempfile
+    >>> d = tempfile.mkdtemp()
+    >>> default_log_path("paper-smc", d) != default_log_path("paper-smc", d)
+    True
+    """
+    d = Path(directory)
+    d.mkdir(parents=True, exist_ok=True)
+    name = re.sub(r"[^A-Za-z0-9._-]+", "_", str(scenario_name)).strip("._") or "session"
+    stem = f"{name}-{time.strftime('%Y%m%d-%H%M%S')}-{os.getpid()}"
+    with _issued_lock:
+        p, k = d / f"{stem}.mcap", 1
+        while p in _issued or p.exists():
+            k += 1
+            p = d / f"{stem}-{k}.mcap"
+        _issued.add(p)
+    return p
 
 
 def _json_values(x) -> list:
