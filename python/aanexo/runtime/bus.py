@@ -2,11 +2,18 @@
 Kvaser, slcan/CANable, gs_usb, Vector, and the ``virtual`` and ``udp_multicast`` software buses).
 
 Frames cross to the Rust tick packed as 12-byte records (``<HBx8s``: id, bus index, pad, data).
+
+A ``udp_multicast`` bus with ``hop_limit = 0`` (the default here) is a bus between processes of
+this machine: it sends and receives on the loopback interface only, so no other host can inject
+frames into it (python-can's own socket listens on every interface).
 """
 
 from __future__ import annotations
 
+import ipaddress
+import socket
 import struct
+import sys
 import threading
 import time
 import uuid
@@ -23,21 +30,104 @@ MAX_RX = 256
 REQUESTS = (0x141, 0x160)  # 0x140 + id: where requests go
 
 
+LOOPBACK = "127.0.0.1"
+# Linux socket options the socket module may not name.
+IP_MULTICAST_ALL = getattr(socket, "IP_MULTICAST_ALL", 49)
+SO_BINDTODEVICE = getattr(socket, "SO_BINDTODEVICE", 25)
+SO_TIMESTAMPNS = 35  # as python-can's udp_multicast bus asks for its receive time stamps
+
+
 def open_bus(b: Bus, where: str = "bus") -> can.BusABC:
-    """A python-can bus for a rig's ``[bus]``; a failure is a :class:`RigError` in one line."""
+    """A python-can bus for a rig's ``[bus]``; a failure is a :class:`RigError` in one line.
+
+    A ``udp_multicast`` bus with ``hop_limit = 0`` is kept on this machine's loopback interface
+    (:func:`restrict_to_loopback`); it needs an IPv4 group."""
     kwargs = dict(b.options)
     if b.interface not in ("virtual", "udp_multicast"):
         kwargs.setdefault("bitrate", b.bitrate)
+    local = False
     if b.interface == "udp_multicast":
         # A software bus between processes of this machine: with python-can's default hop
         # limit its datagrams would leave it. A rig that means the network must say so.
         kwargs.setdefault("hop_limit", 0)
+        local = kwargs["hop_limit"] == 0
+        if local:
+            _check_local_group(b.channel, where)
     try:
-        return can.Bus(interface=b.interface, channel=b.channel, **kwargs)
+        bus = can.Bus(interface=b.interface, channel=b.channel, **kwargs)
     except Exception as e:  # python-can raises many kinds (CanError, OSError, ImportError, ...)
         raise RigError(
             f"{where}: cannot open {b.interface} channel {b.channel}: {str(e).splitlines()[0]}"
         ) from None
+    if local:
+        try:
+            restrict_to_loopback(bus)
+        except Exception as e:  # noqa: BLE001 - refuse the bus rather than leave it open
+            bus.shutdown()
+            raise RigError(
+                f"{where}: cannot keep udp_multicast channel {b.channel} on the loopback "
+                f"interface: {str(e).splitlines()[0]}"
+            ) from None
+    return bus
+
+
+def _check_local_group(channel, where: str) -> None:
+    try:
+        group = ipaddress.ip_address(str(channel))
+    except ValueError:
+        group = None
+    if isinstance(group, ipaddress.IPv6Address):
+        raise RigError(
+            f"{where}: udp_multicast channel {channel}: an IPv6 group cannot be kept on this "
+            "machine (hop_limit = 0); use an IPv4 group such as 239.74.163.2, or give "
+            "options = { hop_limit = 1 } for a bus on the network"
+        )
+    if group is None or not group.is_multicast:
+        raise RigError(
+            f"{where}: udp_multicast channel {channel}: expected an IPv4 multicast group "
+            "(224.0.0.0/4, such as 239.74.163.2)"
+        )
+
+
+def restrict_to_loopback(bus: can.BusABC) -> None:
+    """Replace a python-can IPv4 ``udp_multicast`` bus's socket (bound to every interface and
+    joined on the default one) by one that sends and receives on the loopback interface only:
+    bound to the group's address (no unicast datagram reaches it), joined on 127.0.0.1 with
+    ``IP_MULTICAST_ALL`` off (no group joined elsewhere on the host reaches it), sending through
+    127.0.0.1 with a TTL of 0, and on Linux bound to the device ``lo``."""
+    mc = getattr(bus, "_multicast", None)
+    old = getattr(mc, "_socket", None)
+    if mc is None or not isinstance(old, socket.socket) or old.family != socket.AF_INET:
+        raise RuntimeError("python-can's udp_multicast bus has no IPv4 socket to restrict")
+    group, port = str(mc.group), int(mc.port)
+    sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+    try:
+        sock.setsockopt(socket.SOL_SOCKET, socket.SO_REUSEADDR, 1)
+        if hasattr(socket, "SO_REUSEPORT"):
+            sock.setsockopt(socket.SOL_SOCKET, socket.SO_REUSEPORT, 1)
+        sock.setsockopt(socket.IPPROTO_IP, socket.IP_MULTICAST_TTL, 0)
+        sock.setsockopt(socket.IPPROTO_IP, socket.IP_MULTICAST_LOOP, 1)
+        sock.setsockopt(socket.IPPROTO_IP, socket.IP_MULTICAST_IF, socket.inet_aton(LOOPBACK))
+        if sys.platform.startswith("linux"):
+            sock.setsockopt(socket.IPPROTO_IP, IP_MULTICAST_ALL, 0)
+            try:
+                sock.setsockopt(socket.SOL_SOCKET, SO_BINDTODEVICE, b"lo")
+            except PermissionError:
+                pass  # before Linux 5.7 this needs CAP_NET_RAW; the rest still holds
+        if mc.timestamp_nanosecond:
+            sock.setsockopt(socket.SOL_SOCKET, SO_TIMESTAMPNS, 1)
+        sock.bind((group, port))
+        sock.setsockopt(
+            socket.IPPROTO_IP,
+            socket.IP_ADD_MEMBERSHIP,
+            socket.inet_aton(group) + socket.inet_aton(LOOPBACK),
+        )
+    except BaseException:
+        sock.close()
+        raise
+    mc._socket = sock
+    mc._last_send_timeout = None  # the new socket blocks, as python-can's did before a send
+    old.close()
 
 
 def virtual_pair(n: int) -> tuple[list[Bus], list[Bus]]:
