@@ -1,5 +1,5 @@
 //! One tick of the real-time runtime (decode the replies ▸ α-β joint state ▸ controller ▸
-//! supervisor ▸ encode the commands ▸ log row) for the paper's four motors at 250 Hz, with the
+//! supervisor ▸ encode the commands ▸ output guard ▸ log row) for the paper's four motors at 250 Hz, with the
 //! replies of simulated motors, on a moving arm. Run: `cargo bench -p aanexo-core --bench runtime`.
 
 use aanexo_core::control::{AanConfig, AanController, SlidingMode, SmcParams, Trajectory};
@@ -25,6 +25,12 @@ fn bench(c: &mut Criterion) {
     rt.start(&[0.0; 4], &[0.24; 4], &[1.0; 4], 1e6).unwrap();
     let plant = Plant::new(model, vec![], vec![]).unwrap();
     let mut sim = SimMotors::new(plant, motors, &[0.0; 4]).unwrap();
+    let echoes: Vec<Frame> = rt
+        .arm(0.0)
+        .iter()
+        .filter_map(|f| sim.handle(0.0, f))
+        .collect();
+    assert!(rt.confirm_comm_loss(&echoes).is_empty());
     // Record a second of a moving session (the elbow at 0.24 rad/s) after a warm-up: each tick's
     // time and the replies it read. The benchmark replays them into a copy of the runtime as it
     // was at the start of the second, so every benchmarked tick sees a moving arm.
@@ -55,7 +61,7 @@ fn bench(c: &mut Criterion) {
                 for (t, rx) in &ticks {
                     std::hint::black_box(rt.tick(*t, rx, &[], &[], false).len());
                 }
-                assert_eq!(rt.row()[2], 1.0, "still running");
+                assert_eq!(rt.state(), aanexo_core::hw::State::Run, "still running");
             },
             BatchSize::SmallInput,
         )

@@ -28,9 +28,12 @@ pub fn run(
     let mut inbox: Vec<(f64, Frame)> = Vec::new();
     let mut rx: Vec<Frame> = Vec::new();
     let mut emg_pos = 0;
-    for f in rt.start_frames() {
-        sim.handle(0.0, &f);
-    }
+    let echoes: Vec<Frame> = rt
+        .arm(0.0)
+        .iter()
+        .filter_map(|f| sim.handle(0.0, f))
+        .collect();
+    rt.confirm_comm_loss(&echoes);
     for k in 0..max_ticks {
         let t = k as f64 * dt;
         rx.clear();
@@ -150,15 +153,123 @@ mod tests {
         assert!(worst < 0.05, "joint-4 error {worst}");
         assert_eq!(rt.cause(), Cause::EndOfTrajectory);
         assert_eq!(rt.state(), State::Off);
-        // The stop: no torque step larger than twice the ramp's slope.
+        // The stop: no torque step beyond the slew limit (9 N·m in 50 ms), and the torque
+        // falls away only at the rest pose (the zero pose: the arm hanging).
         let tau = col(&rows, width, base + 4 * n + 3);
-        let stop_k = (rt.end_time() * 250.0) as usize;
-        let worst = tau[stop_k - 1..]
+        let phase = col(&rows, width, 4);
+        let worst = tau
             .windows(2)
             .map(|w| (w[1] - w[0]).abs())
             .fold(0.0, f64::max);
-        assert!(worst <= 2.0 * 9.0 / 250.0 + 1e-9, "step {worst}");
+        assert!(worst <= 9.0 / 0.05 / 250.0 + 1e-9, "step {worst}");
         assert_eq!(*tau.last().unwrap(), 0.0);
+        let ramp = phase
+            .iter()
+            .position(|&p| p == 2.0)
+            .expect("the torque ramp");
+        let lowering = phase.iter().position(|&p| p == 1.0).unwrap();
+        assert!(
+            q[lowering] > 0.3,
+            "the stop began with the forearm raised: {}",
+            q[lowering]
+        );
+        assert!(q[ramp].abs() <= 2f64.to_radians(), "ramp from {}", q[ramp]);
+    }
+
+    #[test]
+    fn a_frozen_fine_angle_is_caught_by_the_coarse_one() {
+        let (mut rt, mut sim) = rig(2.0);
+        let width = rt.row().len();
+        // At 4 s the elbow moves at 0.24 rad/s (14 °/s): 2° of disagreement in 0.15 s.
+        sim.set_fault(
+            3,
+            MotorFault {
+                frozen_at: 4.0,
+                ..MotorFault::default()
+            },
+        );
+        let rows = run(&mut rt, &mut sim, &[], 0.0, 3e-4, 100_000);
+        assert_eq!(rt.cause(), Cause::EncoderMismatch(3));
+        let t_off = *col(&rows, width, 0).last().unwrap();
+        assert!(t_off > 4.0 && t_off < 4.3, "{t_off}");
+    }
+
+    #[test]
+    fn no_torque_without_a_confirmed_comm_loss_timeout() {
+        let (mut rt, mut sim) = rig(2.0);
+        // The runtime's 0xB3 frames reach motors 1-3 only: motor 4 is not confirmed.
+        let echoes: Vec<Frame> = rt
+            .arm(0.0)
+            .iter()
+            .take(3)
+            .filter_map(|f| sim.handle(0.0, f))
+            .collect();
+        let problems = rt.confirm_comm_loss(&echoes);
+        assert_eq!(problems.len(), 1, "{problems:?}");
+        assert!(problems[0].contains("motor 4") && problems[0].contains("0xB3"));
+        // A tick anyway: the guard refuses, nothing but the shutdown goes out.
+        let tx = rt.tick(0.0, &[], &[], &[], false).to_vec();
+        assert!(tx.iter().all(|f| f.data[0] == 0x80), "{tx:?}");
+        assert_eq!(
+            rt.cause(),
+            Cause::Guard(3, crate::hw::supervisor::GuardKind::Unconfirmed)
+        );
+        // And an echo with another value does not confirm either.
+        let (mut rt, _) = rig(2.0);
+        let mut f = crate::hw::rmd::encode_reply(0, 1, &crate::hw::rmd::Reply::CommLoss(0));
+        f.bus = 0;
+        rt.arm(0.0);
+        let p = rt.confirm_comm_loss(&[f]);
+        assert_eq!(p.len(), 4);
+        assert!(p[0].contains("0 ms, not the 50 ms"), "{p:?}");
+    }
+
+    #[test]
+    fn a_stalled_host_sends_no_torque_after_it() {
+        let (mut rt, mut sim) = rig(2.0);
+        let echoes: Vec<Frame> = rt
+            .arm(0.0)
+            .iter()
+            .filter_map(|f| sim.handle(0.0, f))
+            .collect();
+        assert!(rt.confirm_comm_loss(&echoes).is_empty());
+        let dt = 0.004;
+        let mut rx: Vec<Frame> = Vec::new();
+        for k in 0..500 {
+            let t = k as f64 * dt;
+            // The host stops for 150 ms after 1 s; the replies queued meanwhile arrive at once.
+            let now = if k >= 250 { t + 0.15 } else { t };
+            let tx = rt.tick_at(t, now, &rx, &[], &[], false).to_vec();
+            rx.clear();
+            for f in &tx {
+                rx.extend(sim.handle(now + 3e-4, f));
+            }
+            if k == 250 {
+                assert!(tx.iter().all(|f| f.data[0] == 0x80), "{tx:?}");
+                assert_eq!(rt.cause(), Cause::HostStall(154));
+                assert_eq!(rt.state(), State::Off);
+            }
+        }
+        // A stall just under comm_loss_ms minus a tick is not one.
+        let (mut rt, mut sim) = rig(2.0);
+        let echoes: Vec<Frame> = rt
+            .arm(0.0)
+            .iter()
+            .filter_map(|f| sim.handle(0.0, f))
+            .collect();
+        rt.confirm_comm_loss(&echoes);
+        let mut tick = |t: f64, now: f64| {
+            let tx = rt.tick_at(t, now, &[], &[], &[], false).to_vec();
+            // Answered at once (the next tick reads nothing: the watchdog is not the point).
+            for f in &tx {
+                sim.handle(now, f);
+            }
+            (rt.state(), rt.cause())
+        };
+        assert_ne!(tick(0.0, 0.0).0, State::Off);
+        assert_ne!(tick(0.004, 0.0159).0, State::Off);
+        let (state, cause) = tick(0.008, 0.0159 + 0.0465);
+        assert_eq!((state, cause), (State::Off, Cause::HostStall(47)));
     }
 
     #[test]

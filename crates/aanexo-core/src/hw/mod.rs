@@ -2,11 +2,12 @@
 //! estimator ([`joint_state`]), the bus schedule and its load ([`schedule`]), the safety
 //! supervisor ([`supervisor`]), one tick of the runtime ([`runtime`]: frames in ▸ joint state ▸
 //! controller ▸ supervisor ▸ frames out ▸ log row), and simulated motors that speak the same
-//! frames ([`sim_motor`]).
+//! frames ([`sim_motor`]), and the output guard every frame passes before the bus ([`guard`]).
 //!
 //! Python does only the I/O (python-can) and the timing; everything here is allocation-free per
 //! tick.
 
+pub mod guard;
 pub mod joint_state;
 pub mod lockstep;
 pub mod rmd;
@@ -21,12 +22,25 @@ pub use schedule::Schedule;
 pub use sim_motor::{MotorFault, SimMotors};
 pub use supervisor::{Cause, SafetyConfig, State, Supervisor};
 
-/// A standard CAN frame with 8 data bytes, and the index of the bus (channel) it is on.
-#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+/// A standard CAN frame: up to 8 data bytes (`dlc` of them meaningful), and the index of the bus
+/// (channel) it is on. Every V3 frame has DLC 8; a reply with another length is not decoded.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub struct Frame {
     pub bus: u8,
     pub id: u16,
+    pub dlc: u8,
     pub data: [u8; 8],
+}
+
+impl Default for Frame {
+    fn default() -> Frame {
+        Frame {
+            bus: 0,
+            id: 0,
+            dlc: 8,
+            data: [0; 8],
+        }
+    }
 }
 
 /// One motor of the rig, as the runtime needs it (the rig file, resolved).

@@ -74,6 +74,7 @@ pub fn request(bus: u8, id: u8, cmd: u8) -> Frame {
     Frame {
         bus,
         id: REQUEST_BASE + id as u16,
+        dlc: 8,
         data,
     }
 }
@@ -128,7 +129,10 @@ pub enum Reply {
     Status1(Status1),
     /// 0xB5: the motor's model, ASCII in DATA[1..7].
     Model([u8; 7]),
-    /// 0x80, 0x81, 0x77, 0x78, 0xB3 and anything else the runtime only needs acknowledged.
+    /// 0xB3's echo: the comm-loss timeout the motor took, ms (the manual's reply repeats the
+    /// request's data).
+    CommLoss(u32),
+    /// 0x80, 0x81, 0x77, 0x78 and anything else the runtime only needs acknowledged.
     Echo(u8),
 }
 
@@ -162,11 +166,15 @@ fn i16_at(d: &[u8; 8], k: usize) -> i16 {
     i16::from_le_bytes([d[k], d[k + 1]])
 }
 
-/// Decode a V3 reply: `None` unless the frame comes from `0x240 + id`.
+/// Decode a V3 reply: `None` unless the frame comes from `0x240 + id` with all 8 data bytes (a
+/// shorter frame's missing bytes would read as zeros: an angle of 0°, no error bits).
 pub fn decode(frame: &Frame) -> Option<(u8, Reply)> {
     let Protocol::V3(id) = protocol_of(frame.id) else {
         return None;
     };
+    if frame.dlc != 8 {
+        return None;
+    }
     let d = &frame.data;
     let reply = match d[0] {
         CMD_TORQUE | CMD_STATUS2 => Reply::Feedback(
@@ -185,6 +193,7 @@ pub fn decode(frame: &Frame) -> Option<(u8, Reply)> {
             voltage: u16::from_le_bytes([d[4], d[5]]),
             errors: u16::from_le_bytes([d[6], d[7]]),
         }),
+        CMD_COMM_LOSS => Reply::CommLoss(comm_loss_of(d)),
         CMD_MODEL => {
             let mut m = [0u8; 7];
             m.copy_from_slice(&d[1..8]);
@@ -221,11 +230,16 @@ pub fn encode_reply(bus: u8, id: u8, reply: &Reply) -> Frame {
             data[0] = CMD_MODEL;
             data[1..8].copy_from_slice(&m);
         }
+        Reply::CommLoss(ms) => {
+            data[0] = CMD_COMM_LOSS;
+            data[4..8].copy_from_slice(&ms.to_le_bytes());
+        }
         Reply::Echo(c) => data[0] = c,
     }
     Frame {
         bus,
         id: REPLY_BASE + id as u16,
+        dlc: 8,
         data,
     }
 }
@@ -241,6 +255,29 @@ pub fn current_for_torque(torque: f64, kt: f64) -> i16 {
     }
 }
 
+/// [`current_for_torque`] that never exceeds `limit` (N·m) in magnitude: a torque at the limit
+/// whose current rounds up is rounded toward zero instead.
+pub fn current_within(torque: f64, kt: f64, limit: f64) -> i16 {
+    let iq = current_for_torque(torque, kt);
+    if torque_for_current(iq, kt).abs() <= limit {
+        iq
+    } else {
+        let cap = (limit / kt / CURRENT_LSB_A)
+            .floor()
+            .clamp(0.0, i16::MAX as f64) as i16;
+        if iq < 0 {
+            -cap
+        } else {
+            cap
+        }
+    }
+}
+
+/// The data bytes of 0xB3's echo carry the timeout that the motor took (ms).
+pub fn comm_loss_of(data: &[u8; 8]) -> u32 {
+    u32::from_le_bytes([data[4], data[5], data[6], data[7]])
+}
+
 /// The output torque of a 0xA1 current (0.01 A) through `kt`.
 pub fn torque_for_current(iq: i16, kt: f64) -> f64 {
     iq as f64 * CURRENT_LSB_A * kt
@@ -251,7 +288,12 @@ mod tests {
     use super::*;
 
     fn frame(id: u16, data: [u8; 8]) -> Frame {
-        Frame { bus: 0, id, data }
+        Frame {
+            bus: 0,
+            id,
+            dlc: 8,
+            data,
+        }
     }
 
     #[test]
@@ -326,6 +368,10 @@ mod tests {
             [0xB3, 0, 0, 0, 0x32, 0, 0, 0]
         );
         assert_eq!(comm_loss_request(0, 1, 0x01020304).data[4..], [4, 3, 2, 1]);
+        // Its echo carries the value the motor took.
+        let echo = frame(0x241, [0xB3, 0, 0, 0, 0x32, 0, 0, 0]);
+        assert_eq!(decode(&echo), Some((1, Reply::CommLoss(50))));
+        assert_eq!(encode_reply(0, 1, &Reply::CommLoss(50)), echo);
     }
 
     #[test]
@@ -351,5 +397,26 @@ mod tests {
         assert_eq!(current_for_torque(1e9, kt), i16::MAX);
         assert_eq!(current_for_torque(f64::NAN, kt), 0);
         assert!((torque_for_current(431, kt) - 9.0079).abs() < 1e-12);
+        // 9 N·m rounds to 431 LSB = 9.0079 N·m: over a 9 N·m limit. Within it, 430.
+        assert_eq!(current_within(9.0, kt, 9.0), 430);
+        assert_eq!(current_within(-9.0, kt, 9.0), -430);
+        assert_eq!(current_within(-50.0, kt, 9.0), -430);
+        assert_eq!(current_within(1.0, kt, 9.0), current_for_torque(1.0, kt));
+        for k in 0..2000 {
+            let tau = -10.0 + k as f64 * 0.01;
+            let lim = 3.3;
+            let iq = current_within(tau.clamp(-lim, lim), kt, lim);
+            assert!(torque_for_current(iq, kt).abs() <= lim, "{tau}");
+        }
+    }
+
+    #[test]
+    fn a_short_frame_is_not_decoded() {
+        let mut r = frame(0x241, [0x9A, 0x32, 0, 1, 0xE5, 0x01, 0x04, 0x00]);
+        assert!(decode(&r).is_some());
+        r.dlc = 6; // the error bits would be missing
+        assert_eq!(decode(&r), None);
+        r.dlc = 0;
+        assert_eq!(decode(&r), None);
     }
 }

@@ -1,11 +1,22 @@
 //! One tick of the real-time runtime, everything numeric in one call:
-//! reply frames ▸ joint state (direction, zero offset, unwrapping, α-β velocity) ▸ the
-//! assist-as-needed controller ▸ the supervisor ▸ command frames ▸ one log row.
+//! the host-stall check ▸ reply frames ▸ joint state (direction, zero offset, unwrapping, α-β
+//! velocity) and the encoder cross-check ▸ the assist-as-needed controller ▸ the supervisor ▸
+//! command frames ▸ the output guard ▸ one log row.
 //!
 //! The feedback a tick uses is the replies to the previous tick's requests: one tick of delay, as
 //! on a real bus. The caller (Python) only moves frames and keeps time; nothing here allocates
 //! after [`Runtime::new`].
+//!
+//! Time comes in twice: `t`, the tick's place on the session's schedule (the trajectory, the
+//! ramps), and `now`, when the tick really began on the monotonic clock. The watchdog and the
+//! host-stall check use `now`: a tick that begins more than `comm_loss_ms` minus one tick after
+//! the last commands went out (a stalled host: the motors' 0xB3 protection may already have
+//! switched them off) sends no torque, only the shutdown, and is category 0. The comm-loss
+//! timeout is written by [`Runtime::arm`] immediately before the first tick, and every motor's
+//! echo must confirm it ([`Runtime::confirm_comm_loss`]) before the output guard lets a torque
+//! command through.
 
+use super::guard::OutputGuard;
 use super::joint_state::{unwrap, JointEstimator};
 use super::rmd::{self, Reply};
 use super::schedule::Schedule;
@@ -13,7 +24,13 @@ use super::supervisor::{Cause, Observation, SafetyConfig, State, Supervisor};
 use super::{Frame, MotorConfig};
 use crate::control::AanController;
 use crate::dynamics::{gravity, Data};
-use crate::model::Model;
+use crate::model::{Limits, Model};
+
+/// The 0xA1 reply's 1° angle and the 0x92 angle may differ by this much (degrees) before the
+/// encoder is taken for frozen or slipping.
+pub const ENCODER_AGREEMENT_DEG: f64 = 2.0;
+/// Status replies this many ticks after the brake release say whether it took.
+const BRAKE_SETTLE_TICKS: u64 = 3;
 
 /// Everything the runtime needs besides the controller (the rig, resolved).
 #[derive(Clone, Debug)]
@@ -25,6 +42,9 @@ pub struct RuntimeConfig {
     pub schedule: Schedule,
     /// Bandwidth of the joint-state filter, Hz ([`JointEstimator`]).
     pub velocity_bandwidth_hz: f64,
+    /// The joint limits in force, per joint (the model's and the subject's, the tightest of
+    /// each); `None`: the model's.
+    pub limits: Option<Vec<Limits>>,
 }
 
 impl RuntimeConfig {
@@ -41,15 +61,22 @@ impl RuntimeConfig {
                 status_every: 4,
             },
             velocity_bandwidth_hz: 25.0,
+            limits: None,
         }
     }
 }
 
-/// The per-tick scalars of the log row; then, per joint, [`ROW_JOINT`].
-pub const ROW_SCALARS: [&str; 15] = [
+/// The per-tick scalars of the log row; then, per joint, [`ROW_JOINT`]. `now` is when the tick
+/// began (monotonic, s since the loop's start), `stop_phase` the controlled stop's phase
+/// (1 lowering, 2 ramping the torque out), `slew` the joints the slew limit held back (bit
+/// `j − 1`).
+pub const ROW_SCALARS: [&str; 18] = [
     "t",
+    "now",
     "tick",
     "state",
+    "stop_phase",
+    "slew",
     "cause",
     "cause_index",
     "lambda",
@@ -115,6 +142,13 @@ pub struct Runtime {
     off_sent: bool,
     tau_ctrl: Vec<f64>,
     nan_at: f64,
+    guard: OutputGuard,
+    /// When the last commands went out (`now`), s; NaN before [`Runtime::arm`].
+    last_tx_now: f64,
+    fine_deg: Vec<Option<f64>>,
+    coarse_fresh: Vec<Option<f64>>,
+    brake_locked: Vec<bool>,
+    brake_release_tick: u64,
 }
 
 impl Runtime {
@@ -134,7 +168,8 @@ impl Runtime {
                 cfg.n_buses
             ));
         }
-        cfg.schedule.validate()?;
+        cfg.schedule.prove(n)?;
+        cfg.safety.validate_rate(cfg.schedule.rate_hz)?;
         let mut lookup = vec![[-1i8; 33]; cfg.n_buses];
         let mut motor_of_joint = vec![usize::MAX; n];
         for (m, mc) in cfg.motors.iter().enumerate() {
@@ -171,12 +206,30 @@ impl Runtime {
         let est = (0..n)
             .map(|_| JointEstimator::new(dt, cfg.velocity_bandwidth_hz))
             .collect::<Result<Vec<_>, _>>()?;
-        let limits: Vec<_> = model.links.iter().map(|l| l.limits).collect();
+        let limits: Vec<Limits> = match &cfg.limits {
+            Some(l) if l.len() == n => l.clone(),
+            Some(l) => {
+                return Err(format!(
+                    "limits: the model has {n} joints, got limits for {}",
+                    l.len()
+                ))
+            }
+            None => model.links.iter().map(|l| l.limits).collect(),
+        };
         let mut tau_limit = vec![0.0; n];
+        let mut slew = vec![0.0; n];
         for mc in &cfg.motors {
             tau_limit[mc.joint] = limits[mc.joint].effort.min(mc.rated_torque);
+            slew[mc.joint] = mc.rated_torque / cfg.safety.torque_slew_s;
         }
-        let sup = Supervisor::new(cfg.safety.clone(), limits, tau_limit)?;
+        let guard = OutputGuard::new(
+            cfg.motors.clone(),
+            tau_limit.clone(),
+            slew.clone(),
+            cfg.safety.lower_speed,
+            dt,
+        );
+        let sup = Supervisor::new(cfg.safety.clone(), limits, tau_limit, slew, dt)?;
         let data = Data::new(&model);
         Ok(Runtime {
             ctrl,
@@ -204,6 +257,12 @@ impl Runtime {
             off_sent: false,
             tau_ctrl: vec![0.0; n],
             nan_at: f64::INFINITY,
+            guard,
+            last_tx_now: f64::NAN,
+            fine_deg: vec![None; n],
+            coarse_fresh: vec![None; n],
+            brake_locked: vec![false; n],
+            brake_release_tick: 1,
             cfg,
         })
     }
@@ -273,6 +332,11 @@ impl Runtime {
         self.sup.request(cause);
     }
 
+    /// The supervisor (its limits, rest pose, phase).
+    pub fn supervisor(&self) -> &Supervisor {
+        &self.sup
+    }
+
     /// The sEMG values a sample the controller takes (one per channel).
     pub fn emg_channels(&self) -> usize {
         self.ctrl.channels()
@@ -291,26 +355,41 @@ impl Runtime {
         &self.ctrl
     }
 
-    /// The frames that switch every motor off: 0x80, then 0x78 for motors with a brake.
+    /// The frames that switch every motor off: 0x78 to motors with a brake (it holds the limb),
+    /// then 0x80 to every motor.
     pub fn shutdown_frames(&self) -> Vec<Frame> {
         let mut v: Vec<Frame> = self
             .cfg
             .motors
             .iter()
-            .map(|m| rmd::request(m.bus, m.can_id, rmd::CMD_SHUTDOWN))
+            .filter(|m| m.brake)
+            .map(|m| rmd::request(m.bus, m.can_id, rmd::CMD_BRAKE_LOCK))
             .collect();
         v.extend(
             self.cfg
                 .motors
                 .iter()
-                .filter(|m| m.brake)
-                .map(|m| rmd::request(m.bus, m.can_id, rmd::CMD_BRAKE_LOCK)),
+                .map(|m| rmd::request(m.bus, m.can_id, rmd::CMD_SHUTDOWN)),
         );
         v
     }
 
-    /// The frames sent once before the first tick: the comm-loss timeout (0xB3) to every motor.
-    pub fn start_frames(&self) -> Vec<Frame> {
+    fn push_shutdown(&mut self) {
+        for mc in self.cfg.motors.iter().filter(|m| m.brake) {
+            self.tx
+                .push(rmd::request(mc.bus, mc.can_id, rmd::CMD_BRAKE_LOCK));
+        }
+        for mc in &self.cfg.motors {
+            self.tx
+                .push(rmd::request(mc.bus, mc.can_id, rmd::CMD_SHUTDOWN));
+        }
+    }
+
+    /// The comm-loss timeout (0xB3) for every motor, to be sent at `now` (monotonic s, the
+    /// loop's clock), immediately before the first tick: from then on the first tick must begin
+    /// within `comm_loss_ms` minus a tick.
+    pub fn arm(&mut self, now: f64) -> Vec<Frame> {
+        self.last_tx_now = now;
         self.cfg
             .motors
             .iter()
@@ -318,8 +397,58 @@ impl Runtime {
             .collect()
     }
 
+    /// Read the 0xB3 echoes among `rx`: each motor whose echo carries the timeout written is
+    /// confirmed (the output guard lets its torque commands through). Returns one line per
+    /// motor still unconfirmed (empty: all are).
+    pub fn confirm_comm_loss(&mut self, rx: &[Frame]) -> Vec<String> {
+        let want = self.cfg.safety.comm_loss_ms;
+        let mut seen: Vec<Option<u32>> = vec![None; self.cfg.motors.len()];
+        for f in rx {
+            let Some((id, Reply::CommLoss(ms))) = rmd::decode(f) else {
+                continue;
+            };
+            if let Some(m) = self.motor_index(f.bus, id) {
+                if ms == want {
+                    self.guard.confirm(m);
+                }
+                seen[m] = Some(ms);
+            }
+        }
+        self.cfg
+            .motors
+            .iter()
+            .enumerate()
+            .filter(|(m, _)| !self.guard.confirmed(*m))
+            .map(|(m, mc)| {
+                let who = format!(
+                    "motor {} (joint {}, CAN id {})",
+                    m + 1,
+                    mc.joint + 1,
+                    mc.can_id
+                );
+                match seen[m] {
+                    Some(ms) => format!(
+                        "{who}: its 0xB3 echo says a comm-loss timeout of {ms} ms, not the {want} \
+                         ms written: its protection is not what the rig says"
+                    ),
+                    None => format!(
+                        "{who}: no 0xB3 echo: its comm-loss protection (a dead host leaves it \
+                         without torque) is not confirmed"
+                    ),
+                }
+            })
+            .collect()
+    }
+
+    fn motor_index(&self, bus: u8, id: u8) -> Option<usize> {
+        let m = *self.lookup.get(bus as usize)?.get(id as usize)?;
+        (m >= 0).then_some(m as usize)
+    }
+
     fn decode(&mut self, rx: &[Frame]) {
         self.fresh.fill(None);
+        self.fine_deg.fill(None);
+        self.coarse_fresh.fill(None);
         for f in rx {
             let Some((id, reply)) = rmd::decode(f) else {
                 continue;
@@ -335,7 +464,7 @@ impl Runtime {
             self.pending_since[m] = f64::NAN;
             let mc = &self.cfg.motors[m];
             match reply {
-                Reply::Feedback(_, fb) => {
+                Reply::Feedback(cmd, fb) => {
                     self.iq_meas[m] = fb.iq;
                     let prev = self.coarse_deg[m];
                     let raw = fb.angle as f64 * rmd::COARSE_ANGLE_LSB_DEG;
@@ -344,19 +473,40 @@ impl Runtime {
                     } else {
                         raw
                     };
+                    if cmd == rmd::CMD_TORQUE {
+                        self.coarse_fresh[m] = Some(raw);
+                    }
                 }
                 Reply::MultiTurnAngle(a) => {
-                    self.fresh[m] = Some(mc.joint_angle(a as f64 * rmd::FINE_ANGLE_LSB_DEG));
+                    let deg = a as f64 * rmd::FINE_ANGLE_LSB_DEG;
+                    self.fine_deg[m] = Some(deg);
+                    self.fresh[m] = Some(mc.joint_angle(deg));
                 }
-                Reply::Status1(s) => self.errors[m] = s.errors,
-                Reply::Model(_) | Reply::Echo(_) => {}
+                Reply::Status1(s) => {
+                    self.errors[m] = s.errors;
+                    if mc.brake && self.tick >= self.brake_release_tick + BRAKE_SETTLE_TICKS {
+                        self.brake_locked[m] = !s.brake_released;
+                    }
+                }
+                Reply::Model(_) | Reply::CommLoss(_) | Reply::Echo(_) => {}
             }
         }
     }
 
-    /// One tick at session time `t` with the frames received since the last one, the sEMG
-    /// samples that arrived (with their time stamps in `emg_t`, or none), and whether this tick
-    /// missed its deadline. Returns the frames to send now; [`Runtime::row`] holds the log row.
+    /// The first motor whose 0xA1 angle (1°) and 0x92 angle (0.01°), both of this tick,
+    /// disagree by more than [`ENCODER_AGREEMENT_DEG`], compared modulo a turn (the 1° field
+    /// may wrap).
+    fn encoder_mismatch(&self) -> Option<usize> {
+        (0..self.dof()).find(|&m| match (self.coarse_fresh[m], self.fine_deg[m]) {
+            (Some(c), Some(f)) => {
+                let d = c - f;
+                (d - 360.0 * (d / 360.0).round()).abs() > ENCODER_AGREEMENT_DEG
+            }
+            _ => false,
+        })
+    }
+
+    /// [`Runtime::tick_at`] with the clock on the schedule (`now = t`): lock-step runs, tests.
     pub fn tick(
         &mut self,
         t: f64,
@@ -365,13 +515,43 @@ impl Runtime {
         emg_t: &[f64],
         late: bool,
     ) -> &[Frame] {
+        self.tick_at(t, t, rx, emg, emg_t, late)
+    }
+
+    /// One tick at session time `t`, begun at `now` (monotonic, s, the clock [`Runtime::arm`]
+    /// was given), with the frames received since the last one, the sEMG samples that arrived
+    /// (with their time stamps in `emg_t`, or none), and whether this tick missed its deadline.
+    /// Returns the frames to send now; [`Runtime::row`] holds the log row.
+    pub fn tick_at(
+        &mut self,
+        t: f64,
+        now: f64,
+        rx: &[Frame],
+        emg: &[f64],
+        emg_t: &[f64],
+        late: bool,
+    ) -> &[Frame] {
         self.tx.clear();
+        let dt = 1.0 / self.cfg.schedule.rate_hz;
+        // The host stalled: the motors may have switched themselves off. No torque, ever again.
+        let gap = now - self.last_tx_now;
+        if self.sup.state() != State::Off && gap > self.cfg.safety.comm_loss_ms as f64 * 1e-3 - dt {
+            self.sup.fault(Cause::HostStall(
+                (gap * 1e3).round().min(u32::MAX as f64) as u32
+            ));
+        }
         self.decode(rx);
+        if let Some(m) = self.encoder_mismatch() {
+            self.sup.fault(Cause::EncoderMismatch(m));
+        }
+        if let Some(m) = self.brake_locked.iter().position(|&b| b) {
+            self.sup.fault(Cause::BrakeLocked(m));
+        }
         let n = self.dof();
         let mut late_replies = 0;
         for m in 0..n {
             let p = self.pending_since[m];
-            self.silent[m] = if p.is_nan() { 0.0 } else { t - p };
+            self.silent[m] = if p.is_nan() { 0.0 } else { now - p };
             late_replies += !p.is_nan() as u32;
             let (q, v) = self.est[m].step(self.fresh[m]);
             let j = self.cfg.motors[m].joint;
@@ -403,24 +583,13 @@ impl Runtime {
         } else {
             &[]
         };
-        let state = self.sup.command(&obs, g, &mut self.tau);
-        if state == State::Off {
-            self.iq_cmd.fill(0);
-            if !self.off_sent {
-                self.off_sent = true;
-                for mc in &self.cfg.motors {
-                    self.tx
-                        .push(rmd::request(mc.bus, mc.can_id, rmd::CMD_SHUTDOWN));
-                }
-                for mc in self.cfg.motors.iter().filter(|m| m.brake) {
-                    self.tx
-                        .push(rmd::request(mc.bus, mc.can_id, rmd::CMD_BRAKE_LOCK));
-                }
-            }
-        } else {
+        let mut state = self.sup.command(&obs, g, &mut self.tau);
+        if state != State::Off {
             let sched = self.cfg.schedule;
+            let limits = self.sup.torque_limits();
             for (m, mc) in self.cfg.motors.iter().enumerate() {
-                let iq = rmd::current_for_torque(mc.direction * self.tau[mc.joint], mc.kt);
+                let lim = limits[mc.joint];
+                let iq = rmd::current_within(mc.direction * self.tau[mc.joint], mc.kt, lim);
                 self.iq_cmd[mc.joint] = iq;
                 self.tx.push(rmd::torque_request(mc.bus, mc.can_id, iq));
                 if sched.fine(self.tick, m, n) {
@@ -432,13 +601,32 @@ impl Runtime {
                         .push(rmd::request(mc.bus, mc.can_id, rmd::CMD_STATUS1));
                 }
                 // A brake is released once holding torque has been commanded.
-                if mc.brake && self.tick == 1 {
+                if mc.brake && self.tick == self.brake_release_tick {
                     self.tx
                         .push(rmd::request(mc.bus, mc.can_id, rmd::CMD_BRAKE_RELEASE));
                 }
                 if self.pending_since[m].is_nan() {
-                    self.pending_since[m] = t;
+                    self.pending_since[m] = now;
                 }
+            }
+            let stopping = state == State::Stopping;
+            if let Err((m, kind)) = self.guard.check(t, &self.tx, stopping, &self.qd) {
+                self.sup.fault(Cause::Guard(m, kind));
+                self.tx.clear();
+                state = State::Off;
+            } else {
+                self.sup.torque_sent();
+                self.last_tx_now = now;
+            }
+        }
+        if state == State::Off {
+            self.iq_cmd.fill(0);
+            self.tau.fill(0.0);
+            if !self.off_sent {
+                self.off_sent = true;
+                self.push_shutdown();
+                // The guard sees the shutdown too: nothing but it passes from now on.
+                let _ = self.guard.check(t, &self.tx, false, &self.qd);
             }
         }
         let (cause, index) = self.sup.cause().code();
@@ -456,8 +644,11 @@ impl Runtime {
         let r = &mut self.row;
         r[..ROW_SCALARS.len()].copy_from_slice(&[
             t,
+            now,
             self.tick as f64,
             state as u8 as f64,
+            self.sup.phase() as u8 as f64,
+            self.sup.slew_bits() as f64,
             cause as f64,
             index as f64,
             out.lambda,

@@ -3,9 +3,12 @@
 //! Every tick each motor gets its torque command (0xA1, whose reply carries the current, the 1 dps
 //! speed and the 1° angle). The fine angle (0x92, 0.01°) is polled every `fine_every` ticks per
 //! motor, spread round-robin over the motors; the status (0x9A, the error bits) of one motor every
-//! `status_every` ticks, round-robin, in the place of that motor's fine poll (so a status read
-//! never adds a frame to a tick; the joint-state filter predicts over the skipped angle). Each
-//! request has one reply.
+//! `status_every` ticks, round-robin, as a request of its own: a status read never takes a fine
+//! poll's place (a schedule where it did left some motors without a fine angle for good, their
+//! joint state only predicting). [`Schedule::prove`] checks, over the whole repeating pattern,
+//! that every motor gets a fine angle at least every `fine_every` ticks and a status read at
+//! least every `status_every · motors` ticks; a schedule that fails is refused. Each request has
+//! one reply.
 //!
 //! A standard frame with 8 data bytes is 111 bits on the wire with its interframe space, and up to
 //! 135 with worst-case bit stuffing (HARDWARE.md). The load of a bus is the bits of its busiest
@@ -58,10 +61,10 @@ impl Schedule {
         Ok(())
     }
 
-    /// Poll motor `m`'s fine angle (of `n` motors) at tick `k`?
+    /// Poll motor `m`'s fine angle at tick `k`?
     #[inline]
-    pub fn fine(&self, k: u64, m: usize, n: usize) -> bool {
-        (k + m as u64) % self.fine_every as u64 == 0 && !self.status(k, m, n)
+    pub fn fine(&self, k: u64, m: usize, _n: usize) -> bool {
+        (k + m as u64) % self.fine_every as u64 == 0
     }
 
     /// Read motor `m`'s status (of `n` motors) at tick `k`?
@@ -76,11 +79,71 @@ impl Schedule {
         1 + self.fine(k, m, n) as usize + self.status(k, m, n) as usize
     }
 
+    /// The pattern repeats every lcm(fine_every, status_every · n) ticks.
+    fn cycle(&self, n: usize) -> u64 {
+        lcm(self.fine_every, self.status_every * n.max(1)).min(1 << 20) as u64
+    }
+
+    /// `Err` naming the motor unless, over two whole cycles of the pattern, every one of `n`
+    /// motors gets a fine angle at least every `fine_every` ticks and a status read at least
+    /// every `status_every · n` ticks.
+    pub fn prove(&self, n: usize) -> Result<(), String> {
+        self.validate()?;
+        self.prove_rule(n, |k, m| self.fine(k, m, n), |k, m| self.status(k, m, n))
+    }
+
+    /// [`Schedule::prove`] for any polling rule (`fine(k, m)`, `status(k, m)`).
+    fn prove_rule(
+        &self,
+        n: usize,
+        fine: impl Fn(u64, usize) -> bool,
+        status: impl Fn(u64, usize) -> bool,
+    ) -> Result<(), String> {
+        let cycle = self.cycle(n);
+        let bounds = [
+            self.fine_every as u64,
+            (self.status_every * n.max(1)) as u64,
+        ];
+        let what = ["a fine angle (0x92)", "a status read (0x9A)"];
+        for m in 0..n {
+            for (kind, polled) in [&fine as &dyn Fn(u64, usize) -> bool, &status]
+                .into_iter()
+                .enumerate()
+            {
+                // The longest wait, counting from the start of the session.
+                let (mut last, mut gap) = (0u64, 0u64);
+                for k in 0..2 * cycle {
+                    if polled(k, m) {
+                        gap = gap.max(k - last);
+                        last = k;
+                    }
+                }
+                gap = gap.max(2 * cycle - last);
+                if gap > bounds[kind] {
+                    return Err(format!(
+                        "schedule: motor {} would go {} without {} (fine_every = {}, \
+                         status_every = {}: at most {} ticks allowed)",
+                        m + 1,
+                        if gap >= 2 * cycle {
+                            "all session".to_string()
+                        } else {
+                            format!("{gap} ticks")
+                        },
+                        what[kind],
+                        self.fine_every,
+                        self.status_every,
+                        bounds[kind]
+                    ));
+                }
+            }
+        }
+        Ok(())
+    }
+
     /// The load of each bus, for motors on the buses `bus_of[m]` and a bitrate per bus.
     pub fn load(&self, bus_of: &[u8], bitrates: &[f64]) -> Vec<BusLoad> {
         let n = bus_of.len();
-        // The pattern repeats every lcm(fine_every, status_every · n) ticks.
-        let cycle = lcm(self.fine_every, self.status_every * n.max(1)).min(1 << 20) as u64;
+        let cycle = self.cycle(n);
         let (nom, worst) = frame_bits(8);
         (0..bitrates.len())
             .map(|b| {
@@ -105,7 +168,7 @@ impl Schedule {
 
     /// `Err` naming the numbers when a bus's worst-case load exceeds [`MAX_LOAD`].
     pub fn check(&self, bus_of: &[u8], bitrates: &[f64]) -> Result<Vec<BusLoad>, String> {
-        self.validate()?;
+        self.prove(bus_of.len())?;
         let loads = self.load(bus_of, bitrates);
         for (b, l) in loads.iter().enumerate() {
             if l.worst > MAX_LOAD {
@@ -170,44 +233,74 @@ mod tests {
         let l = s.load(&four, &mbit)[0];
         assert!((l.frames_per_s - 8000.0).abs() < 1.0, "{l:?}");
         assert!(s.check(&four, &mbit).is_err());
-        // The default: 250 Hz, a fine angle or a status read for every motor every tick.
+        // The default: 250 Hz, a fine angle for every motor every tick, one status read every
+        // 4 ticks on top: 18 frames in the busiest tick, 61 % worst case.
         let d = Schedule {
             rate_hz: 250.0,
             fine_every: 1,
-            status_every: 1,
+            status_every: 4,
         };
         let l = d.check(&four, &mbit).unwrap()[0];
-        assert_eq!(l.peak_frames, 16);
-        assert!((l.worst - 16.0 * 135.0 / 4000.0).abs() < 1e-12, "{l:?}");
+        assert_eq!(l.peak_frames, 18);
+        assert!((l.worst - 18.0 * 135.0 / 4000.0).abs() < 1e-12, "{l:?}");
         // Two buses: two motors each.
         let l = d.check(&[0, 0, 1, 1], &[1e6, 1e6]).unwrap();
-        assert_eq!((l[0].peak_frames, l[1].peak_frames), (8, 8));
-        // 1 kHz with one motor a bus: 0xA1 and 0x92 (or 0x9A) every tick, 54 %.
+        assert_eq!((l[0].peak_frames, l[1].peak_frames), (10, 10));
+        // One motor a bus: 0xA1, 0x92 and now and then 0x9A, 6 frames in the busiest tick: 41 %
+        // at 500 Hz, 81 % at 1 kHz (refused).
+        let k = Schedule {
+            rate_hz: 500.0,
+            ..d
+        };
+        let l = k.check(&[0, 1, 2, 3], &[1e6; 4]).unwrap();
+        assert!(l.iter().all(|b| b.peak_frames == 6));
         let k = Schedule {
             rate_hz: 1000.0,
             ..d
         };
-        let l = k.check(&[0, 1, 2, 3], &[1e6; 4]).unwrap();
-        assert!(l.iter().all(|b| b.peak_frames == 4));
+        assert!(k.check(&[0, 1, 2, 3], &[1e6; 4]).is_err());
     }
 
     #[test]
     fn round_robin_covers_every_motor() {
-        let s = Schedule {
-            rate_hz: 500.0,
-            fine_every: 4,
-            status_every: 2,
-        };
-        for m in 0..4 {
-            let fine = (0..80).filter(|&k| s.fine(k, m, 4)).count();
-            let status = (0..80).filter(|&k| s.status(k, m, 4)).count();
-            assert_eq!(status, 10);
-            // A status read takes the place of a fine poll that falls on the same tick.
-            let both = (0..80)
-                .filter(|&k| (k + m as u64) % 4 == 0 && s.status(k, m, 4))
-                .count();
-            assert_eq!(fine + both, 20);
-            assert!((0..80).all(|k| !(s.fine(k, m, 4) && s.status(k, m, 4))));
+        // status_every = 1, fine_every = 4: the schedule that used to leave motors 1 and 3
+        // without a single fine angle (the status read took its place every time).
+        for (fine_every, status_every) in [(4, 1), (4, 2), (1, 4), (2, 2), (3, 1), (1, 1)] {
+            let s = Schedule {
+                rate_hz: 250.0,
+                fine_every,
+                status_every,
+            };
+            s.prove(4).unwrap();
+            for m in 0..4 {
+                let fine: Vec<u64> = (0..400).filter(|&k| s.fine(k, m, 4)).collect();
+                assert!(fine[0] < fine_every as u64, "motor {m}");
+                assert!(fine.windows(2).all(|w| w[1] - w[0] <= fine_every as u64));
+                let status = (0..400).filter(|&k| s.status(k, m, 4)).count();
+                assert!(status >= 400 / (4 * status_every) - 1, "{m}: {status}");
+            }
         }
+    }
+
+    #[test]
+    fn a_schedule_that_starves_a_motor_is_refused() {
+        // The old rule, where a status read displaced the fine poll, fails the proof.
+        let s = Schedule {
+            rate_hz: 250.0,
+            fine_every: 4,
+            status_every: 1,
+        };
+        let old = |k: u64, m: usize| (k + m as u64) % 4 == 0 && !s.status(k, m, 4);
+        let e = s.prove_rule(4, old, |k, m| s.status(k, m, 4)).unwrap_err();
+        assert!(
+            e.contains("motor 1 would go all session without a fine angle"),
+            "{e}"
+        );
+        let zero = Schedule {
+            rate_hz: 250.0,
+            fine_every: 0,
+            status_every: 1,
+        };
+        assert!(zero.prove(4).is_err());
     }
 }

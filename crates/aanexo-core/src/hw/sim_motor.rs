@@ -6,7 +6,8 @@
 //! in the 0xA1/0x9C feedback, 0.01° from 0x92, 0.01 A. The comm-loss timeout (0xB3) turns a
 //! motor off when no frame has reached it for that long. Faults can be injected per motor: from
 //! a time on it goes silent (no reply, commands lost), reports error bits (and stops executing
-//! 0xA1, as a faulted motor does), or its encoder sticks at the angle it had.
+//! 0xA1, as a faulted motor does), its encoder sticks at the angle it had (every angle it
+//! reports), or only its 0x92 angle freezes.
 //!
 //! They call themselves `X8-sim` (0xB5). Not modelled: the holding brake's mechanics (0x77/0x78 change only the reported state), 0x81's
 //! speed loop (it is acknowledged and holds zero current), temperature and voltage (constant).
@@ -23,6 +24,8 @@ pub struct MotorFault {
     pub error_at: f64,
     pub error_bits: u16,
     pub stuck_at: f64,
+    /// From then on the 0x92 multi-turn angle stays where it was (the 0xA1 angle goes on).
+    pub frozen_at: f64,
 }
 
 impl Default for MotorFault {
@@ -32,6 +35,7 @@ impl Default for MotorFault {
             error_at: f64::INFINITY,
             error_bits: 0,
             stuck_at: f64::INFINITY,
+            frozen_at: f64::INFINITY,
         }
     }
 }
@@ -46,6 +50,7 @@ struct Motor {
     brake_released: bool,
     fault: MotorFault,
     stuck_deg: Option<f64>,
+    frozen_deg: Option<f64>,
     comm_loss_tripped: bool,
 }
 
@@ -98,6 +103,7 @@ impl SimMotors {
                     brake_released: false,
                     fault: MotorFault::default(),
                     stuck_deg: None,
+                    frozen_deg: None,
                     comm_loss_tripped: false,
                 })
                 .collect(),
@@ -218,6 +224,9 @@ impl SimMotors {
             if now >= mo.fault.stuck_at && mo.stuck_deg.is_none() {
                 mo.stuck_deg = Some(deg);
             }
+            if now >= mo.fault.frozen_at && mo.frozen_deg.is_none() {
+                mo.frozen_deg = Some(deg);
+            }
             if now >= mo.fault.error_at {
                 mo.on = false;
                 mo.iq = 0;
@@ -242,7 +251,10 @@ impl SimMotors {
             }
             rmd::CMD_STATUS2 => self.feedback(m, cmd),
             rmd::CMD_MULTI_TURN_ANGLE => {
-                let (deg, _) = self.reading(m);
+                let deg = match self.motors[m].frozen_deg {
+                    Some(d) => d,
+                    None => self.reading(m).0,
+                };
                 Reply::MultiTurnAngle((deg / rmd::FINE_ANGLE_LSB_DEG).round() as i32)
             }
             rmd::CMD_STATUS1 => Reply::Status1(Status1 {
@@ -262,8 +274,8 @@ impl SimMotors {
                 Reply::Echo(cmd)
             }
             rmd::CMD_COMM_LOSS => {
-                self.motors[m].comm_loss_ms = u32::from_le_bytes([d[4], d[5], d[6], d[7]]);
-                Reply::Echo(cmd)
+                self.motors[m].comm_loss_ms = rmd::comm_loss_of(d);
+                Reply::CommLoss(self.motors[m].comm_loss_ms)
             }
             rmd::CMD_MODEL => Reply::Model(*b"X8-sim\0"),
             // 0x76 (reset) has no reply.

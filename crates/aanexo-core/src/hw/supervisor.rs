@@ -4,26 +4,61 @@
 //!  state     what the motors get                          leaves to
 //!  Enable    the controller, following the lead-in move   Run (lead-in done), Stopping, Off
 //!  Run       the controller                               Stopping, Off
-//!  Stopping  hold the pose (gravity + spring + damping),  Off (torque reached 0), Off (category 0)
-//!            the torque ramped to 0 over stop_ramp_s,
-//!            starting from the last torque, changing by
-//!            at most twice the ramp's slope a second
-//!  Off       0x80 to every motor once, then nothing       —
+//!  Stopping  the controlled stop (category 1), below      Off (at rest, torque ramped to 0),
+//!                                                         Off (category 0)
+//!  Off       0x78 to motors with a brake, 0x80 to every    —
+//!            motor, then nothing
 //!
-//!  category 0 (Off at once)                 category 1 (Stopping)
+//!  category 0 (Off at once)                 category 1 (the controlled stop)
 //!  motor silent for watchdog_ms             end of the trajectory
 //!  a motor error bit (0x9A)                 Ctrl-C or q (a second one: category 0)
-//!  a joint beyond its hard position limit   SIGTERM
+//!  a joint beyond its hard position limit   SIGTERM, SIGHUP, SIGQUIT
 //!  a non-finite torque or joint state       a joint past its soft position limit
 //!  a following error beyond its bound       a joint faster than its velocity limit
 //!  an exception or internal error           overrun_streak missed deadlines in a row
+//!  the host stalled (no frame for           the session log cannot be written
+//!    comm_loss_ms minus a tick)
+//!  0x92 and 0xA1 angles disagree by > 2°
+//!  a brake locked while driving
+//!  the controlled stop cannot be followed
+//!    or overruns its time budget
+//!  a frame the output guard refuses
 //! ```
 //!
-//! sEMG that cannot be trusted is not a stop: the controller gives full assistance.
+//! **The controlled stop** never takes the support away from a raised limb:
+//! 1. every joint's reference starts where the joint is, at its velocity, and decelerates at
+//!    [`STOP_DECEL`] to rest;
+//! 2. the reference then moves to the rig's rest pose (`[safety] rest_pose_deg`), no joint faster
+//!    than `lower_speed_dps`, under a compliant position law with gravity compensation,
+//!    `τ = g(q) + k_p (r − q) + k_d (ṙ − q̇) + ∫ k_p (r − q) dt` (the integral bounded to
+//!    [`INTEGRAL_SHARE`] of the torque limit, for the model's gravity error), within the torque
+//!    limits;
+//! 3. only with every joint within [`REST_TOLERANCE_DEG`] of the rest pose and at rest does the
+//!    torque ramp to zero over `stop_ramp_s`; then Off.
+//!
+//! A joint whose error from the stop's reference exceeds `max_following_error_deg`, or a stop
+//! that takes longer than its budget (the largest `distance / lower_speed` plus the time to
+//! decelerate, plus `stop_ramp_s`, plus 2 s), becomes category 0. A stop asked for before any
+//! torque was sent sends none: Off at once.
+//!
+//! In every state the torque changes by at most the slew limit, `rated_torque / torque_slew_s`
+//! a second per joint, so no controller setting can step the torque; the log row says when it
+//! binds. sEMG that cannot be trusted is not a stop: the controller gives full assistance.
 
 use super::rmd::{error_names, Status1};
 use super::MotorConfig;
 use crate::model::Limits;
+
+/// The controlled stop's deceleration of its reference, rad/s².
+pub const STOP_DECEL: f64 = 2.0;
+/// The rest pose is reached within this, degrees.
+pub const REST_TOLERANCE_DEG: f64 = 2.0;
+/// At rest: every joint slower than this, degrees per second.
+pub const REST_SPEED_DPS: f64 = 2.0;
+/// The controlled stop's integral term is bounded to this share of the torque limit.
+pub const INTEGRAL_SHARE: f64 = 0.3;
+/// The controlled stop's time budget beyond moving and ramping, s.
+pub const STOP_SLACK_S: f64 = 2.0;
 
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub enum State {
@@ -33,6 +68,55 @@ pub enum State {
     Off = 3,
 }
 
+/// The phase of a controlled stop (0 when not stopping).
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum StopPhase {
+    None = 0,
+    /// Decelerating, then moving to the rest pose.
+    Lower = 1,
+    /// At rest at the rest pose: the torque ramps to zero.
+    Ramp = 2,
+}
+
+/// What the output guard refused ([`super::guard`]).
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum GuardKind {
+    /// A control command to a motor whose 0xB3 echo was not confirmed.
+    Unconfirmed = 1,
+    /// A control command after the shutdown.
+    AfterOff = 2,
+    /// A current whose torque exceeds the joint's limit.
+    OverLimit = 3,
+    /// A torque step beyond the slew limit.
+    Slew = 4,
+    /// A joint moving faster than the controlled stop allows.
+    StopSpeed = 5,
+}
+
+impl GuardKind {
+    fn from_u8(k: u8) -> Option<GuardKind> {
+        use GuardKind::*;
+        Some(match k {
+            1 => Unconfirmed,
+            2 => AfterOff,
+            3 => OverLimit,
+            4 => Slew,
+            5 => StopSpeed,
+            _ => return None,
+        })
+    }
+
+    fn describe(self) -> &'static str {
+        match self {
+            GuardKind::Unconfirmed => "a torque command to a motor without a confirmed 0xB3",
+            GuardKind::AfterOff => "a torque command after the shutdown",
+            GuardKind::OverLimit => "a torque over the joint's limit",
+            GuardKind::Slew => "a torque step over the slew limit",
+            GuardKind::StopSpeed => "a joint faster than the controlled stop allows",
+        }
+    }
+}
+
 /// Why the session stops. The index is the 0-based motor or joint where one applies.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub enum Cause {
@@ -40,10 +124,12 @@ pub enum Cause {
     // Category 1.
     EndOfTrajectory,
     UserStop,
-    Terminate,
+    /// A termination signal: its number (SIGTERM 15, SIGHUP 1, SIGQUIT 3).
+    Terminate(u8),
     SoftLimit(usize),
     VelocityLimit(usize),
     OverrunStreak,
+    LogFailure,
     // Category 0.
     LostFeedback(usize),
     MotorError(usize, u16),
@@ -52,7 +138,23 @@ pub enum Cause {
     FollowingError(usize),
     Exception,
     SecondInterrupt,
+    /// The host sent nothing for this many ms (the motors' comm-loss protection may have
+    /// switched them off).
+    HostStall(u32),
+    /// Motor `m`'s 0x92 and 0xA1 angles disagree (a frozen or slipping encoder).
+    EncoderMismatch(usize),
+    /// Joint `j` cannot follow the controlled stop's reference.
+    StopNotFollowing(usize),
+    StopTimeout,
+    /// The output guard refused a frame to motor `m`.
+    Guard(usize, GuardKind),
+    /// Motor `m`'s brake is locked while the runtime drives it.
+    BrakeLocked(usize),
 }
+
+pub const SIGHUP: u8 = 1;
+pub const SIGQUIT: u8 = 3;
+pub const SIGTERM: u8 = 15;
 
 impl Cause {
     /// 0 or 1 (the IEC 60204-1 stop category); 255 for `None`.
@@ -60,8 +162,8 @@ impl Cause {
         use Cause::*;
         match self {
             None => 255,
-            EndOfTrajectory | UserStop | Terminate | SoftLimit(_) | VelocityLimit(_)
-            | OverrunStreak => 1,
+            EndOfTrajectory | UserStop | Terminate(_) | SoftLimit(_) | VelocityLimit(_)
+            | OverrunStreak | LogFailure => 1,
             _ => 0,
         }
     }
@@ -73,10 +175,11 @@ impl Cause {
             None => (0, -1),
             EndOfTrajectory => (1, -1),
             UserStop => (2, -1),
-            Terminate => (3, -1),
+            Terminate(sig) => (3, sig as i64),
             SoftLimit(j) => (4, j as i64),
             VelocityLimit(j) => (5, j as i64),
             OverrunStreak => (6, -1),
+            LogFailure => (7, -1),
             LostFeedback(m) => (10, m as i64),
             MotorError(m, bits) => (11, ((bits as i64) << 8) | m as i64),
             HardLimit(j) => (12, j as i64),
@@ -84,6 +187,12 @@ impl Cause {
             FollowingError(j) => (14, j as i64),
             Exception => (15, -1),
             SecondInterrupt => (16, -1),
+            HostStall(ms) => (17, ms as i64),
+            EncoderMismatch(m) => (18, m as i64),
+            StopNotFollowing(j) => (19, j as i64),
+            StopTimeout => (20, -1),
+            Guard(m, kind) => (21, ((kind as i64) << 8) | m as i64),
+            BrakeLocked(m) => (22, m as i64),
         }
     }
 
@@ -94,10 +203,11 @@ impl Cause {
             0 => None,
             1 => EndOfTrajectory,
             2 => UserStop,
-            3 => Terminate,
+            3 => Terminate(if index < 0 { SIGTERM } else { index as u8 }),
             4 => SoftLimit(i),
             5 => VelocityLimit(i),
             6 => OverrunStreak,
+            7 => LogFailure,
             10 => LostFeedback(i),
             11 => MotorError(i & 0xFF, (index >> 8) as u16),
             12 => HardLimit(i),
@@ -105,6 +215,12 @@ impl Cause {
             14 => FollowingError(i),
             15 => Exception,
             16 => SecondInterrupt,
+            17 => HostStall(i as u32),
+            18 => EncoderMismatch(i),
+            19 => StopNotFollowing(i),
+            20 => StopTimeout,
+            21 => Guard(i & 0xFF, GuardKind::from_u8((index >> 8) as u8)?),
+            22 => BrakeLocked(i),
             _ => return Option::None,
         })
     }
@@ -116,10 +232,15 @@ impl Cause {
             None => "none".into(),
             EndOfTrajectory => "end of the trajectory".into(),
             UserStop => "stop requested (Ctrl-C or q)".into(),
-            Terminate => "SIGTERM".into(),
+            Terminate(SIGHUP) => "SIGHUP (the terminal or SSH session closed)".into(),
+            Terminate(SIGQUIT) => "SIGQUIT".into(),
+            Terminate(_) => "SIGTERM".into(),
             SoftLimit(j) => format!("joint {} past its soft position limit", j + 1),
             VelocityLimit(j) => format!("joint {} faster than its velocity limit", j + 1),
             OverrunStreak => "the loop missed its deadline too many times in a row".into(),
+            LogFailure => {
+                "the session can no longer be recorded (the log cannot be written)".into()
+            }
             LostFeedback(m) => format!("motor {} silent (lost feedback)", m + 1),
             MotorError(m, bits) => format!(
                 "motor {} reports an error: {}",
@@ -131,6 +252,19 @@ impl Cause {
             FollowingError(j) => format!("joint {} following error beyond its bound", j + 1),
             Exception => "an exception in the loop".into(),
             SecondInterrupt => "a second Ctrl-C during the controlled stop".into(),
+            HostStall(ms) => format!(
+                "host stalled {ms} ms: the motors' comm-loss protection may have switched them \
+                 off; no torque sent after it"
+            ),
+            EncoderMismatch(m) => format!(
+                "motor {}: its 0x92 and 0xA1 angles disagree by more than 2° (a frozen or \
+                 slipping encoder)",
+                m + 1
+            ),
+            StopNotFollowing(j) => format!("joint {} cannot follow the controlled stop", j + 1),
+            StopTimeout => "the controlled stop overran its time budget".into(),
+            Guard(m, kind) => format!("output guard: {} (motor {})", kind.describe(), m + 1),
+            BrakeLocked(m) => format!("motor {}: its brake is locked while driving", m + 1),
         }
     }
 }
@@ -144,20 +278,28 @@ pub struct SafetyConfig {
     pub comm_loss_ms: u32,
     /// The controlled stop ramps the torque to zero over this time (s).
     pub stop_ramp_s: f64,
-    /// The soft position limits sit this far inside the model's (hard) limits (rad).
+    /// The soft position limits sit this far inside the (hard) limits (rad).
     pub soft_margin: f64,
     /// A following error `|q − q_d|` beyond this is category 0 (rad).
     pub max_following_error: f64,
     /// This many missed deadlines in a row is category 1.
     pub overrun_streak: u32,
-    /// Hold stiffness (N·m/rad) and damping (N·m·s/rad) of the controlled stop.
+    /// Stiffness (N·m/rad) and damping (N·m·s/rad) of the controlled stop's position law.
     pub hold_kp: f64,
     pub hold_kd: f64,
+    /// The controlled stop lowers the limb to this pose (rad, per joint; empty: the zero pose
+    /// moved inside the soft limits).
+    pub rest_pose: Vec<f64>,
+    /// The controlled stop moves no joint faster than this (rad/s).
+    pub lower_speed: f64,
+    /// The slew limit takes this long from zero to the rated torque (s).
+    pub torque_slew_s: f64,
 }
 
 impl SafetyConfig {
     /// The rig file's defaults (docs/runtime.md): a 20 ms watchdog, a 50 ms comm-loss timeout,
-    /// a 1 s stop ramp, soft limits 5° inside, a 15° following-error bound, 25 misses in a row.
+    /// a 1 s stop ramp, soft limits 5° inside, a 15° following-error bound, 25 misses in a row,
+    /// the limb lowered at 15 °/s to the zero pose, 50 ms from zero to the rated torque.
     pub fn defaults() -> SafetyConfig {
         SafetyConfig {
             watchdog_s: 0.02,
@@ -168,31 +310,96 @@ impl SafetyConfig {
             overrun_streak: 25,
             hold_kp: 20.0,
             hold_kd: 2.0,
+            rest_pose: Vec::new(),
+            lower_speed: 15f64.to_radians(),
+            torque_slew_s: 0.05,
         }
     }
 
+    /// The bounds that do not depend on the rate (the rig file's, checked again here).
     pub fn validate(&self) -> Result<(), String> {
-        let pos = |name: &str, v: f64| {
-            if v.is_finite() && v > 0.0 {
+        let within = |name: &str, v: f64, hi: f64, unit: &str| {
+            if v.is_finite() && v > 0.0 && v <= hi {
                 Ok(())
             } else {
-                Err(format!("safety.{name}: must be > 0, got {v}"))
+                Err(format!(
+                    "safety.{name}: must be in (0, {hi}] {unit}, got {v}"
+                ))
             }
         };
-        pos("watchdog_ms", self.watchdog_s)?;
-        pos("stop_ramp_s", self.stop_ramp_s)?;
-        pos("max_following_error_deg", self.max_following_error)?;
+        within("stop_ramp_s", self.stop_ramp_s, 5.0, "s")?;
+        within(
+            "max_following_error_deg",
+            self.max_following_error.to_degrees(),
+            45.0,
+            "degrees",
+        )?;
+        within(
+            "lower_speed_dps",
+            self.lower_speed.to_degrees(),
+            30.0,
+            "°/s",
+        )?;
+        within("torque_slew_ms", self.torque_slew_s * 1e3, 1000.0, "ms")?;
+        within("watchdog_ms", self.watchdog_s * 1e3, 200.0, "ms")?;
         if !(self.soft_margin.is_finite() && self.soft_margin >= 0.0) {
             return Err("safety.soft_margin_deg: must be >= 0".into());
         }
         if !(self.hold_kp >= 0.0 && self.hold_kd >= 0.0) {
             return Err("safety.hold_kp, hold_kd: must be >= 0".into());
         }
-        if self.comm_loss_ms == 0 {
-            return Err("safety.comm_loss_ms: must be > 0 (0 would let a motor keep its torque when the host dies)".into());
+        if !(1..=200).contains(&self.comm_loss_ms) {
+            return Err(format!(
+                "safety.comm_loss_ms: must be 1..200 ms (0 would let a motor keep its torque when \
+                 the host dies), got {}",
+                self.comm_loss_ms
+            ));
+        }
+        if self.watchdog_s * 1e3 >= self.comm_loss_ms as f64 {
+            return Err(format!(
+                "safety.watchdog_ms: must be below comm_loss_ms ({} ms), got {}",
+                self.comm_loss_ms,
+                self.watchdog_s * 1e3
+            ));
         }
         if self.overrun_streak == 0 {
             return Err("safety.overrun_streak: must be at least 1".into());
+        }
+        if self.rest_pose.iter().any(|v| !v.is_finite()) {
+            return Err("safety.rest_pose_deg: must be finite".into());
+        }
+        Ok(())
+    }
+
+    /// The bounds in ticks at `rate_hz`.
+    pub fn validate_rate(&self, rate_hz: f64) -> Result<(), String> {
+        let tick_ms = 1e3 / rate_hz;
+        if (self.comm_loss_ms as f64) < 3.0 * tick_ms {
+            return Err(format!(
+                "safety.comm_loss_ms: must be at least 3 ticks ({:.1} ms at {rate_hz} Hz), got {}",
+                3.0 * tick_ms,
+                self.comm_loss_ms
+            ));
+        }
+        if self.watchdog_s * 1e3 < 2.0 * tick_ms - 1e-9 {
+            return Err(format!(
+                "safety.watchdog_ms: must be at least 2 ticks ({:.1} ms at {rate_hz} Hz), got {}",
+                2.0 * tick_ms,
+                self.watchdog_s * 1e3
+            ));
+        }
+        if self.torque_slew_s * 1e3 < 2.0 * tick_ms - 1e-9 {
+            return Err(format!(
+                "safety.torque_slew_ms: must be at least 2 ticks ({:.1} ms at {rate_hz} Hz)",
+                2.0 * tick_ms
+            ));
+        }
+        if self.overrun_streak as f64 > 0.5 * rate_hz {
+            return Err(format!(
+                "safety.overrun_streak: at most half a second of ticks ({} at {rate_hz} Hz), got {}",
+                (0.5 * rate_hz).floor(),
+                self.overrun_streak
+            ));
         }
         Ok(())
     }
@@ -277,38 +484,96 @@ pub struct Supervisor {
     cause: Cause,
     limits: Vec<Limits>,
     tau_limit: Vec<f64>,
+    /// N·m/s per joint.
+    slew: Vec<f64>,
+    period: f64,
     overruns: u32,
     requested: Cause,
+    torque_sent: bool,
+    // The controlled stop.
+    phase: StopPhase,
     stop_t0: f64,
-    q_hold: Vec<f64>,
+    ramp_t0: f64,
+    budget: f64,
+    rest: Vec<f64>,
+    r: Vec<f64>,
+    rd: Vec<f64>,
+    integral: Vec<f64>,
     last_tau: Vec<f64>,
     last_t: f64,
-    offset: Vec<f64>,
-    stop_fresh: bool,
+    slew_bits: u32,
 }
 
 impl Supervisor {
+    /// `limits` and `tau_limit` per joint (the model's, the motors' and the subject's, the
+    /// tightest of each), `slew` per joint (N·m/s), `period` the tick (s).
     pub fn new(
         cfg: SafetyConfig,
         limits: Vec<Limits>,
         tau_limit: Vec<f64>,
+        slew: Vec<f64>,
+        period: f64,
     ) -> Result<Supervisor, String> {
         cfg.validate()?;
         let n = limits.len();
+        if tau_limit.len() != n || slew.len() != n {
+            return Err(format!(
+                "supervisor: expected {n} torque limits and slew rates"
+            ));
+        }
+        if !(period.is_finite() && period > 0.0) {
+            return Err(format!("supervisor: the tick must be > 0 s, got {period}"));
+        }
+        let rest = if cfg.rest_pose.is_empty() {
+            limits
+                .iter()
+                .map(|l| 0f64.clamp(l.lower + cfg.soft_margin, l.upper - cfg.soft_margin))
+                .collect()
+        } else if cfg.rest_pose.len() == n {
+            cfg.rest_pose.clone()
+        } else {
+            return Err(format!(
+                "safety.rest_pose_deg: expected {n} values (one per joint), got {}",
+                cfg.rest_pose.len()
+            ));
+        };
+        for (j, (&r, l)) in rest.iter().zip(&limits).enumerate() {
+            let (lo, hi) = (l.lower + cfg.soft_margin, l.upper - cfg.soft_margin);
+            if !(lo <= hi && (lo..=hi).contains(&r)) {
+                return Err(format!(
+                    "safety.rest_pose_deg: joint {}: {:.2}° is outside its soft limits [{:.2}°, {:.2}°]",
+                    j + 1,
+                    r.to_degrees(),
+                    lo.to_degrees(),
+                    hi.to_degrees()
+                ));
+            }
+        }
+        if slew.iter().any(|s| !(s.is_finite() && *s > 0.0)) {
+            return Err("supervisor: slew rates must be > 0".into());
+        }
         Ok(Supervisor {
             cfg,
             state: State::Enable,
             cause: Cause::None,
             limits,
             tau_limit,
+            slew,
+            period,
             overruns: 0,
             requested: Cause::None,
+            torque_sent: false,
+            phase: StopPhase::None,
             stop_t0: 0.0,
-            q_hold: vec![0.0; n],
+            ramp_t0: 0.0,
+            budget: 0.0,
+            rest,
+            r: vec![0.0; n],
+            rd: vec![0.0; n],
+            integral: vec![0.0; n],
             last_tau: vec![0.0; n],
             last_t: f64::NAN,
-            offset: vec![0.0; n],
-            stop_fresh: false,
+            slew_bits: 0,
         })
     }
 
@@ -319,6 +584,40 @@ impl Supervisor {
     /// The cause of the stop (`None` while running).
     pub fn cause(&self) -> Cause {
         self.cause
+    }
+
+    pub fn phase(&self) -> StopPhase {
+        self.phase
+    }
+
+    /// The joint limits in force (the tightest of the model's and the subject's).
+    pub fn limits(&self) -> &[Limits] {
+        &self.limits
+    }
+
+    /// The torque limits in force, N·m per joint.
+    pub fn torque_limits(&self) -> &[f64] {
+        &self.tau_limit
+    }
+
+    /// The rest pose the controlled stop lowers the limb to (rad).
+    pub fn rest_pose(&self) -> &[f64] {
+        &self.rest
+    }
+
+    /// The controlled stop's reference (rad), while stopping.
+    pub fn stop_reference(&self) -> &[f64] {
+        &self.r
+    }
+
+    /// The joints whose torque the slew limit held back this tick (bit `j`).
+    pub fn slew_bits(&self) -> u32 {
+        self.slew_bits
+    }
+
+    /// The runtime has sent torque commands: from now on a stop is a controlled one.
+    pub fn torque_sent(&mut self) {
+        self.torque_sent = true;
     }
 
     /// The lead-in is done: the scenario's trajectory runs.
@@ -341,18 +640,44 @@ impl Supervisor {
         }
     }
 
-    /// Stop now, with this cause (category 0: at once).
-    fn trip(&mut self, cause: Cause, o: &Observation) {
-        if cause.category() == 0 {
+    /// Category 0 now, from a check outside the supervisor (the host stall, the encoders, the
+    /// output guard); the first cause stays.
+    pub fn fault(&mut self, cause: Cause) {
+        if self.state != State::Off {
             self.state = State::Off;
             self.cause = cause;
+            self.phase = StopPhase::None;
+        }
+    }
+
+    /// Stop now, with this cause (category 0, or any stop before torque was sent: at once).
+    fn trip(&mut self, cause: Cause, o: &Observation) {
+        if cause.category() == 0 || !self.torque_sent {
+            self.fault(cause);
         } else if matches!(self.state, State::Enable | State::Run) {
             self.state = State::Stopping;
             self.cause = cause;
-            self.stop_t0 = o.t;
-            self.stop_fresh = true;
-            self.q_hold.copy_from_slice(o.q);
+            self.begin_stop(o);
         }
+    }
+
+    fn begin_stop(&mut self, o: &Observation) {
+        self.phase = StopPhase::Lower;
+        self.stop_t0 = o.t;
+        let mut longest: f64 = 0.0;
+        for j in 0..self.r.len() {
+            self.r[j] = o.q[j];
+            self.rd[j] = if o.qd[j].is_finite() { o.qd[j] } else { 0.0 };
+            self.integral[j] = 0.0;
+            let v = self.rd[j].abs();
+            // Decelerate, come back over the distance covered, then move at the lowering speed.
+            let brake = v / STOP_DECEL;
+            let overshoot = v * v / (2.0 * STOP_DECEL);
+            let d = (self.rest[j] - o.q[j]).abs() + 2.0 * overshoot;
+            longest =
+                longest.max(brake + d / self.cfg.lower_speed + self.cfg.lower_speed / STOP_DECEL);
+        }
+        self.budget = longest + self.cfg.stop_ramp_s + STOP_SLACK_S;
     }
 
     /// The category-0 condition of this tick, if any.
@@ -367,6 +692,7 @@ impl Supervisor {
                 return Some(Cause::MotorError(m, e));
             }
         }
+        let stopping = self.state == State::Stopping;
         for j in 0..o.q.len() {
             if !(o.q[j].is_finite() && o.qd[j].is_finite() && o.tau[j].is_finite()) {
                 return Some(Cause::NonFinite(j));
@@ -374,11 +700,16 @@ impl Supervisor {
             if o.q[j] < self.limits[j].lower || o.q[j] > self.limits[j].upper {
                 return Some(Cause::HardLimit(j));
             }
-            if self.state != State::Stopping
-                && (o.q[j] - o.q_des[j]).abs() > self.cfg.max_following_error
-            {
+            if stopping {
+                if (o.q[j] - self.r[j]).abs() > self.cfg.max_following_error {
+                    return Some(Cause::StopNotFollowing(j));
+                }
+            } else if (o.q[j] - o.q_des[j]).abs() > self.cfg.max_following_error {
                 return Some(Cause::FollowingError(j));
             }
+        }
+        if stopping && o.t - self.stop_t0 > self.budget {
+            return Some(Cause::StopTimeout);
         }
         None
     }
@@ -403,7 +734,7 @@ impl Supervisor {
     }
 
     /// Check this tick and write the torque the motors get into `out`. `gravity` is the
-    /// controller model's `g(q)` (for the hold of a controlled stop).
+    /// controller model's `g(q)` (for the controlled stop).
     pub fn step(&mut self, o: &Observation, gravity: &[f64], out: &mut [f64]) -> State {
         self.update(o);
         self.command(o, gravity, out)
@@ -430,6 +761,27 @@ impl Supervisor {
         self.state
     }
 
+    /// Move the stop's reference one tick toward the rest pose: bounded deceleration and
+    /// speed. Returns whether every joint's reference has arrived.
+    fn advance_reference(&mut self, dt: f64) -> bool {
+        let v_max = self.cfg.lower_speed;
+        let dv = STOP_DECEL * dt;
+        let mut arrived = true;
+        for j in 0..self.r.len() {
+            let d = self.rest[j] - self.r[j];
+            if d.abs() <= (self.rd[j].abs() * dt).max(1e-9) && self.rd[j].abs() <= 2.0 * dv {
+                self.r[j] = self.rest[j];
+                self.rd[j] = 0.0;
+                continue;
+            }
+            arrived = false;
+            let goal = d.signum() * v_max.min((2.0 * STOP_DECEL * d.abs()).sqrt());
+            self.rd[j] += (goal - self.rd[j]).clamp(-dv, dv);
+            self.r[j] += self.rd[j] * dt;
+        }
+        arrived
+    }
+
     /// The torque the motors get in the present state (the second half of
     /// [`Supervisor::step`]); `gravity` is used only while stopping.
     pub fn command(&mut self, o: &Observation, gravity: &[f64], out: &mut [f64]) -> State {
@@ -437,7 +789,7 @@ impl Supervisor {
         let dt = if self.last_t.is_finite() {
             (o.t - self.last_t).max(0.0)
         } else {
-            0.0
+            self.period
         };
         self.last_t = o.t;
         match self.state {
@@ -447,38 +799,63 @@ impl Supervisor {
                 }
             }
             State::Stopping => {
-                let s = (1.0 - (o.t - self.stop_t0) / self.cfg.stop_ramp_s).clamp(0.0, 1.0);
-                let fresh = self.stop_fresh;
-                self.stop_fresh = false;
-                let mut done = s == 0.0;
+                if self.phase == StopPhase::Lower {
+                    let arrived = self.advance_reference(dt);
+                    let tol = REST_TOLERANCE_DEG.to_radians();
+                    let still = REST_SPEED_DPS.to_radians();
+                    let at_rest = (0..n)
+                        .all(|j| (o.q[j] - self.rest[j]).abs() <= tol && o.qd[j].abs() <= still);
+                    if arrived && at_rest {
+                        self.phase = StopPhase::Ramp;
+                        self.ramp_t0 = o.t;
+                    }
+                }
+                let s = match self.phase {
+                    StopPhase::Ramp => {
+                        (1.0 - (o.t - self.ramp_t0) / self.cfg.stop_ramp_s).clamp(0.0, 1.0)
+                    }
+                    _ => 1.0,
+                };
+                let (kp, kd) = (self.cfg.hold_kp, self.cfg.hold_kd);
                 for j in 0..n {
                     let lim = self.tau_limit[j];
-                    let hold = self.cfg.hold_kp * (self.q_hold[j] - o.q[j])
-                        - self.cfg.hold_kd * o.qd[j]
-                        + gravity[j];
-                    let target = (s * hold).clamp(-s * lim, s * lim);
-                    // No step at the switch: start from the last torque sent, and let the
-                    // difference fade at the ramp's own slope.
-                    if fresh {
-                        self.offset[j] = self.last_tau[j] - target;
+                    let e = self.r[j] - o.q[j];
+                    if self.phase == StopPhase::Lower {
+                        let cap = INTEGRAL_SHARE * lim;
+                        self.integral[j] = (self.integral[j] + kp * e * dt).clamp(-cap, cap);
                     }
-                    let slew = lim * dt / self.cfg.stop_ramp_s;
-                    self.offset[j] -= self.offset[j].clamp(-slew, slew);
-                    // And no step larger than twice the ramp's slope, whatever the arm does.
-                    let prev = self.last_tau[j];
-                    out[j] = prev + (target + self.offset[j] - prev).clamp(-2.0 * slew, 2.0 * slew);
-                    done &= self.offset[j] == 0.0 && out[j] == 0.0;
-                }
-                if done {
-                    out.fill(0.0);
-                    self.state = State::Off;
+                    let law = gravity[j] + kp * e + kd * (self.rd[j] - o.qd[j]) + self.integral[j];
+                    out[j] = s * law.clamp(-lim, lim);
                 }
             }
             State::Off => out.fill(0.0),
         }
+        self.slew_bits = 0;
+        if self.state != State::Off {
+            for j in 0..n {
+                let step = self.slew[j] * dt;
+                let prev = self.last_tau[j];
+                let want = out[j];
+                out[j] = prev + (want - prev).clamp(-step, step);
+                if (want - out[j]).abs() > 1e-12 {
+                    self.slew_bits |= 1 << j;
+                }
+            }
+            if self.state == State::Stopping
+                && self.phase == StopPhase::Ramp
+                && (o.t - self.ramp_t0) >= self.cfg.stop_ramp_s
+                && out.iter().all(|&v| v == 0.0)
+            {
+                self.state = State::Off;
+                self.phase = StopPhase::None;
+            }
+        }
         if out.iter().any(|v| !v.is_finite()) {
-            self.state = State::Off;
-            self.cause = Cause::NonFinite(out.iter().position(|v| !v.is_finite()).unwrap_or(0));
+            let j = out.iter().position(|v| !v.is_finite()).unwrap_or(0);
+            self.fault(Cause::NonFinite(j));
+            out.fill(0.0);
+        }
+        if self.state == State::Off {
             out.fill(0.0);
         }
         self.last_tau.copy_from_slice(out);
@@ -490,20 +867,27 @@ impl Supervisor {
 mod tests {
     use super::*;
 
-    fn sup() -> Supervisor {
-        let lim = Limits {
+    const DT: f64 = 0.004;
+
+    fn lim() -> Limits {
+        Limits {
             lower: -1.0,
             upper: 2.0,
             velocity: 1.0,
             effort: 9.0,
-        };
+        }
+    }
+
+    fn sup() -> Supervisor {
         let cfg = SafetyConfig {
             soft_margin: 0.1,
             max_following_error: 0.3,
             overrun_streak: 3,
             ..SafetyConfig::defaults()
         };
-        Supervisor::new(cfg, vec![lim; 2], vec![9.0; 2]).unwrap()
+        let mut s = Supervisor::new(cfg, vec![lim(); 2], vec![9.0; 2], vec![180.0; 2], DT).unwrap();
+        s.torque_sent();
+        s
     }
 
     struct Obs {
@@ -522,7 +906,7 @@ mod tests {
         Obs {
             q: [0.5, 0.5],
             qd: [0.0; 2],
-            tau: [1.0, 2.0],
+            tau: [0.5, 0.6],
             silent: [0.0; 2],
             errors: [0; 2],
             late: false,
@@ -530,7 +914,7 @@ mod tests {
         }
     }
 
-    fn step(s: &mut Supervisor, t: f64, o: &Obs) -> ([f64; 2], State) {
+    fn step_g(s: &mut Supervisor, t: f64, o: &Obs, g: [f64; 2]) -> ([f64; 2], State) {
         let mut out = [0.0; 2];
         let ob = Observation {
             t,
@@ -543,8 +927,12 @@ mod tests {
             late: o.late,
             end: o.end,
         };
-        let st = s.step(&ob, &[1.0, 2.0], &mut out);
+        let st = s.step(&ob, &g, &mut out);
         (out, st)
+    }
+
+    fn step(s: &mut Supervisor, t: f64, o: &Obs) -> ([f64; 2], State) {
+        step_g(s, t, o, [0.0; 2])
     }
 
     #[test]
@@ -560,9 +948,9 @@ mod tests {
             let mut s = sup();
             s.enabled();
             let mut o = obs();
-            assert_eq!(step(&mut s, 0.0, &o), ([1.0, 2.0], State::Run));
+            assert_eq!(step(&mut s, 0.0, &o), ([0.5, 0.6], State::Run));
             fault(&mut o);
-            assert_eq!(step(&mut s, 0.004, &o), ([0.0, 0.0], State::Off));
+            assert_eq!(step(&mut s, DT, &o), ([0.0, 0.0], State::Off));
             assert_eq!(s.cause(), cause);
             assert_eq!(cause.category(), 0);
             let (c, i) = cause.code();
@@ -573,49 +961,212 @@ mod tests {
         let mut o = obs();
         o.silent = [0.019, 0.019];
         assert_eq!(step(&mut s, 0.0, &o).1, State::Enable);
+        // Every cause reads back from its code.
+        for c in [
+            Cause::Terminate(SIGHUP),
+            Cause::LogFailure,
+            Cause::HostStall(153),
+            Cause::EncoderMismatch(3),
+            Cause::StopNotFollowing(2),
+            Cause::StopTimeout,
+            Cause::Guard(1, GuardKind::Slew),
+            Cause::BrakeLocked(0),
+        ] {
+            let (code, i) = c.code();
+            assert_eq!(Cause::from_code(code, i), Some(c));
+            assert!(!c.describe().is_empty());
+        }
     }
 
     #[test]
-    fn category1_holds_then_ramps_to_zero_without_steps() {
-        let cases: [(Fault, Cause); 4] = [
-            (|o| o.q[0] = 1.95, Cause::SoftLimit(0)),
-            (|o| o.qd[1] = -1.5, Cause::VelocityLimit(1)),
-            (|o| o.end = true, Cause::EndOfTrajectory),
-            (|o| o.late = true, Cause::OverrunStreak),
-        ];
-        for (fault, cause) in cases {
+    fn the_slew_limit_binds_in_every_state_and_says_so() {
+        let mut s = sup();
+        let mut o = obs();
+        o.tau = [9.0, 0.1];
+        // From zero torque: 180 N·m/s is 0.72 N·m a tick.
+        let (tau, _) = step(&mut s, 0.0, &o);
+        assert!((tau[0] - 0.72).abs() < 1e-12 && tau[1] == 0.1, "{tau:?}");
+        assert_eq!(s.slew_bits(), 1);
+        o.tau = [-9.0, 0.1];
+        let (tau2, _) = step(&mut s, DT, &o);
+        assert!((tau2[0] - 0.0).abs() < 1e-12, "{tau2:?}");
+        assert_eq!(s.slew_bits(), 1);
+        o.tau = [tau2[0], 0.1];
+        step(&mut s, 2.0 * DT, &o);
+        assert_eq!(s.slew_bits(), 0);
+    }
+
+    /// One tick of [`lower_arm`]: t, q, qd, τ, state, phase.
+    type ArmRow = (f64, [f64; 2], [f64; 2], [f64; 2], State, StopPhase);
+
+    /// A raised arm on two joints: `I q̈ = τ − G sin q − b q̇`, the supervisor's gravity off by
+    /// `model_error` (×). Returns per tick (t, q, qd, τ, state, phase).
+    fn lower_arm(
+        s: &mut Supervisor,
+        q0: [f64; 2],
+        qd0: [f64; 2],
+        model_error: f64,
+        chatter: bool,
+        stop_at: f64,
+    ) -> Vec<ArmRow> {
+        let (inertia, big_g, b) = (0.06, 3.0, 0.05);
+        let mut q = q0;
+        let mut qd = qd0;
+        let mut rows = Vec::new();
+        let mut k = 0;
+        loop {
+            let t = k as f64 * DT;
+            let g = [big_g * q[0].sin(), big_g * q[1].sin()];
+            let mut o = obs();
+            o.q = q;
+            o.qd = qd;
+            // The tracking controller: gravity and, with `chatter`, ±4 N·m a tick just before
+            // the stop (it starts from a chattering extreme).
+            let chattering = chatter && t >= stop_at - 2.5 * DT;
+            let c = if chattering && k % 2 == 0 {
+                4.0
+            } else if chattering {
+                -4.0
+            } else {
+                0.0
+            };
+            o.tau = [g[0] + c, g[1] - c];
+            o.end = t >= stop_at;
+            let (tau, st) = step_g(s, t, &o, [model_error * g[0], model_error * g[1]]);
+            rows.push((t, q, qd, tau, st, s.phase()));
+            if st == State::Off {
+                break;
+            }
+            for _ in 0..8 {
+                let h = DT / 8.0;
+                for j in 0..2 {
+                    let acc = (tau[j] - big_g * q[j].sin() - b * qd[j]) / inertia;
+                    qd[j] += h * acc;
+                    q[j] += h * qd[j];
+                }
+            }
+            k += 1;
+            assert!(k < 20_000, "the stop never ended");
+        }
+        rows
+    }
+
+    #[test]
+    fn the_controlled_stop_lowers_a_raised_arm_before_it_lets_go() {
+        for (model_error, chatter) in [(1.0, false), (1.2, true), (0.7, true)] {
             let mut s = sup();
             s.enabled();
-            let mut o = obs();
-            step(&mut s, 0.0, &o);
-            fault(&mut o);
-            let dt = 0.004;
-            let mut prev = [1.0, 2.0];
-            let mut k = 1;
-            let mut tripped = 0;
-            loop {
-                let (tau, st) = step(&mut s, k as f64 * dt, &o);
-                if st == State::Stopping && tripped == 0 {
-                    tripped = k;
-                }
+            let rows = lower_arm(&mut s, [1.3, -0.6], [0.2, -0.1], model_error, chatter, 0.5);
+            assert_eq!(s.cause(), Cause::EndOfTrajectory, "{model_error}");
+            let rest = s.rest_pose().to_vec();
+            assert_eq!(rest, vec![0.0, 0.0]);
+            let first_stop = rows.iter().position(|r| r.4 == State::Stopping).unwrap();
+            let slow = 15f64.to_radians();
+            for (k, (t, q, qd, tau, _, phase)) in rows.iter().enumerate().skip(first_stop) {
                 for j in 0..2 {
+                    // Never faster than the lowering speed once the first deceleration is done
+                    // (the arm starts at 0.2 rad/s, under it), with a margin for the law's lag.
+                    if std::env::var("DUMP").is_ok() && k % 25 == 0 {
+                        eprintln!(
+                            "{model_error} {t:.3} j{j} q {:.4} qd {:.4} tau {:.3} {phase:?}",
+                            q[j], qd[j], tau[j]
+                        );
+                    }
+                    // Right after the switch the law takes up the chattering torque and, with
+                    // the model's gravity 30 % off, the limb sags until the integral has it.
+                    let bound = if *t < rows[first_stop].0 + 0.5 {
+                        2.0 * slow
+                    } else {
+                        1.3 * slow + 0.02
+                    };
                     assert!(
-                        (tau[j] - prev[j]).abs() <= 9.0 * dt + 1e-12,
-                        "{cause:?}: step"
+                        qd[j].abs() <= bound,
+                        "{model_error}: joint {j} at {t}: {}",
+                        qd[j]
                     );
+                    // The torque only falls away at the rest pose.
+                    if *phase != StopPhase::Ramp && k > first_stop + 50 {
+                        assert!(tau[j].abs() > 0.0 || q[j].abs() < 0.05);
+                    }
+                    if *phase == StopPhase::Ramp {
+                        assert!(
+                            (q[j] - rest[j]).abs() <= 2.5f64.to_radians(),
+                            "{model_error}: {q:?}"
+                        );
+                    }
                 }
-                prev = tau;
-                if st == State::Off {
-                    break;
-                }
-                assert!(k < 1000, "{cause:?}: never reached zero");
-                k += 1;
             }
-            assert_eq!(prev, [0.0, 0.0]);
-            assert_eq!(s.cause(), cause, "{k}");
-            let took = (k - tripped) as f64 * dt;
-            assert!(took <= 1.0 + dt, "{cause:?} took {took} s");
+            // Each step within the slew limit, and the last torque is zero, at rest.
+            for w in rows.windows(2) {
+                for j in 0..2 {
+                    assert!((w[1].3[j] - w[0].3[j]).abs() <= 180.0 * DT + 1e-9);
+                }
+            }
+            let last = rows.last().unwrap();
+            assert_eq!(last.3, [0.0, 0.0]);
+            assert!(
+                last.1
+                    .iter()
+                    .all(|q| q.abs() <= REST_TOLERANCE_DEG.to_radians() + 0.01),
+                "{:?}",
+                last.1
+            );
+            // Within the budget: 1.4 rad at 15°/s is 5.3 s, plus the ramp.
+            let took = last.0 - rows[first_stop].0;
+            assert!(took < 5.35 + 1.0 + 2.0, "{took}");
         }
+    }
+
+    #[test]
+    fn a_stop_that_cannot_be_followed_or_overruns_its_budget_is_category0() {
+        // The joint does not move (held by the person, jammed): the reference leaves it.
+        let mut s = sup();
+        s.enabled();
+        let mut o = obs();
+        o.q = [1.5, 0.0];
+        step(&mut s, 0.0, &o);
+        o.end = true;
+        let mut k = 1;
+        let st = loop {
+            let (_, st) = step(&mut s, k as f64 * DT, &o);
+            if st == State::Off {
+                break st;
+            }
+            k += 1;
+            assert!(k < 5000);
+        };
+        assert_eq!(st, State::Off);
+        assert_eq!(s.cause(), Cause::StopNotFollowing(0));
+        // With a wide following bound the budget runs out instead.
+        let cfg = SafetyConfig {
+            max_following_error: 45f64.to_radians(),
+            ..SafetyConfig::defaults()
+        };
+        let mut s = Supervisor::new(cfg, vec![lim(); 2], vec![9.0; 2], vec![180.0; 2], DT).unwrap();
+        s.torque_sent();
+        s.enabled();
+        let mut o = obs();
+        o.q = [0.5, 0.0];
+        o.end = true;
+        let mut k = 0;
+        while step(&mut s, k as f64 * DT, &o).1 != State::Off {
+            k += 1;
+            assert!(k < 10_000);
+        }
+        assert_eq!(s.cause(), Cause::StopTimeout);
+        let t = k as f64 * DT;
+        // 0.5 rad at 15°/s (1.9 s) + the ramp (1 s) + 2 s, and a little for the deceleration.
+        assert!(t > 4.9 && t < 5.2, "{t}");
+    }
+
+    #[test]
+    fn a_stop_before_any_torque_sends_none() {
+        let cfg = SafetyConfig::defaults();
+        let mut s = Supervisor::new(cfg, vec![lim(); 2], vec![9.0; 2], vec![180.0; 2], DT).unwrap();
+        s.request(Cause::UserStop);
+        let (tau, st) = step(&mut s, 0.0, &obs());
+        assert_eq!((tau, st), ([0.0, 0.0], State::Off));
+        assert_eq!(s.cause(), Cause::UserStop);
     }
 
     #[test]
@@ -625,14 +1176,90 @@ mod tests {
         let o = obs();
         step(&mut s, 0.0, &o);
         s.request(Cause::UserStop);
-        assert_eq!(step(&mut s, 0.004, &o).1, State::Stopping);
+        assert_eq!(step(&mut s, DT, &o).1, State::Stopping);
         s.request(Cause::UserStop);
-        assert_eq!(step(&mut s, 0.008, &o), ([0.0, 0.0], State::Off));
+        assert_eq!(step(&mut s, 2.0 * DT, &o), ([0.0, 0.0], State::Off));
         assert_eq!(s.cause(), Cause::SecondInterrupt);
         // An exception is category 0 from any state.
         let mut s = sup();
         s.request(Cause::Exception);
         assert_eq!(step(&mut s, 0.0, &o).1, State::Off);
+    }
+
+    #[test]
+    fn settings_out_of_bounds_are_refused() {
+        let d = SafetyConfig::defaults;
+        for (bad, field) in [
+            (
+                SafetyConfig {
+                    comm_loss_ms: 0,
+                    ..d()
+                },
+                "comm_loss_ms",
+            ),
+            (
+                SafetyConfig {
+                    comm_loss_ms: u32::MAX,
+                    ..d()
+                },
+                "comm_loss_ms",
+            ),
+            (
+                SafetyConfig {
+                    watchdog_s: 0.06,
+                    ..d()
+                },
+                "watchdog_ms",
+            ),
+            (
+                SafetyConfig {
+                    stop_ramp_s: 1e9,
+                    ..d()
+                },
+                "stop_ramp_s",
+            ),
+            (
+                SafetyConfig {
+                    max_following_error: 1e9,
+                    ..d()
+                },
+                "max_following_error_deg",
+            ),
+            (
+                SafetyConfig {
+                    lower_speed: 1.0,
+                    ..d()
+                },
+                "lower_speed_dps",
+            ),
+        ] {
+            let e = bad.validate().unwrap_err();
+            assert!(e.contains(field), "{e}");
+        }
+        assert!(d().validate_rate(250.0).is_ok());
+        let e = SafetyConfig {
+            comm_loss_ms: 10,
+            watchdog_s: 0.009,
+            ..d()
+        }
+        .validate_rate(250.0)
+        .unwrap_err();
+        assert!(e.contains("comm_loss_ms"), "{e}");
+        let e = SafetyConfig {
+            overrun_streak: 1_000_000,
+            ..d()
+        }
+        .validate_rate(250.0)
+        .unwrap_err();
+        assert!(e.contains("overrun_streak"), "{e}");
+        // A rest pose outside the soft limits.
+        let cfg = SafetyConfig {
+            rest_pose: vec![0.0, 1.98],
+            soft_margin: 0.1,
+            ..d()
+        };
+        let e = Supervisor::new(cfg, vec![lim(); 2], vec![9.0; 2], vec![180.0; 2], DT).unwrap_err();
+        assert!(e.contains("joint 2"), "{e}");
     }
 
     #[test]
