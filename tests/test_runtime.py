@@ -183,13 +183,21 @@ def test_paper_scenarios_on_simulated_motors_stay_within_the_paper_bounds(name):
         assert log["lambda"][run].min() < 5 and (log["assist"][run] == 0).mean() > 0.8
 
 
-def test_the_paper_gains_chatter_at_the_runtime_rate():
+def test_the_paper_gains_chatter_at_the_runtime_rate_and_the_slew_limit_holds_them():
     log = lockstep(prepare(Scenario.load("paper-smc"), rig(), duration=20.0))
     run = log["state"] <= 1
     steps = np.abs(np.diff(log["tau4"][run]))
+    # 9 N*m in 50 ms: 0.72 N*m a tick at 250 Hz, however hard the law chatters; the row says
+    # when the limit held the elbow back (bit 3).
+    slew = 9.0 / 0.05 / 250
+    assert steps.max() <= slew + 1e-9 and steps.max() > 0.7 * slew
+    held = (log["slew"][run].astype(int) & 8) != 0
+    assert held.mean() > 0.2
     smooth = lockstep(prepare(scenario(), rig(), duration=20.0))
-    steps_ok = np.abs(np.diff(smooth["tau4"][smooth["state"] <= 1]))
-    assert steps.max() > 3.0 and steps_ok.max() < 0.3
+    ok = smooth["state"] <= 1
+    steps_ok = np.abs(np.diff(smooth["tau4"][ok]))
+    assert steps_ok.max() < 0.3
+    assert ((smooth["slew"][ok].astype(int) & 8) != 0)[250:].mean() < 0.01
 
 
 def test_the_lead_in_joins_from_the_measured_pose():
@@ -304,9 +312,12 @@ def test_motors_scan_lists_who_answers(tmp_path, capsys):
     channel = f"scan-{tmp_path.name}"
     r = rig()
     b = build(scenario())
-    motors = [m.as_tuple() for m in r.motors[:3]]  # joint 4's motor is missing
+    motors = [m.as_config() for m in r.motors[:3]]  # joint 4's motor is missing
     sim = _core.SimMotors(
-        b.plant, b.disturbances, motors + [(3, 9, 0, 2.09, 9.0, 1, 0, False)], [0.0, 0.0, 0.0, 0.1]
+        b.plant,
+        b.disturbances,
+        motors + [{**motors[0], "joint": 3, "can_id": 9}],
+        [0.0, 0.0, 0.0, 0.1],
     )
     server = MotorServer(sim, 4, [open_bus(Bus("virtual", channel))], None).start()
     try:
@@ -353,7 +364,9 @@ def test_session_report_export_and_replay_from_the_log_alone(tmp_path, capsys):
     assert set(m["metrics"]) >= {"chattering_index", "in_band_fraction", "full_assistance_fraction"}
     assert main(["session", "export", path, "--csv", str(tmp_path / "csv")]) == 0
     rows = np.loadtxt(tmp_path / "csv" / "ticks.csv", delimiter=",", skiprows=1)
-    assert rows.shape[0] == summary.ticks and np.array_equal(rows[:, 1], t["tick"])
+    header = (tmp_path / "csv" / "ticks.csv").read_text().splitlines()[0].split(",")
+    tick = rows[:, header.index("tick")]
+    assert rows.shape[0] == summary.ticks and np.array_equal(tick, t["tick"])
     samples = np.loadtxt(tmp_path / "csv" / "emg.csv", delimiter=",", skiprows=1)
     assert len(samples) == sum(len(msg["samples"]) for msg in log["topics"]["/emg"])
     import pyarrow.parquet as pq
@@ -403,6 +416,7 @@ def test_a_live_view_that_cannot_start_is_exit_2_before_any_torque(tmp_path, cap
     p = tmp_path / "rig.toml"
     p.write_text(RIG)
     args = ["run", "paper-smc", "--rig", str(p), "--motors", "sim", "--duration", "1"]
+    args += ["--set", "controller.theta=2.0"]
     try:
         assert main([*args, "--log", str(tmp_path / "s.mcap"), "--live", str(port)]) == 2
     finally:

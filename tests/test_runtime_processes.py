@@ -67,20 +67,45 @@ def finish(proc: subprocess.Popen, timeout: float = 20.0) -> int:
             proc.wait()
 
 
+FIELDS = ("t", "state", "cause", "cause_index", "stop_phase", "q4", "tau4", "tau2")
+
+
 def ticks(path: Path):
     rows = read_log(path)["topics"]["/tick"]
-    return {k: np.array([r[k] for r in rows]) for k in ("t", "state", "cause", "tau4", "tau2")}
+    return {k: np.array([r[k] for r in rows]) for k in FIELDS}
+
+
+def assert_lowered_then_released(t) -> None:
+    """A category-1 stop: the raised forearm lowered to the rest pose (the zero pose) before
+    the torque ramped out, never a torque step beyond the slew limit (9 N*m in 50 ms, per second
+    of session time: a stalled loop skips ticks)."""
+    stop = np.flatnonzero(t["state"] == 2)
+    lowering = stop[t["stop_phase"][stop] == 1]
+    ramp = stop[t["stop_phase"][stop] == 2]
+    assert len(lowering) and len(ramp) > 200, "lowering, then about 1 s of ramp at 250 Hz"
+    assert np.rad2deg(t["q4"][lowering[0]]) > 15, "the stop began with the forearm raised"
+    assert abs(np.rad2deg(t["q4"][ramp[0]])) <= 2.0, "the torque ramped out only at rest"
+    k = slice(stop[0] - 1, None)
+    slope = np.abs(np.diff(t["tau4"][k])) / np.diff(t["t"][k])
+    assert slope.max() <= 9.0 / 0.05 * (1 + 1e-6)
+    assert t["tau4"][-1] == 0
 
 
 @pytest.mark.parametrize(
-    "signals, status, cause",
-    [([signal.SIGTERM], 3, 3), ([signal.SIGINT], 3, 2), ([signal.SIGINT, signal.SIGINT], 4, 16)],
+    "signals, status, cause, index",
+    [
+        ([signal.SIGTERM], 3, 3, 15),
+        ([signal.SIGHUP], 3, 3, 1),
+        ([signal.SIGQUIT], 3, 3, 3),
+        ([signal.SIGINT], 3, 2, -1),
+        ([signal.SIGINT, signal.SIGINT], 4, 16, -1),
+    ],
 )
-def test_signals_stop_the_way_the_supervisor_says(tmp_path, signals, status, cause):
+def test_signals_stop_the_way_the_supervisor_says(tmp_path, signals, status, cause, index):
     proc = start_run(tmp_path, RIG, "--motors", "sim")
     try:
         wait_for(proc, proc.stderr, "start:")
-        time.sleep(1.5)
+        time.sleep(3.0)  # the forearm is up by then
         for s in signals:
             proc.send_signal(s)
             time.sleep(0.2)
@@ -88,26 +113,83 @@ def test_signals_stop_the_way_the_supervisor_says(tmp_path, signals, status, cau
     finally:
         finish(proc, 1)
     t = ticks(tmp_path / "s.mcap")
-    assert t["state"][-1] == 3 and t["cause"][-1] == cause
+    assert t["state"][-1] == 3 and t["cause"][-1] == cause and t["cause_index"][-1] == index
     if status == 3:
-        # Category 1: a hold and a ramp, no torque step larger than the ramp allows.
-        stop = np.flatnonzero(t["state"] == 2)
-        assert len(stop) > 200  # about 1 s of ramp at 250 Hz
-        # The slope is per second of session time: after a stall of the loop (ticks skipped),
-        # one tick may change the torque by what the ramp allows over the time that passed.
-        k = slice(stop[0] - 1, None)
-        slope = np.abs(np.diff(t["tau4"][k])) / np.diff(t["t"][k])
-        assert slope.max() <= 2 * 9.0 + 1e-6
-        assert t["tau4"][-1] == 0
+        assert_lowered_then_released(t)
+
+
+def test_a_closed_pipe_does_not_cut_the_stop(tmp_path):
+    """``aanexo run ... 2>&1 | tee``, and Ctrl-C takes tee too: the session still ends with its
+    whole controlled stop and a complete log."""
+    proc = start_run(tmp_path, RIG, "--motors", "sim")
+    try:
+        wait_for(proc, proc.stderr, "start:")
+        time.sleep(3.0)
+        proc.stderr.close()
+        proc.stdout.close()
+        proc.send_signal(signal.SIGINT)
+        assert finish(proc) == 3
+    finally:
+        finish(proc, 1)
+    log = read_log(tmp_path / "s.mcap")
+    assert log["complete"]
+    t = ticks(tmp_path / "s.mcap")
+    assert t["cause"][-1] == 2
+    assert_lowered_then_released(t)
+
+
+def udp_rig() -> str:
+    group = f"239.74.{random.randint(1, 254)}.{random.randint(1, 254)}"
+    return RIG.replace(
+        'interface = "virtual"\nchannel = "unused"',
+        f'interface = "udp_multicast"\nchannel = "{group}"\noptions = {{ hop_limit = 0 }}',
+    )
+
+
+def test_a_stalled_host_sends_no_torque_after_the_motors_switched_off(tmp_path):
+    """SIGSTOP for 150 ms (a VM under load, a USB hiccup): the motors' 0xB3 protection (50 ms)
+    switches them off; the runtime wakes, sends no torque, only 0x80, and says why."""
+    # The rig's own protection (the tests' RIG allows for this VM's stalls with 200 ms).
+    udp = (
+        udp_rig()
+        .replace("watchdog_ms = 100", "watchdog_ms = 40")
+        .replace("comm_loss_ms = 200", "comm_loss_ms = 50")
+    )
+    rig = tmp_path / "rig.toml"
+    rig.write_text(udp)
+    motors = subprocess.Popen(
+        [*AANEXO, "motors", "simulate", str(rig), "--duration", "40"],
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+        stdin=subprocess.DEVNULL,
+    )
+    run = None
+    try:
+        wait_for(motors, motors.stdout, "simulating")
+        run = start_run(tmp_path, udp, "--motors", "can", "--yes")
+        wait_for(run, run.stderr, "start:")
+        time.sleep(1.0)
+        os.kill(run.pid, signal.SIGSTOP)
+        time.sleep(0.15)
+        os.kill(run.pid, signal.SIGCONT)
+        assert finish(run) == 4
+        err = run.stderr.read()
+        assert "host stalled" in err, err
+    finally:
+        if run is not None:
+            finish(run, 1)
+        motors.send_signal(signal.SIGINT)
+        finish(motors, 10)
+    t = ticks(tmp_path / "s.mcap")
+    assert t["cause"][-1] == 17 and t["cause_index"][-1] >= 46
+    stalled = np.flatnonzero(t["cause"] == 17)[0]
+    # The tick that saw the stall sent no torque, and none came after it.
+    assert np.all(t["state"][stalled:] == 3) and np.all(t["tau4"][stalled:] == 0)
 
 
 def test_sigkill_leaves_a_readable_log_and_the_motors_turn_themselves_off(tmp_path):
-    group = f"239.74.{random.randint(1, 254)}.{random.randint(1, 254)}"
-    udp = RIG.replace(
-        'interface = "virtual"\nchannel = "unused"',
-        f'interface = "udp_multicast"\nchannel = "{group}"\n'
-        "options = {{ hop_limit = 0 }}".replace("{{", "{").replace("}}", "}"),
-    )
+    udp = udp_rig()
     rig = tmp_path / "rig.toml"
     rig.write_text(udp)
     motors = subprocess.Popen(

@@ -1,8 +1,10 @@
 //! Bindings of aanexo-core's `hw`: the runtime tick, simulated motors, lock-step runs, the RMD
 //! codec, the bus schedule and the supervisor's start checks.
 //!
-//! Frames cross as packed records of 12 bytes (`<HBB8s`: CAN id, bus index, pad, 8 data bytes),
-//! so a tick's frames are one `bytes` each way.
+//! Frames cross as packed records of 12 bytes (`<HBB8s`: CAN id, bus index, DLC, 8 data bytes),
+//! so a tick's frames are one `bytes` each way. Settings cross by name: a motor, the safety
+//! settings and the schedule are each a mapping whose keys are the Rust fields' names (a key
+//! missing or of the wrong type is a `TypeError`/`KeyError` naming it).
 
 use super::{disturbance_list, PyController, PyModel};
 use aanexo_core::hw::rmd::{self, Reply};
@@ -12,6 +14,7 @@ use aanexo_core::hw::{
     lockstep, Cause, Frame, MotorConfig, MotorFault, Runtime, RuntimeConfig, SafetyConfig,
     Schedule, SimMotors, State,
 };
+use aanexo_core::model::Limits;
 use aanexo_core::sim::Plant;
 use numpy::ndarray::Array2;
 use numpy::{IntoPyArray, PyArray1, PyArray2, PyArrayMethods, PyUntypedArrayMethods};
@@ -37,6 +40,7 @@ fn unpack(buf: &[u8], n: usize, out: &mut Vec<Frame>) -> PyResult<()> {
         out.push(Frame {
             id: u16::from_le_bytes([r[0], r[1]]),
             bus: r[2],
+            dlc: r[3],
             data,
         });
     }
@@ -48,7 +52,7 @@ fn pack<'py>(py: Python<'py>, frames: &[Frame]) -> Bound<'py, PyBytes> {
         for (r, f) in b.chunks_exact_mut(RECORD).zip(frames) {
             r[0..2].copy_from_slice(&f.id.to_le_bytes());
             r[2] = f.bus;
-            r[3] = 0;
+            r[3] = f.dlc;
             r[4..12].copy_from_slice(&f.data);
         }
         Ok(())
@@ -56,29 +60,88 @@ fn pack<'py>(py: Python<'py>, frames: &[Frame]) -> Bound<'py, PyBytes> {
     .expect("bytes")
 }
 
-/// `(joint, can_id, bus, kt, rated_torque, direction, zero_deg, brake)`, joint 0-based.
-type MotorTuple = (usize, u8, u8, f64, f64, f64, f64, bool);
+/// One motor of the rig, by name (`Motor.as_config()` in Python): joint and bus 0-based.
+#[derive(FromPyObject)]
+#[pyo3(from_item_all)]
+struct MotorArgs {
+    joint: usize,
+    can_id: u8,
+    bus: u8,
+    kt: f64,
+    rated_torque: f64,
+    direction: f64,
+    zero_deg: f64,
+    brake: bool,
+}
+
+impl From<MotorArgs> for MotorConfig {
+    fn from(m: MotorArgs) -> MotorConfig {
+        MotorConfig {
+            joint: m.joint,
+            can_id: m.can_id,
+            bus: m.bus,
+            kt: m.kt,
+            rated_torque: m.rated_torque,
+            direction: m.direction,
+            zero_deg: m.zero_deg,
+            brake: m.brake,
+        }
+    }
+}
+
+/// The safety settings in SI units, by name (`Rig.safety_config()` in Python).
+#[derive(FromPyObject)]
+#[pyo3(from_item_all)]
+struct SafetyArgs {
+    watchdog_s: f64,
+    comm_loss_ms: u32,
+    stop_ramp_s: f64,
+    soft_margin: f64,
+    max_following_error: f64,
+    overrun_streak: u32,
+    hold_kp: f64,
+    hold_kd: f64,
+    lower_speed: f64,
+    rest_pose: Vec<f64>,
+    torque_slew_s: f64,
+}
+
+impl From<SafetyArgs> for SafetyConfig {
+    fn from(s: SafetyArgs) -> SafetyConfig {
+        SafetyConfig {
+            watchdog_s: s.watchdog_s,
+            comm_loss_ms: s.comm_loss_ms,
+            stop_ramp_s: s.stop_ramp_s,
+            soft_margin: s.soft_margin,
+            max_following_error: s.max_following_error,
+            overrun_streak: s.overrun_streak,
+            hold_kp: s.hold_kp,
+            hold_kd: s.hold_kd,
+            rest_pose: s.rest_pose,
+            lower_speed: s.lower_speed,
+            torque_slew_s: s.torque_slew_s,
+        }
+    }
+}
+
+/// The bus schedule, by name.
+#[derive(FromPyObject)]
+#[pyo3(from_item_all)]
+struct ScheduleArgs {
+    rate_hz: f64,
+    fine_every: usize,
+    status_every: usize,
+}
 
 /// `(old_protocol, (temperature, brake_released, voltage 0.1 V, errors) or None, angle or None)`.
 type ProbeTuple = (bool, Option<(i8, bool, u16, u16)>, Option<i32>);
 /// `(motors, peak_frames, frames_per_s, nominal, worst)`.
 type LoadTuple = (usize, usize, f64, f64, f64);
+/// `(lower, upper, velocity, effort)` of a joint: rad, rad/s, N·m.
+type LimitTuple = (f64, f64, f64, f64);
 
-fn motors(v: Vec<MotorTuple>) -> Vec<MotorConfig> {
-    v.into_iter()
-        .map(
-            |(joint, can_id, bus, kt, rated_torque, direction, zero_deg, brake)| MotorConfig {
-                joint,
-                can_id,
-                bus,
-                kt,
-                rated_torque,
-                direction,
-                zero_deg,
-                brake,
-            },
-        )
-        .collect()
+fn motors(v: Vec<MotorArgs>) -> Vec<MotorConfig> {
+    v.into_iter().map(MotorConfig::from).collect()
 }
 
 fn cause_tuple(c: Cause) -> (u32, i64, u8, String) {
@@ -95,46 +158,41 @@ pub struct PyRuntime {
 
 #[pymethods]
 impl PyRuntime {
-    /// `safety = (watchdog_s, comm_loss_ms, stop_ramp_s, soft_margin_rad, max_following_error_rad,
-    /// overrun_streak, hold_kp, hold_kd)`, `schedule = (rate_hz, fine_every, status_every)`.
+    /// `motors`: one mapping per motor (joint, can_id, bus, kt, rated_torque, direction,
+    /// zero_deg, brake); `safety`: a mapping of [`SafetyConfig`]'s fields; `schedule`: rate_hz,
+    /// fine_every, status_every; `limits`: per joint `(lower, upper, velocity, effort)` in force
+    /// (the model's and the subject's), or None for the model's.
     #[new]
+    #[pyo3(signature = (controller, *, motors, n_buses, safety, schedule, velocity_bandwidth_hz, limits = None))]
     fn new(
         controller: PyRef<'_, PyController>,
-        motors_: Vec<MotorTuple>,
+        motors: Vec<MotorArgs>,
         n_buses: usize,
-        safety: (f64, u32, f64, f64, f64, u32, f64, f64),
-        schedule: (f64, usize, usize),
+        safety: SafetyArgs,
+        schedule: ScheduleArgs,
         velocity_bandwidth_hz: f64,
+        limits: Option<Vec<LimitTuple>>,
     ) -> PyResult<Self> {
-        let (
-            watchdog_s,
-            comm_loss_ms,
-            stop_ramp_s,
-            soft_margin,
-            max_following_error,
-            streak,
-            kp,
-            kd,
-        ) = safety;
         let cfg = RuntimeConfig {
-            motors: motors(motors_),
+            motors: self::motors(motors),
             n_buses,
-            safety: SafetyConfig {
-                watchdog_s,
-                comm_loss_ms,
-                stop_ramp_s,
-                soft_margin,
-                max_following_error,
-                overrun_streak: streak,
-                hold_kp: kp,
-                hold_kd: kd,
-            },
+            safety: safety.into(),
             schedule: Schedule {
-                rate_hz: schedule.0,
-                fine_every: schedule.1,
-                status_every: schedule.2,
+                rate_hz: schedule.rate_hz,
+                fine_every: schedule.fine_every,
+                status_every: schedule.status_every,
             },
             velocity_bandwidth_hz,
+            limits: limits.map(|v| {
+                v.into_iter()
+                    .map(|(lower, upper, velocity, effort)| Limits {
+                        lower,
+                        upper,
+                        velocity,
+                        effort,
+                    })
+                    .collect()
+            }),
         };
         let inner = Runtime::new(controller.inner.clone(), cfg).map_err(PyValueError::new_err)?;
         Ok(PyRuntime {
@@ -157,13 +215,15 @@ impl PyRuntime {
     }
 
     #[allow(clippy::too_many_arguments)]
-    /// One tick: `rx` holds `n_rx` packed frames; `emg` the sEMG samples that arrived and
-    /// `emg_t` their time stamps (or nothing); `row` (float64, the row's width) is filled with
-    /// the log row. Returns the frames to send, packed.
+    /// One tick at schedule time `t`, begun at `now` (monotonic s, the clock `arm` was given):
+    /// `rx` holds `n_rx` packed frames; `emg` the sEMG samples that arrived and `emg_t` their
+    /// time stamps (or nothing); `row` (float64, the row's width) is filled with the log row.
+    /// Returns the frames to send, packed.
     fn tick<'py>(
         &mut self,
         py: Python<'py>,
         t: f64,
+        now: f64,
         rx: &Bound<'py, PyByteArray>,
         n_rx: usize,
         emg: &Bound<'py, PyArray1<f64>>,
@@ -202,7 +262,7 @@ impl PyRuntime {
                 samples.len() / width
             )));
         }
-        let tx = self.inner.tick(t, &self.rx, samples, times, late);
+        let tx = self.inner.tick_at(t, now, &self.rx, samples, times, late);
         let out = pack(py, tx);
         let mut row = row.readwrite();
         row.as_slice_mut()
@@ -221,13 +281,62 @@ impl PyRuntime {
         self.inner.inject_nan_torque_at(t)
     }
 
-    /// Ask for a stop at the next tick: 2 = user (Ctrl-C, q), 3 = SIGTERM, 15 = exception.
-    fn request_stop(&mut self, code: u32) -> PyResult<()> {
-        let cause = Cause::from_code(code, -1)
-            .filter(|c| matches!(c, Cause::UserStop | Cause::Terminate | Cause::Exception))
+    /// Ask for a stop at the next tick: 2 = user (Ctrl-C, q), 3 = a termination signal (with
+    /// its number as `index`: 15 SIGTERM, 1 SIGHUP, 3 SIGQUIT), 7 = the log cannot be written,
+    /// 15 = exception.
+    #[pyo3(signature = (code, index = -1))]
+    fn request_stop(&mut self, code: u32, index: i64) -> PyResult<()> {
+        let cause = Cause::from_code(code, index)
+            .filter(|c| {
+                matches!(
+                    c,
+                    Cause::UserStop | Cause::Terminate(_) | Cause::LogFailure | Cause::Exception
+                )
+            })
             .ok_or_else(|| PyValueError::new_err(format!("request_stop: bad cause {code}")))?;
         self.inner.request_stop(cause);
         Ok(())
+    }
+
+    /// The comm-loss timeout (0xB3) for every motor, packed, to be sent now (`now` on the
+    /// loop's monotonic clock), immediately before the first tick.
+    fn arm<'py>(&mut self, py: Python<'py>, now: f64) -> Bound<'py, PyBytes> {
+        pack(py, &self.inner.arm(now))
+    }
+
+    /// Read the 0xB3 echoes among `n_rx` packed frames; one line per motor still unconfirmed.
+    fn confirm_comm_loss(
+        &mut self,
+        rx: &Bound<'_, PyByteArray>,
+        n_rx: usize,
+    ) -> PyResult<Vec<String>> {
+        let mut frames = Vec::with_capacity(n_rx);
+        // SAFETY: the GIL is held and no Python code runs while the bytes are read.
+        unpack(unsafe { rx.as_bytes() }, n_rx, &mut frames)?;
+        Ok(self.inner.confirm_comm_loss(&frames))
+    }
+
+    /// The rest pose the controlled stop lowers the limb to (rad, per joint).
+    #[getter]
+    fn rest_pose(&self) -> Vec<f64> {
+        self.inner.supervisor().rest_pose().to_vec()
+    }
+
+    /// The joint limits in force, per joint `(lower, upper, velocity, effort)`, and the torque
+    /// limits (N·m, the lower of the joint's effort and the motor's rated torque).
+    #[getter]
+    fn limits(&self) -> Vec<LimitTuple> {
+        self.inner
+            .supervisor()
+            .limits()
+            .iter()
+            .map(|l| (l.lower, l.upper, l.velocity, l.effort))
+            .collect()
+    }
+
+    #[getter]
+    fn torque_limits(&self) -> Vec<f64> {
+        self.inner.supervisor().torque_limits().to_vec()
     }
 
     /// "enable", "run", "stopping" or "off".
@@ -252,10 +361,6 @@ impl PyRuntime {
         self.inner.row().len()
     }
 
-    fn start_frames<'py>(&self, py: Python<'py>) -> Bound<'py, PyBytes> {
-        pack(py, &self.inner.start_frames())
-    }
-
     fn shutdown_frames<'py>(&self, py: Python<'py>) -> Bound<'py, PyBytes> {
         pack(py, &self.inner.shutdown_frames())
     }
@@ -264,8 +369,7 @@ impl PyRuntime {
     /// (temperature, brake_released, voltage, errors)` or None, `angle` (0.01°) or None.
     fn start_problems(&self, probes: Vec<ProbeTuple>) -> Vec<String> {
         let motors = &self.inner.config().motors;
-        let model = self.inner.controller().smc().model();
-        let limits: Vec<_> = model.links.iter().map(|l| l.limits).collect();
+        let limits = self.inner.supervisor().limits();
         let probes: Vec<Probe> = probes
             .into_iter()
             .map(|(old, s, a)| Probe {
@@ -281,7 +385,7 @@ impl PyRuntime {
                 angle: a,
             })
             .collect();
-        start_problems(motors, &limits, &probes)
+        start_problems(motors, limits, &probes)
     }
 }
 
@@ -306,7 +410,7 @@ impl PySimMotors {
     fn new(
         plant: PyRef<'_, PyModel>,
         disturbances: Vec<(usize, f64, f64, f64)>,
-        motors_: Vec<MotorTuple>,
+        motors_: Vec<MotorArgs>,
         q0: Vec<f64>,
     ) -> PyResult<Self> {
         let plant = Plant::new(plant.model.clone(), disturbance_list(disturbances), vec![])
@@ -327,7 +431,12 @@ impl PySimMotors {
         let mut d = [0u8; 8];
         let k = data.len().min(8);
         d[..k].copy_from_slice(&data[..k]);
-        let f = Frame { bus, id, data: d };
+        let f = Frame {
+            bus,
+            id,
+            dlc: k as u8,
+            data: d,
+        };
         self.inner
             .handle(t, &f)
             .map(|r| (r.id, r.bus, PyBytes::new(py, &r.data)))
@@ -338,7 +447,7 @@ impl PySimMotors {
     }
 
     /// Inject faults on motor `m` (0-based) from the given times (inf: never).
-    #[pyo3(signature = (m, silent_at = f64::INFINITY, error_at = f64::INFINITY, error_bits = 0, stuck_at = f64::INFINITY))]
+    #[pyo3(signature = (m, silent_at = f64::INFINITY, error_at = f64::INFINITY, error_bits = 0, stuck_at = f64::INFINITY, frozen_at = f64::INFINITY))]
     fn set_fault(
         &mut self,
         m: usize,
@@ -346,6 +455,7 @@ impl PySimMotors {
         error_at: f64,
         error_bits: u16,
         stuck_at: f64,
+        frozen_at: f64,
     ) -> PyResult<()> {
         if m >= self.inner.state().0.len() {
             return Err(PyValueError::new_err(format!("set_fault: no motor {m}")));
@@ -357,6 +467,7 @@ impl PySimMotors {
                 error_at,
                 error_bits,
                 stuck_at,
+                frozen_at,
             },
         );
         Ok(())
@@ -446,7 +557,8 @@ fn rmd_request<'py>(
 /// Decode a frame: `("v3", id, kind, fields)` for a V3 reply, `("old", id, cmd, None)` for a frame
 /// on 0x140+id, None otherwise. Kinds: "feedback" (temperature °C, current A, speed dps, angle °),
 /// "angle" (degrees), "status" (temperature, brake released, voltage V, errors), "model" (text),
-/// "echo" (the command).
+/// "comm_loss" (the 0xB3 echo's timeout, ms), "echo" (the command). A V3 frame with fewer than 8
+/// data bytes is not decoded (None).
 #[pyfunction]
 fn rmd_decode(py: Python<'_>, can_id: u16, data: &[u8]) -> PyResult<Option<Py<PyAny>>> {
     let mut d = [0u8; 8];
@@ -455,6 +567,7 @@ fn rmd_decode(py: Python<'_>, can_id: u16, data: &[u8]) -> PyResult<Option<Py<Py
     let f = Frame {
         bus: 0,
         id: can_id,
+        dlc: k as u8,
         data: d,
     };
     let out = match rmd::protocol_of(can_id) {
@@ -503,6 +616,7 @@ fn rmd_decode(py: Python<'_>, can_id: u16, data: &[u8]) -> PyResult<Option<Py<Py
                         let text = text.trim_end_matches(['\0', ' ']).to_string();
                         ("model", text.into_pyobject(py)?.into_any().unbind())
                     }
+                    Reply::CommLoss(ms) => ("comm_loss", ms.into_pyobject(py)?.into_any().unbind()),
                     Reply::Echo(c) => ("echo", (c as u32).into_pyobject(py)?.into_any().unbind()),
                 };
                 Some(

@@ -1,7 +1,8 @@
 """The CAN side of the runtime, through python-can: any adapter it supports (SocketCAN, PCAN,
 Kvaser, slcan/CANable, gs_usb, Vector, and the ``virtual`` and ``udp_multicast`` software buses).
 
-Frames cross to the Rust tick packed as 12-byte records (``<HBx8s``: id, bus index, pad, data).
+Frames cross to the Rust tick packed as 12-byte records (``<HBB8s``: id, bus index, DLC, data);
+the Rust side decodes no reply whose DLC is not 8.
 
 A ``udp_multicast`` bus with ``hop_limit = 0`` (the default here) is a bus between processes of
 this machine: it sends and receives on the loopback interface only, so no other host can inject
@@ -24,7 +25,7 @@ import can
 from aanexo import _core
 from aanexo.runtime.rig import Bus, RigError
 
-RECORD = struct.Struct("<HBx8s")
+RECORD = struct.Struct("<HBB8s")
 assert RECORD.size == _core.RUNTIME_FRAME_RECORD, "the Rust tick packs frames differently"
 MAX_RX = 256
 REQUESTS = (0x141, 0x160)  # 0x140 + id: where requests go
@@ -159,14 +160,15 @@ class Frames:
                     continue
                 if REQUESTS[0] <= msg.arbitration_id <= REQUESTS[1]:
                     continue  # requests (our own, on buses that echo them): not feedback
-                RECORD.pack_into(self.buf, n * RECORD.size, msg.arbitration_id, i, bytes(msg.data))
+                data = bytes(msg.data)[:8]
+                RECORD.pack_into(self.buf, n * RECORD.size, msg.arbitration_id, i, len(data), data)
                 n += 1
         self.received += n
         return n
 
     def send(self, packed: bytes) -> None:
         for off in range(0, len(packed), RECORD.size):
-            can_id, bus, data = RECORD.unpack_from(packed, off)
+            can_id, bus, _dlc, data = RECORD.unpack_from(packed, off)
             msg = can.Message(arbitration_id=can_id, data=data, is_extended_id=False)
             try:
                 self.buses[bus].send(msg)
@@ -174,6 +176,15 @@ class Frames:
             except can.CanError:
                 # A full transmit queue or a bus-off: the watchdog sees the silence.
                 self.send_errors += 1
+
+    def try_request(self, can_id: int, bus: int, data: bytes) -> bool:
+        """:meth:`request` that reports a bus error instead of raising it (the stop path)."""
+        try:
+            self.request(can_id, bus, data)
+            return True
+        except can.CanError:
+            self.send_errors += 1
+            return False
 
     def request(self, can_id: int, bus: int, data: bytes) -> None:
         self.buses[bus].send(can.Message(arbitration_id=can_id, data=data, is_extended_id=False))

@@ -9,12 +9,18 @@ import time
 from pathlib import Path
 
 RUN_DESCRIPTION = """\
-Run a scenario on the rig's motors in real time: probe every motor (refuse to start on any
-problem, before any torque), write the comm-loss timeout, join the trajectory from the measured
-pose, run the controller with the safety supervisor, and stop the way the supervisor says.
-Ctrl-C (or q and Enter) is a controlled stop; a second Ctrl-C cuts torque at once. Exit status:
-0 the trajectory ended, 2 bad input or a refused start (no torque sent), 3 a controlled stop
-before the end (Ctrl-C, SIGTERM, a soft limit, overruns), 4 a fault (torque cut at once)."""
+Run a scenario on the rig's motors in real time: refuse a controller that is unstable at the
+rate, probe every motor (refuse to start on any problem, before any torque), re-read the pose,
+write and confirm the comm-loss timeout, join the trajectory from the measured pose, run the
+controller with the safety supervisor, and stop the way the supervisor says. A controlled stop
+lowers the limb to the rig's rest pose before the torque ramps out. Ctrl-C (or q and Enter),
+SIGTERM, SIGHUP and SIGQUIT are controlled stops; a second Ctrl-C cuts torque at once. Exit
+status: 0 the trajectory ended, 2 bad input or a refused start (no torque sent), 3 a controlled
+stop before the end, 4 a fault (torque cut at once), 5 a motor did not confirm its shutdown
+(docs/runtime.md, "Exit statuses")."""
+
+#: The operator's "Apply torque?" prompt waits this long, s; no answer is no.
+PROMPT_TIMEOUT_S = 60.0
 
 
 def _overrides(items: list[str]) -> dict:
@@ -46,26 +52,62 @@ def _confirm(prep):
         if not sys.stdin or not sys.stdin.isatty():
             print("not a terminal: give --yes to apply torque", file=sys.stderr)
             return False
-        answer = input("Apply torque and start? [y/N] ")
+        answer = _timed_input("Apply torque and start? [y/N] ", PROMPT_TIMEOUT_S)
+        if answer is None:
+            print(f"\nno answer in {PROMPT_TIMEOUT_S:g} s: not starting", file=sys.stderr)
+            return False
         return answer.strip().lower() in ("y", "yes")
 
     return ask
 
 
+def _timed_input(prompt: str, seconds: float) -> str | None:
+    """A line from the terminal, or None after ``seconds``."""
+    import select
+
+    sys.stderr.write(prompt)
+    sys.stderr.flush()
+    ready, _, _ = select.select([sys.stdin], [], [], seconds)
+    return sys.stdin.readline() if ready else None
+
+
+def _print_safely(lines: list[str]) -> None:
+    """The summary on stdout; a closed stdout (``| tee`` gone with Ctrl-C) loses only it."""
+    import os
+
+    try:
+        for line in lines:
+            print(line)
+        sys.stdout.flush()
+    except (BrokenPipeError, OSError, ValueError):
+        # Python flushes stdout again at exit: point it at /dev/null so that is quiet too.
+        try:
+            devnull = os.open(os.devnull, os.O_WRONLY)
+            os.dup2(devnull, sys.stdout.fileno())
+        except (OSError, ValueError):
+            pass
+
+
 def run(args: argparse.Namespace) -> int:
+    from aanexo.runtime.errors import SessionError
+    from aanexo.runtime.log import default_log_path
     from aanexo.runtime.rig import Rig
     from aanexo.runtime.session import Fault, Session, prepare
+    from aanexo.runtime.subject import Subject
     from aanexo.scenario import Scenario
 
     sc = Scenario.load(args.scenario)
     if args.set:
         sc = sc.with_overrides(_overrides(args.set))
     rig = Rig.load(args.rig)
-    prep = prepare(sc, rig, rate=args.rate, duration=args.duration)
+    subject = Subject.load(args.subject) if args.subject else None
+    prep = prepare(sc, rig, rate=args.rate, duration=args.duration, subject=subject)
     faults = [Fault.parse(f) for f in args.fault]
     log = args.log
     if log is None:
-        log = Path("sessions") / f"{sc.name}-{time.strftime('%Y%m%d-%H%M%S')}.mcap"
+        log = default_log_path(sc.name)
+    elif log != "none" and Path(log).exists():
+        raise SessionError(f"--log {log}: exists; a session log is never overwritten")
     for b, load in zip(rig.buses, prep.loads, strict=True):
         motors, peak, fps, nominal, worst = load
         print(
@@ -87,8 +129,7 @@ def run(args: argparse.Namespace) -> int:
         live=args.live,
     )
     summary = session.run()
-    for line in summary.lines():
-        print(line)
+    _print_safely(summary.lines())
     return summary.exit_status
 
 
@@ -174,7 +215,7 @@ def simulate_motors(args: argparse.Namespace) -> int:
     ]
     motors = sorted(rig.motors, key=lambda m: m.joint)
     q0 = np.deg2rad(np.asarray(args.pose, dtype=float)) if args.pose else np.zeros(b.model.dof)
-    sim = _core.SimMotors(b.plant, b.disturbances, [m.as_tuple() for m in motors], q0.tolist())
+    sim = _core.SimMotors(b.plant, b.disturbances, [m.as_config() for m in motors], q0.tolist())
     for f in (Fault.parse(x) for x in args.fault):
         if not f.on_motor:
             raise RigError(f"--fault {f.kind}: only for aanexo run (it is the loop's own fault)")
@@ -277,6 +318,12 @@ def register(sub) -> None:
         metavar="FILE.mcap",
         help="session log (default: sessions/NAME-DATE.mcap; 'none' for no log)",
     )
+    run_p.add_argument(
+        "--subject",
+        metavar="SUBJECT.toml",
+        help="the person's range of motion, speed and torque per joint (a subject file, or the "
+        "bundled 'example'); without it real motors run with the model's limits only",
+    )
     run_p.add_argument("--yes", action="store_true", help="no confirmation before torque")
     run_p.add_argument(
         "--set",
@@ -290,7 +337,7 @@ def register(sub) -> None:
         action="append",
         default=[],
         metavar="SPEC",
-        help="with --motors sim: silent:M@T, error:M@T[:BITS], stuck:M@T, nan@T, "
+        help="with --motors sim: silent:M@T, error:M@T[:BITS], stuck:M@T, frozen:M@T, nan@T, "
         "exception@T (repeatable)",
     )
     run_p.add_argument(
@@ -343,7 +390,7 @@ def register(sub) -> None:
         action="append",
         default=[],
         metavar="SPEC",
-        help="silent:M@T, error:M@T[:BITS], stuck:M@T",
+        help="silent:M@T, error:M@T[:BITS], stuck:M@T, frozen:M@T",
     )
     sm.add_argument("--duration", type=float, metavar="S", help="stop after this long")
     sm.set_defaults(func=simulate_motors)

@@ -47,6 +47,8 @@ INTEGER_FIELDS = frozenset(
     {
         "tick",
         "state",
+        "stop_phase",
+        "slew",
         "cause",
         "cause_index",
         "assist",

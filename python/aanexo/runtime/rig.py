@@ -147,19 +147,6 @@ class Motor:
             f"an {reported}, but the rig names {self.model} (an {self.family})"
         )
 
-    def as_tuple(self) -> tuple:
-        """The form the Rust runtime takes (0-based joint and bus)."""
-        return (
-            self.joint - 1,
-            self.can_id,
-            self.bus - 1,
-            float(self.kt),
-            float(self.rated_torque),
-            float(self.direction),
-            float(self.zero_deg),
-            bool(self.brake),
-        )
-
 
 @dataclass
 class Rig:
@@ -380,19 +367,6 @@ class Rig:
                 f"{self.source}: motors: no motor for joint(s) {', '.join(map(str, missing))} "
                 f"of the {dof}-joint model"
             )
-
-    def safety_tuple(self) -> tuple:
-        s = self.safety
-        return (
-            s["watchdog_ms"] / 1000.0,
-            int(s["comm_loss_ms"]),
-            float(s["stop_ramp_s"]),
-            math.radians(s["soft_margin_deg"]),
-            math.radians(s["max_following_error_deg"]),
-            int(s["overrun_streak"]),
-            float(s["hold_kp"]),
-            float(s["hold_kd"]),
-        )
 
 
 def _check(value, t, where: str):

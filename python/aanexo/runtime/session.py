@@ -1,13 +1,19 @@
 """A session: the assist-as-needed controller driving the rig's motors in real time.
 
-:func:`prepare` turns a scenario and a rig into a runtime (every check done, nothing sent);
-:class:`Session` probes the motors, refuses to start on any problem, writes the comm-loss
-timeout, runs the fixed-rate loop and stops the way the supervisor says. Python here does only
+:func:`prepare` turns a scenario, a rig and (optionally) the person's subject file into a runtime
+(every check done, nothing sent); :class:`Session` refuses a controller that the rate check
+finds unstable, probes the motors, refuses to start on any problem, sets up the loop, re-reads
+every joint's angle, writes the comm-loss timeout and checks every motor's echo of it, runs the
+fixed-rate loop immediately after, and stops the way the supervisor says. Python here does only
 the I/O and the timing; each tick is one call into Rust (:class:`aanexo._core.Runtime`).
 
 The loop: absolute deadlines from the monotonic clock (no drift), a sleep then a short spin
 before each, the garbage collector off, SCHED_FIFO, one CPU and locked memory when permitted.
-Every way out — the end, a stop, a signal, an exception — ends with 0x80 on every motor.
+Every way out — the end, a stop, a signal (SIGINT, SIGTERM, SIGHUP, SIGQUIT), an exception, a
+log that cannot be written — ends with 0x80 on every motor, retried until each motor's echo
+confirms it (bounded); the summary and the exit status say which motors did not. Nothing on the
+stop path writes to a terminal or pipe in a way that can fail: a closed stderr or stdout (a
+``| tee`` that Ctrl-C took too) only silences the messages.
 """
 
 from __future__ import annotations
@@ -31,49 +37,63 @@ from aanexo.runtime.emg_source import EmgSource, open_source
 from aanexo.runtime.errors import SessionError
 from aanexo.runtime.log import SessionLog
 from aanexo.runtime.rig import Rig, RigError
+from aanexo.runtime.subject import Subject, effective_limits
 from aanexo.scenario import Scenario, ScenarioError
 
-# The exit statuses of `aanexo run`.
+# The exit statuses of `aanexo run` (docs/runtime.md, "Exit statuses").
 EXIT_END = 0  # the trajectory (or --duration) ended; controlled stop
 EXIT_BAD_INPUT = 2  # a bad file or argument, or a refused start: no torque was ever sent
-EXIT_STOPPED = 3  # a category-1 stop before the end (Ctrl-C, q, SIGTERM, a soft limit, overruns)
-EXIT_FAULT = 4  # a category-0 stop (lost feedback, a motor error, a hard limit, NaN, exception)
+EXIT_STOPPED = 3  # a category-1 stop before the end (Ctrl-C, q, a signal, a soft limit, ...)
+EXIT_FAULT = 4  # a category-0 stop (lost feedback, a motor error, a hard limit, NaN, a stall, ...)
+EXIT_UNCONFIRMED = 5  # otherwise 0 or 3, but a motor did not confirm its shutdown (0x80)
 
-CAUSE_USER, CAUSE_TERM, CAUSE_EXCEPTION = 2, 3, 15
+CAUSE_USER, CAUSE_TERM, CAUSE_LOG, CAUSE_EXCEPTION = 2, 3, 7, 15
 SPIN_S = 3e-4
 PROBE_S = 0.15
+#: The 0xB3 echoes are awaited this long at most, s (the first tick follows at once).
+ARM_WAIT_S = 0.02
+#: 0x80 is sent this many times at most, each time to the motors whose echo has not come, with
+#: this wait (s) for the echoes.
+SHUTDOWN_TRIES, SHUTDOWN_WAIT_S = 5, 0.02
+#: A joint that moved more than this (degrees) between the checks and the first torque refuses
+#: the start.
+POSE_MOVED_DEG = 3.0
+STOP_SIGNALS = ("SIGINT", "SIGTERM", "SIGHUP", "SIGQUIT")
 
 
 @dataclass
 class Fault:
     """A fault injected on simulated motors (``--fault``), for dry runs and tests."""
 
-    kind: str  # silent, error, stuck, nan, exception
+    kind: str  # silent, error, stuck, frozen, nan, exception
     motor: int  # 1-based (0 for the loop's own faults)
     at: float
     bits: int = 0x0010
 
+    MOTOR_KINDS = ("silent", "error", "stuck", "frozen")
+
     @classmethod
     def parse(cls, spec: str) -> Fault:
-        """``silent:M@T``, ``error:M@T[:BITS]``, ``stuck:M@T``, ``nan@T``, ``exception@T``."""
+        """``silent:M@T``, ``error:M@T[:BITS]``, ``stuck:M@T``, ``frozen:M@T`` (only the 0x92
+        angle stops), ``nan@T``, ``exception@T``."""
         try:
             head, _, rest = spec.partition("@")
             kind, _, motor = head.partition(":")
             at, _, bits = rest.partition(":")
             if kind in ("nan", "exception") and not motor:
                 return cls(kind, 0, float(at))
-            if kind in ("silent", "error", "stuck"):
+            if kind in cls.MOTOR_KINDS:
                 return cls(kind, int(motor), float(at), int(bits, 0) if bits else 0x0010)
         except ValueError:
             pass
         raise ScenarioError(
-            f"--fault: expected silent:M@T, error:M@T[:BITS], stuck:M@T, nan@T or exception@T, "
-            f"got '{spec}'"
+            f"--fault: expected silent:M@T, error:M@T[:BITS], stuck:M@T, frozen:M@T, nan@T or "
+            f"exception@T, got '{spec}'"
         )
 
     @property
     def on_motor(self) -> bool:
-        return self.kind in ("silent", "error", "stuck")
+        return self.kind in self.MOTOR_KINDS
 
     def apply(self, sim, n_motors: int) -> None:
         """Inject a motor fault into simulated motors (the loop's own faults are not theirs)."""
@@ -81,7 +101,12 @@ class Fault:
             return
         if not 1 <= self.motor <= n_motors:
             raise ScenarioError(f"--fault: no motor {self.motor} (1..{n_motors})")
-        kw = {"silent": "silent_at", "error": "error_at", "stuck": "stuck_at"}[self.kind]
+        kw = {
+            "silent": "silent_at",
+            "error": "error_at",
+            "stuck": "stuck_at",
+            "frozen": "frozen_at",
+        }[self.kind]
         extra = {"error_bits": self.bits} if self.kind == "error" else {}
         sim.set_fault(self.motor - 1, **{kw: self.at}, **extra)
 
@@ -101,12 +126,57 @@ class Prepared:
     loads: list
     warnings: list[str]
     names: list[str]
+    subject: Subject | None = None
+    #: The rate check's verdict per joint (:mod:`aanexo.runtime.stability`).
+    checks: list = field(default_factory=list)
+
+    @property
+    def unstable(self) -> str | None:
+        """One line naming the setting, the rate and the smallest value that passes, when the
+        rate check finds the controller unstable or under-damped at this rate (None if not)."""
+        bad = [c for c in self.checks if not c.ok]
+        if not bad:
+            return None
+        theta = self.scenario.raw["controller"]["theta"]
+        needed = [c.theta_passing for c in bad]
+        what = "; ".join(c.describe(self.rate, hint=False) for c in bad)
+        if any(x is None for x in needed):
+            fix = "no boundary layer makes it stable: lower lambda or the gains, or raise the rate"
+        elif isinstance(theta, list):
+            passing = [
+                max([float(t)] + [c.theta_passing for c in bad if c.joint == j + 1])
+                for j, t in enumerate(theta)
+            ]
+            fix = f"the smallest that passes: --set controller.theta={_toml_list(passing)}"
+        else:
+            fix = f"the smallest that passes: --set controller.theta={_round_up(max(needed))}"
+            if all(c.theta_needed is not None for c in bad):
+                best = _round_up(max(c.theta_needed for c in bad))
+                fix += f" ({best} for a damping ratio of {stability.TARGET_DAMPING})"
+        return f"controller.theta = {theta} is refused at {self.rate:g} Hz: {what}; {fix}"
+
+
+def _round_up(x: float) -> str:
+    """``x`` rounded up to two significant digits, as text."""
+    e = math.floor(math.log10(x)) - 1
+    v = math.ceil(x / 10**e - 1e-9) * 10**e
+    return f"{v:.{max(0, -e)}f}"
+
+
+def _toml_list(xs: list[float]) -> str:
+    return "[" + ",".join(_round_up(x) for x in xs) + "]"
 
 
 def prepare(
-    sc: Scenario, rig: Rig, rate: float | None = None, duration: float | None = None
+    sc: Scenario,
+    rig: Rig,
+    rate: float | None = None,
+    duration: float | None = None,
+    subject: Subject | None = None,
 ) -> Prepared:
-    """Check everything and build the runtime; sends nothing."""
+    """Check everything and build the runtime; sends nothing. With a ``subject``, the joint
+    limits are the intersection of the model's and the person's, and a trajectory that leaves
+    the person's range of motion is refused."""
     from aanexo.sim import build
 
     if rig.emg and sc.has_emg:
@@ -120,6 +190,11 @@ def prepare(
     rate = float(rate if rate is not None else rt_cfg["rate_hz"])
     if not (math.isfinite(rate) and rate > 0):
         raise RigError(f"--rate: must be > 0 Hz, got {rate}")
+    rig.check_rate(rate)
+    if subject is not None:
+        subject.check_model(n)
+    limits = effective_limits(b.model, subject)
+    safety = rig.safety_config(limits)
     fine, status = int(rt_cfg["fine_every"]), int(rt_cfg["status_every"])
     motors = sorted(rig.motors, key=lambda m: m.joint)
     try:
@@ -131,17 +206,21 @@ def prepare(
     try:
         runtime = _core.Runtime(
             b.controller,
-            [m.as_tuple() for m in motors],
-            len(rig.buses),
-            rig.safety_tuple(),
-            (rate, fine, status),
-            float(rt_cfg["velocity_bandwidth_hz"]),
+            motors=[m.as_config() for m in motors],
+            n_buses=len(rig.buses),
+            safety=safety,
+            schedule={"rate_hz": rate, "fine_every": fine, "status_every": status},
+            velocity_bandwidth_hz=float(rt_cfg["velocity_bandwidth_hz"]),
+            limits=limits,
         )
     except ValueError as e:
         raise RigError(f"{rig.source}: {e}") from None
     dur = float(duration if duration is not None else sc.duration)
     if not (math.isfinite(dur) and dur > 0):
         raise ScenarioError(f"--duration: must be > 0 s, got {dur}")
+    if subject is not None:
+        ts = np.arange(0.0, max(b.trajectory.duration, 0.1), 0.05)
+        subject.check_path(b.trajectory.sample(ts)[0], safety["soft_margin"])
     c = sc.raw["controller"]
     checks = stability.check(
         b.model,
@@ -156,7 +235,7 @@ def prepare(
     )
     warnings = [ch.describe(rate) for ch in checks if not ch.ok]
     names = _core.runtime_row_names(n, list(b.controller.adapted_joints))
-    return Prepared(sc, rig, runtime, b, rate, dur, loads, warnings, names)
+    return Prepared(sc, rig, runtime, b, rate, dur, loads, warnings, names, subject, checks)
 
 
 def _set_realtime() -> list[str]:
@@ -211,6 +290,9 @@ class Summary:
     max_torque: list = field(default_factory=list)
     emg_samples: int = 0
     exception: str = ""
+    #: Motors (1-based) whose 0x80 echo never came: they may still have torque.
+    unconfirmed: list = field(default_factory=list)
+    log_error: str = ""
 
     def lines(self) -> list[str]:
         def pct(d):
@@ -226,13 +308,27 @@ class Summary:
             + " ".join(f"{1e3 * e:.1f}" for e in self.max_error)
             + "   max |torque| (N m): "
             + " ".join(f"{t:.2f}" for t in self.max_torque),
-            f"stop: {self.cause} (category {self.category}); motors off",
+            f"stop: {self.cause} (category {self.category}); " + self.motors_line(),
         ]
+        if self.log_error:
+            out.append(f"log: {self.log_error}")
         if self.exception:
             out.append(f"exception: {self.exception}")
         if self.log:
             out.append(f"log: {self.log}")
         return out
+
+    def motors_line(self) -> str:
+        if not self.unconfirmed:
+            return "motors off (every 0x80 confirmed)"
+        return (
+            f"{_motor_list(self.unconfirmed)} did NOT confirm the shutdown (0x80): it may still "
+            "have torque; switch the power off"
+        )
+
+
+def _motor_list(ms: list[int]) -> str:
+    return ("motor " if len(ms) == 1 else "motors ") + ", ".join(map(str, ms))
 
 
 def percentiles(x: np.ndarray) -> dict[str, float]:
@@ -244,7 +340,10 @@ def percentiles(x: np.ndarray) -> dict[str, float]:
 
 
 class Session:
-    """One session on real (``motors="can"``) or simulated (``"sim"``) motors."""
+    """One session on real (``motors="can"``) or simulated (``"sim"``) motors.
+
+    Refuses (``ScenarioError``, exit 2, before anything is sent) a controller that the rate check
+    finds unstable or under-damped at the session's rate."""
 
     def __init__(
         self,
@@ -261,6 +360,9 @@ class Session:
     ):
         if motors not in ("can", "sim"):
             raise ScenarioError(f"--motors: expected can or sim, got '{motors}'")
+        refused = prep.unstable
+        if refused:
+            raise ScenarioError(refused)
         self.motors = motors
         self.faults = faults or []
         if self.faults and motors != "sim":
@@ -277,6 +379,7 @@ class Session:
                 prep.rig,
                 prep.rate,
                 prep.duration,
+                prep.subject,
             )
             prep.warnings.append(f"{self.emg.name}: rails {list(stated)} from the stream")
         self.p = prep
@@ -284,7 +387,7 @@ class Session:
         self.realtime = realtime
         self.status = status
         self.confirm = confirm
-        self.stop_requests: list[int] = []
+        self.stop_requests: list[tuple[int, int]] = []
         self.events: list[tuple[float, str, str]] = []
         self.server: MotorServer | None = None
         self.t0 = 0.0
@@ -292,6 +395,24 @@ class Session:
         self.logw: SessionLog | None = None
         self.live_port = live
         self.live = None
+        self.pose_deg: list[float] = []
+
+    # --- output that cannot break the stop -------------------------------------------------
+    def say(self, text: str) -> None:
+        """Write a line to the status stream; a closed one (a broken pipe) only silences it."""
+        if self.status is None:
+            return
+        try:
+            self.status.write(text)
+            self.status.flush()
+        except (OSError, ValueError):
+            self.status = None
+
+    def _tty(self) -> bool:
+        try:
+            return self.status is not None and self.status.isatty()
+        except (AttributeError, OSError, ValueError):
+            return False
 
     # --- events ---------------------------------------------------------------------------
     def event(self, t: float, kind: str, text: str) -> None:
@@ -300,11 +421,8 @@ class Session:
             self.logw.event(t, kind, text)
         if self.live is not None:
             self.live.event(t, kind, text)
-        if self.status is not None:
-            tty = hasattr(self.status, "isatty") and self.status.isatty()
-            lead, clear = ("\r", "\033[K") if tty else ("", "")
-            self.status.write(f"{lead}[{t:8.3f} s] {kind}: {text}{clear}\n")
-            self.status.flush()
+        lead, clear = ("\r", "\033[K") if self._tty() else ("", "")
+        self.say(f"{lead}[{t:8.3f} s] {kind}: {text}{clear}\n")
 
     def clock(self) -> float:
         return time.perf_counter() - self.t0
@@ -314,6 +432,9 @@ class Session:
         return self.clock() - self.loop_start
 
     # --- set-up -----------------------------------------------------------------------------
+    def _motors(self):
+        return sorted(self.p.rig.motors, key=lambda m: m.joint)
+
     def _open(self) -> Frames:
         rig = self.p.rig
         if self.motors == "can":
@@ -322,10 +443,10 @@ class Session:
             )
         ours, theirs = virtual_pair(len(rig.buses))
         frames = Frames([open_bus(b) for b in ours])
-        motors = sorted(rig.motors, key=lambda m: m.joint)
+        motors = self._motors()
         b = self.p.built
         q0 = np.zeros(b.model.dof)
-        sim = _core.SimMotors(b.plant, b.disturbances, [m.as_tuple() for m in motors], q0.tolist())
+        sim = _core.SimMotors(b.plant, b.disturbances, [m.as_config() for m in motors], q0.tolist())
         for f in self.faults:
             f.apply(sim, len(motors))
         self.server = MotorServer(
@@ -338,27 +459,36 @@ class Session:
         self.sim = sim
         return frames
 
-    def _probe(self, frames: Frames) -> list[float]:
-        """0x9A and 0x92 to every motor; the supervisor's start checks; the pose (degrees)."""
-        motors = sorted(self.p.rig.motors, key=lambda m: m.joint)
+    def _ask(self, frames: Frames, cmds: tuple[int, ...]) -> list[tuple[int, int, bytes]]:
+        """Send ``cmds`` to every motor; every reply that arrives within ``PROBE_S``."""
         sent = set()
-        for m in motors:
-            for cmd in (0x9A, 0x92):
+        for m in self._motors():
+            for cmd in cmds:
                 can_id, data = _core.rmd_request(m.can_id, cmd)
                 frames.request(can_id, m.bus - 1, data)
                 sent.add((can_id, m.bus - 1, data))
         # A bus that echoes our own requests shows them on 0x140 + id too: those are not an
         # old-protocol motor's replies (which carry temperature, voltage, angle).
-        got = [f for f in frames.collect(PROBE_S) if f not in sent]
-        probes = []
-        for m in motors:
+        return [f for f in frames.collect(PROBE_S) if f not in sent]
+
+    def _replies(self, got, m) -> list[tuple]:
+        out = []
+        for can_id, bus, data in got:
+            if bus != m.bus - 1:
+                continue
+            d = _core.rmd_decode(can_id, data)
+            if d is not None and d[1] == m.can_id:
+                out.append(d)
+        return out
+
+    def _probe(self, frames: Frames) -> list[float]:
+        """0x9A, 0x92 and 0xB5 to every motor; the supervisor's start checks and the model
+        cross-check; the pose (motor degrees)."""
+        got = self._ask(frames, (0x9A, 0x92, 0xB5))
+        probes, problems = [], []
+        for m in self._motors():
             old, status, angle = False, None, None
-            for can_id, bus, data in got:
-                if bus != m.bus - 1:
-                    continue
-                d = _core.rmd_decode(can_id, data)
-                if d is None or d[1] != m.can_id:
-                    continue
+            for d in self._replies(got, m):
                 if d[0] == "old":
                     old = True
                 elif d[2] == "status":
@@ -366,24 +496,113 @@ class Session:
                     status = (t, brake, int(round(volts * 10)), errors)
                 elif d[2] == "angle":
                     angle = int(round(d[3] * 100))
+                elif d[2] == "model":
+                    problem = m.check_reported_model(d[3])
+                    if problem:
+                        problems.append(problem)
             probes.append((old, status, angle))
-        problems = self.p.runtime.start_problems(probes)
+        problems = self.p.runtime.start_problems(probes) + problems
         if problems:
             raise SessionError(
                 "refusing to start (no torque was sent):\n  " + "\n  ".join(problems)
             )
         return [a / 100.0 for (_, _, a) in probes]
 
+    def _reread_pose(self, frames: Frames) -> list[float]:
+        """Every joint's fine angle again, immediately before the first torque: refuse if one
+        is missing or moved more than ``POSE_MOVED_DEG`` since the checks."""
+        got = self._ask(frames, (0x92,))
+        now, problems = [], []
+        for k, m in enumerate(self._motors()):
+            angle = next((d[3] for d in self._replies(got, m) if d[2] == "angle"), None)
+            if angle is None:
+                problems.append(f"motor {k + 1} (joint {m.joint}): no 0x92 angle before the start")
+                continue
+            moved = abs(m.direction * (angle - self.pose_deg[k]))
+            if moved > POSE_MOVED_DEG:
+                problems.append(
+                    f"joint {m.joint} moved {moved:.1f} deg since the checks (more than "
+                    f"{POSE_MOVED_DEG:g}): check the arm is at rest, then start again"
+                )
+            now.append(angle)
+        if problems:
+            raise SessionError(
+                "refusing to start (no torque was sent):\n  " + "\n  ".join(problems)
+            )
+        return now
+
+    def _arm(self, frames: Frames) -> float:
+        """Write the comm-loss timeout to every motor and confirm every echo; returns the loop's
+        start on the session clock. The first tick follows at once."""
+        rt = self.p.runtime
+        at = self.clock()
+        start = at + 2 * SPIN_S
+        frames.send(rt.arm(at - start))
+        end = time.perf_counter() + ARM_WAIT_S
+        problems = rt.confirm_comm_loss(bytearray(), 0)
+        while problems and time.perf_counter() < end:
+            n = frames.drain()
+            if n:
+                problems = rt.confirm_comm_loss(frames.buf, n)
+            else:
+                time.sleep(2e-4)
+        if problems:
+            self._shutdown(frames)
+            raise SessionError(
+                "refusing to start (no torque was sent; 0x80 sent to every motor):\n  "
+                + "\n  ".join(problems)
+            )
+        return max(start, self.clock() + SPIN_S)
+
+    def _shutdown(self, frames: Frames) -> list[int]:
+        """0x78 (brakes) and 0x80 to every motor, again to each whose 0x80 echo has not come,
+        ``SHUTDOWN_TRIES`` times at most. Returns the motors (1-based) that never confirmed."""
+        rt = self.p.runtime
+        pending = {k: m for k, m in enumerate(self._motors(), start=1)}
+        packed = rt.shutdown_frames()
+        for attempt in range(SHUTDOWN_TRIES):
+            if attempt == 0:
+                frames.send(packed)
+            else:
+                for m in pending.values():
+                    for cmd in (0x78, 0x80) if m.brake else (0x80,):
+                        can_id, data = _core.rmd_request(m.can_id, cmd)
+                        frames.try_request(can_id, m.bus - 1, data)
+            end = time.perf_counter() + SHUTDOWN_WAIT_S
+            while pending and time.perf_counter() < end:
+                got = frames.collect(0.002)
+                for k, m in list(pending.items()):
+                    if any(d[2] == "echo" and d[3] == 0x80 for d in self._replies(got, m)):
+                        del pending[k]
+            if not pending:
+                break
+        return sorted(pending)
+
     # --- the loop ---------------------------------------------------------------------------
     def _on_signal(self, signum, frame) -> None:
-        self.stop_requests.append(CAUSE_TERM if signum == signal.SIGTERM else CAUSE_USER)
+        if signum == signal.SIGINT:
+            self.stop_requests.append((CAUSE_USER, -1))
+        else:
+            self.stop_requests.append((CAUSE_TERM, int(signum)))
 
     def _keys(self) -> None:
         """``q`` then Enter stops (category 1)."""
-        for line in sys.stdin:
-            if line.strip().lower() == "q":
-                self.stop_requests.append(CAUSE_USER)
-                return
+        try:
+            for line in sys.stdin:
+                if line.strip().lower() == "q":
+                    self.stop_requests.append((CAUSE_USER, -1))
+                    return
+        except (OSError, ValueError):
+            return
+
+    def _signals(self) -> dict:
+        old = {}
+        if threading.current_thread() is threading.main_thread():
+            for name in STOP_SIGNALS:
+                sig = getattr(signal, name, None)
+                if sig is not None:
+                    old[sig] = signal.signal(sig, self._on_signal)
+        return old
 
     def run(self) -> Summary:
         p = self.p
@@ -393,20 +612,14 @@ class Session:
         frames = None
         old_handlers = {}
         self.t0 = time.perf_counter()
+        looping = False
         try:
             frames = self._open()
-            pose_deg = self._probe(frames)
-            q0 = rt.joint_pose(pose_deg)
+            self.pose_deg = self._probe(frames)
+            q0 = rt.joint_pose(self.pose_deg)
             if self.confirm is not None and not self.confirm(q0):
                 raise SessionError("not confirmed: no torque was sent")
-            sc = p.scenario
-            lead = rt.start(
-                q0,
-                sc.vector("trajectory", "v_max", n).tolist(),
-                sc.vector("trajectory", "a_max", n).tolist(),
-                p.duration,
-            )
-            summary.lead_in_s = lead
+            old_handlers = self._signals()
             if self.log_path is not None:
                 self.logw = SessionLog(self.log_path, p.names, self._meta(), self._attachments())
             if self.live_port is not None:
@@ -416,30 +629,51 @@ class Session:
                 self.event(0.0, "live", f"Foxglove: ws://127.0.0.1:{self.live.port}")
             for w in p.warnings:
                 self.event(0.0, "warning", w)
+            if p.subject is None and self.motors == "can":
+                self.event(
+                    0.0,
+                    "warning",
+                    "no --subject: the session runs with the model's limits only, not the "
+                    "person's range of motion, speed and torque",
+                )
+            elif p.subject is not None:
+                self.event(
+                    0.0,
+                    "subject",
+                    "; ".join(f"{k}: {v}" for k, v in p.subject.meta().items()),
+                )
             for f in self.faults:
                 if f.kind == "nan":
                     rt.inject_nan_torque_at(f.at)
-            frames.send(rt.start_frames())
-            frames.collect(0.02)  # the 0xB3 echoes
-            if threading.current_thread() is threading.main_thread():
-                for sig in (signal.SIGINT, signal.SIGTERM):
-                    old_handlers[sig] = signal.signal(sig, self._on_signal)
             if sys.stdin is not None and sys.stdin.isatty():
                 threading.Thread(target=self._keys, daemon=True).start()
-            self.event(
-                0.0,
-                "start",
-                f"q0 = {np.round(np.rad2deg(q0), 2).tolist()} deg, "
-                f"lead-in {lead:.2f} s, {p.rate:g} Hz, {self.motors} motors",
+            notes = self._loop_setup()
+            looping = True
+            for note in notes:
+                self.event(0.0, "warning", note)
+            if self.stop_requests:
+                raise SessionError("stopped before the start: no torque was sent")
+            # Immediately before the first torque: where the arm is now, then 0xB3, then the
+            # first tick.
+            self.pose_deg = self._reread_pose(frames)
+            q0 = rt.joint_pose(self.pose_deg)
+            sc = p.scenario
+            lead = rt.start(
+                q0,
+                sc.vector("trajectory", "v_max", n).tolist(),
+                sc.vector("trajectory", "a_max", n).tolist(),
+                p.duration,
             )
-            self._loop(frames, summary, n)
+            summary.lead_in_s = lead
+            t_start = self._arm(frames)
+            self._loop(frames, summary, n, t_start, q0, lead)
         finally:
+            if looping:
+                self._loop_teardown()
+            unconfirmed: list[int] = []
             if frames is not None:
-                # Every way out: torque off on every motor, whatever happened above.
-                try:
-                    frames.send(rt.shutdown_frames())
-                except Exception:  # noqa: BLE001 - keep going: close everything else
-                    pass
+                # Every way out: torque off on every motor, confirmed, whatever happened above.
+                unconfirmed = self._shutdown(frames)
             for sig, h in old_handlers.items():
                 signal.signal(sig, h)
             if self.server is not None:
@@ -452,24 +686,46 @@ class Session:
                 self.live.close()
             code, _, cat, text = rt.cause
             summary.cause, summary.category, summary.state = text, cat, rt.state
+            summary.unconfirmed = unconfirmed
             summary.exit_status = (
-                EXIT_FAULT if cat == 0 else EXIT_END if code == 1 else EXIT_STOPPED
+                EXIT_FAULT
+                if cat == 0
+                else EXIT_UNCONFIRMED
+                if unconfirmed
+                else EXIT_END
+                if code == 1
+                else EXIT_STOPPED
             )
             if self.logw is not None:
                 self.logw.event(summary.duration_s, "summary", " | ".join(summary.lines()))
                 self.logw.close()
+                summary.log_error = self.logw.error or ""
         summary.events = self.events
         if self.logw is not None:
             summary.log = str(self.log_path)
             summary.emg_samples = self.logw.counts["emg_samples"]
         return summary
 
-    def _loop(self, frames: Frames, summary: Summary, n: int) -> None:
+    def _loop_setup(self) -> list[str]:
+        self._gc_was = gc.isenabled()
+        gc.disable()
+        self._old_switch = sys.getswitchinterval()
+        sys.setswitchinterval(1e-4)
+        return _set_realtime() if self.realtime else []
+
+    def _loop_teardown(self) -> None:
+        if self.realtime:
+            _restore_scheduler()
+        sys.setswitchinterval(self._old_switch)
+        if self._gc_was:
+            gc.enable()
+
+    def _loop(self, frames: Frames, summary: Summary, n: int, t_start: float, q0, lead) -> None:
         p, rt = self.p, self.p.runtime
         period = 1.0 / p.rate
         width = rt.width
         row = np.zeros(width)
-        cap = int((rt.end_time + 5 * p.rig.safety["stop_ramp_s"] + 10) * p.rate) + 16
+        cap = int((rt.end_time + 60.0) * p.rate) + 16
         wake = np.zeros(cap)
         compute = np.zeros(cap)
         starts = np.zeros(cap)
@@ -484,19 +740,13 @@ class Session:
         k = 0
         last_status = -1.0
         state_prev = "enable"
-        gc_was = gc.isenabled()
-        gc.disable()
-        old_switch = sys.getswitchinterval()
-        sys.setswitchinterval(1e-4)
-        notes = _set_realtime() if self.realtime else []
-        for note in notes:
-            self.event(0.0, "warning", note)
-        t_start = self.clock() + 2 * SPIN_S
         self.loop_start = t_start
         self.emg.start(self.t0 + t_start)
         stale = float(p.scenario.raw["emg"]["stale_s"]) if p.scenario.has_emg else math.inf
         last_sample = 0.0
         silent = False
+        log_failed = False
+        started = False
         try:
             while True:
                 deadline = t_start + k * period
@@ -508,9 +758,13 @@ class Session:
                 begin = self.clock()
                 t = k * period
                 if self.stop_requests:
-                    for c in self.stop_requests:
-                        rt.request_stop(c)
+                    for code, index in self.stop_requests:
+                        rt.request_stop(code, index)
                     self.stop_requests.clear()
+                if self.logw is not None and self.logw.error and not log_failed:
+                    log_failed = True
+                    rt.request_stop(CAUSE_LOG)
+                    self.event(t, "log", f"{self.logw.error}: stopping (category 1)")
                 if t >= exception_at:
                     exception_at = math.inf
                     raise InjectedFault(f"fault injected at t = {t:.3f} s")
@@ -533,9 +787,19 @@ class Session:
                 # A live stream's session times (on its sample count) let the pipeline flag
                 # lost samples; a recording's are regular and need no check.
                 timed = times if len(stamps) else stamps
-                tx = rt.tick(t, frames.buf, n_rx, np.ravel(samples), timed, late, row)
+                tx = rt.tick(
+                    t, begin - t_start, frames.buf, n_rx, np.ravel(samples), timed, late, row
+                )
                 frames.send(tx)
                 end = self.clock()
+                if not started:
+                    started = True
+                    self.event(
+                        0.0,
+                        "start",
+                        f"q0 = {np.round(np.rad2deg(q0), 2).tolist()} deg, "
+                        f"lead-in {lead:.2f} s, {p.rate:g} Hz, {self.motors} motors",
+                    )
                 if i < cap:
                     wake[i], compute[i], starts[i], numbers[i] = (
                         begin - deadline,
@@ -570,7 +834,7 @@ class Session:
                         f"{state_prev} -> {state}" + (f": {text} (category {cat})" if code else ""),
                     )
                     state_prev = state
-                if self.status is not None and t - last_status >= 0.25:
+                if t - last_status >= 0.25:
                     last_status = t
                     self._status_line(t, row, col, summary, state, n)
                 k += 1
@@ -585,15 +849,20 @@ class Session:
             # Category 0: the tick that follows sends 0x80 to every motor (and run() again).
             rt.request_stop(CAUSE_EXCEPTION)
             summary.exception = f"{type(e).__name__}: {e}"
-            self.event(k * period, "exception", summary.exception)
-            tx = rt.tick(k * period, frames.buf, 0, np.zeros(0), np.zeros(0), False, row)
-            frames.send(tx)
-        finally:
-            if self.realtime:
-                _restore_scheduler()
-            sys.setswitchinterval(old_switch)
-            if gc_was:
-                gc.enable()
+            try:
+                tx = rt.tick(
+                    k * period,
+                    self.clock() - t_start,
+                    frames.buf,
+                    0,
+                    np.zeros(0),
+                    np.zeros(0),
+                    False,
+                    row,
+                )
+                frames.send(tx)
+            finally:
+                self.event(k * period, "exception", summary.exception)
         m = min(i, cap)
         summary.ticks = i
         summary.duration_s = k * period
@@ -607,23 +876,21 @@ class Session:
             percentiles(c),
         )
         summary.max_error, summary.max_torque = max_err.tolist(), max_tau.tolist()
-        if self.status is not None and hasattr(self.status, "isatty") and self.status.isatty():
-            self.status.write("\r\033[K")
+        if self._tty():
+            self.say("\r\033[K")
 
     def _status_line(self, t, row, col, summary, state, n) -> None:
-        s = self.status
-        if not (hasattr(s, "isatty") and s.isatty()):
+        if not self._tty():
             return
         j = n
         e = row[col[f"q{j}"]] - row[col[f"q_d{j}"]]
         alpha = row[col["alpha"]]
-        s.write(
+        self.say(
             f"\r{t:7.2f} s  {state:8s}  lambda {row[col['lambda']]:5.2f}  "
             f"alpha {'  -  ' if alpha != alpha else f'{100 * alpha:5.1f}%'}  "
             f"e{j} {1e3 * e:+7.2f} mrad  tau{j} {row[col[f'tau{j}']]:+6.2f} N m  "
             f"misses {summary.misses}\033[K"
         )
-        s.flush()
 
     def _meta(self) -> dict[str, str]:
         import platform
@@ -644,6 +911,9 @@ class Session:
             f"status_every={p.rig.runtime['status_every']}",
             "faults": " ".join(f"{f.kind}:{f.motor}@{f.at}" for f in self.faults),
             "started": time.strftime("%Y-%m-%dT%H:%M:%S%z"),
+            "rest_pose_deg": " ".join(f"{np.rad2deg(x):.2f}" for x in p.runtime.rest_pose),
+            "torque_limits_nm": " ".join(f"{x:g}" for x in p.runtime.torque_limits),
+            **(p.subject.meta() if p.subject is not None else {"subject": "none"}),
         }
 
     def _attachments(self) -> dict[str, str]:
@@ -652,6 +922,7 @@ class Session:
             "scenario.toml": _scenario_text(p.scenario),
             "rig.toml": p.rig.text,
             "model.toml": p.built.model.to_toml_string(),
+            **({"subject.toml": p.subject.text} if p.subject is not None else {}),
         }
 
 
@@ -669,7 +940,7 @@ def lockstep(prep: Prepared, latency: float = 3e-4, q0=None, faults=()) -> dict[
     rt = prep.runtime
     motors = sorted(prep.rig.motors, key=lambda m: m.joint)
     start = np.zeros(b.model.dof) if q0 is None else np.asarray(q0, dtype=float)
-    sim = _core.SimMotors(b.plant, b.disturbances, [m.as_tuple() for m in motors], start.tolist())
+    sim = _core.SimMotors(b.plant, b.disturbances, [m.as_config() for m in motors], start.tolist())
     for f in faults:
         f.apply(sim, len(motors))
     sc = prep.scenario
@@ -680,7 +951,8 @@ def lockstep(prep: Prepared, latency: float = 3e-4, q0=None, faults=()) -> dict[
         sc.vector("trajectory", "a_max", n).tolist(),
         prep.duration,
     )
-    ticks = int((rt.end_time + 3 * prep.rig.safety["stop_ramp_s"]) * prep.rate) + 2
+    # The controlled stop: lowering to the rest pose within its budget, then the ramp.
+    ticks = int((rt.end_time + 60.0) * prep.rate) + 2
     emg = b.emg_all if b.emg_all is not None and len(b.emg_all) else b.emg
     rows = _core.lockstep_run(rt, sim, np.ravel(emg).tolist(), b.emg_fs, latency, ticks)
     return {name: rows[:, i] for i, name in enumerate(prep.names)}

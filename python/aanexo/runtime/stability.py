@@ -10,7 +10,8 @@ reports its poles. The worst case takes the smallest ``M_jj`` along the trajecto
 ``K ≥ η + d + ρ|g|``.
 
 A loop with poles outside the unit circle is unstable; one whose least damped oscillating pole
-has a damping ratio under 0.2 rings (chatter, in practice). :func:`theta_for` finds the boundary
+has a damping ratio under 0.2 rings (chatter, in practice): ``aanexo run`` refuses both, before
+any torque, naming the smallest θ that passes. :func:`theta_for` finds the boundary
 layer that restores a damping ratio of 0.3. On the paper model at 250 Hz with the 25 Hz velocity
 filter, joint 4 (the elbow) is unstable with the paper's θ = 0.5, rings at θ = 1 (damping 0.04)
 and is damped 0.26 at θ = 2; see ``docs/runtime.md`` for what that does to the tracking.
@@ -65,29 +66,32 @@ class JointCheck:
     damping: float
     theta: float
     theta_needed: float | None  # the θ for TARGET_DAMPING, when θ is too small
+    theta_passing: float | None = None  # the smallest θ that passes (MIN_DAMPING), likewise
 
     @property
     def ok(self) -> bool:
         return self.radius < 1 and self.damping >= MIN_DAMPING
 
-    def describe(self, rate: float) -> str:
+    def describe(self, rate: float, hint: bool = True) -> str:
         state = "unstable" if self.radius >= 1 else f"damping ratio {self.damping:.2f}"
         line = (
             f"joint {self.joint}: at {rate:g} Hz with theta = {self.theta:g} the sliding surface "
             f"decays at up to {self.a:.0f} 1/s and the sampled loop is {state}"
         )
-        if not self.ok and self.theta_needed is not None:
+        if hint and not self.ok and self.theta_needed is not None:
             line += f"; theta >= {self.theta_needed:.2g} gives damping {TARGET_DAMPING}"
         return line
 
 
-def theta_for(k: float, m: float, lam: float, dt: float, bandwidth_hz: float) -> float | None:
-    """The smallest θ whose loop has damping ≥ ``TARGET_DAMPING`` (bisection), or None."""
+def theta_for(
+    k: float, m: float, lam: float, dt: float, bandwidth_hz: float, target: float = TARGET_DAMPING
+) -> float | None:
+    """The smallest θ whose loop has damping ≥ ``target`` (bisection), or None."""
     lo, hi = 1e-4, 1e4
 
     def good(theta: float) -> bool:
         rho, z = damping(k / (theta * m), lam, dt, bandwidth_hz)
-        return rho < 1 and z >= TARGET_DAMPING
+        return rho < 1 and z >= target
 
     if not good(hi):
         return None
@@ -116,5 +120,6 @@ def check(model, theta, eta, dist, lam, rho, traj, rate: float, bandwidth_hz: fl
         c = JointCheck(j + 1, a, radius, zeta, float(theta[j]), None)
         if not c.ok:
             c.theta_needed = theta_for(k, m_min[j], lam[j], dt, bandwidth_hz)
+            c.theta_passing = theta_for(k, m_min[j], lam[j], dt, bandwidth_hz, MIN_DAMPING)
         out.append(c)
     return out
