@@ -97,6 +97,13 @@ impl PyEffort {
         self.inner.reset();
     }
 
+    /// Samples after a flagged one during which β may not rise: the band-pass's settling (its
+    /// ringing down 60 dB) plus one RMS window.
+    #[getter]
+    fn beta_freeze(&self) -> usize {
+        self.inner.config().beta_freeze()
+    }
+
     /// Push raw samples (and optional timestamps): (filtered, rms, beta, alpha, calibrating,
     /// quality) for each.
     #[pyo3(signature = (x, t = None))]

@@ -6,7 +6,9 @@ window ``γ`` ▸ adaptive maximum ``β`` (the largest clean RMS so far: the fir
 a larger RMS later raises it) ▸ effort ``α = γ / β`` in [0, 1].
 
 Every sample carries quality bits (``QUALITY_BITS``); a sample with any bit set, or inside the
-calibration, must never lower assistance, and no flagged stretch raises ``β``.
+calibration, must never lower assistance, and no flagged stretch raises ``β``: after a flagged
+sample ``β`` stays frozen until the band-pass has settled and a whole RMS window has passed
+(``MuscleEffort.beta_freeze_s``), so neither the fault nor the filter's ringing from it is learnt.
 """
 
 from __future__ import annotations
@@ -94,6 +96,10 @@ class MuscleEffort:
     gap_factor : a timestamp step above ``gap_factor / fs`` is flagged.
     holdoff_s : how long after a fault samples stay flagged (default: window + 50 ms).
 
+    ``beta_freeze_s`` is how long after a flagged sample β may not rise: the band-pass's settling
+    time (its slowest transient down 60 dB; 0.23 s for the default filter at 2 kHz) plus one RMS
+    window.
+
     >>> import numpy as np
     >>> est = MuscleEffort(fs=2000)
     >>> rng = np.random.default_rng(0)
@@ -157,7 +163,8 @@ class MuscleEffort:
             window + round(0.05 * fs) if holdoff_s is None else round(holdoff_s * fs),
             float(noise_floor),
         )
-        _core.EffortPipeline(*self._args)  # validate now, not at the first sample
+        # Validated now, not at the first sample.
+        self.beta_freeze_s = _core.EffortPipeline(*self._args).beta_freeze / fs
         self._stream: list | None = None
 
     def pipeline(self) -> _core.EffortPipeline:

@@ -5,7 +5,10 @@
 //! `β` is the largest RMS seen so far: during the calibration (the first 10 s, while the robot
 //! runs its pre-programmed trajectory with full assistance) and afterwards, whenever a larger RMS
 //! appears. Only a clean, full window may raise it. Every sample carries quality bits; a sample
-//! with any bit set must not be used to lower assistance, and no flagged stretch raises `β`.
+//! with any bit set must not be used to lower assistance, and no flagged stretch raises `β`:
+//! after the last flagged sample `β` stays frozen for the band-pass's settling time (its
+//! transients down 60 dB) plus a whole RMS window, so that no window that holds a flagged sample,
+//! or the filter's ringing from one, can raise it ([`EffortConfig::beta_freeze`]).
 
 use super::filter::SosFilter;
 use super::rms::SlidingRms;
@@ -28,6 +31,10 @@ pub const NO_REFERENCE: u32 = 32;
 
 /// A reference `β` must exceed this many times the stated noise floor to count.
 pub const NOISE_REFERENCE: f64 = 3.0;
+
+/// The band-pass has settled after a fault once its slowest transient has fallen by this much
+/// (60 dB): a clipped burst rail to rail then rings at well under a percent of a clean RMS.
+pub const SETTLE_DECAY: f64 = 1e-3;
 
 /// The settings of the pipeline, in samples where they count samples.
 #[derive(Clone, Debug, PartialEq)]
@@ -52,6 +59,9 @@ pub struct EffortConfig {
     /// The electrode's expected noise, RMS after the band-pass, in signal units (0: unknown).
     /// An effort measured against a maximum that is mostly noise is no effort at all.
     pub noise_floor: f64,
+    /// Samples the band-pass needs to forget a fault (its ringing down by [`SETTLE_DECAY`]).
+    /// `None`: from the filter's slowest pole, when the pipeline is built ([`MuscleEffort::new`]).
+    pub settle: Option<usize>,
 }
 
 impl EffortConfig {
@@ -70,7 +80,14 @@ impl EffortConfig {
             gap_factor: 1.5,
             holdoff: window + (0.05 * fs).round() as usize,
             noise_floor: 0.0,
+            settle: None,
         }
+    }
+
+    /// Samples after a flagged one during which `β` may not rise: the filter's settling plus a
+    /// whole RMS window, so the first window that may raise `β` starts after the ringing.
+    pub fn beta_freeze(&self) -> usize {
+        self.window + self.settle.unwrap_or(0)
     }
 
     pub fn validate(&self) -> Result<(), String> {
@@ -217,6 +234,7 @@ pub struct EffortEstimator {
     beta: f64,
     n: usize,
     since_fault: usize,
+    freeze: usize,
 }
 
 impl EffortEstimator {
@@ -227,6 +245,7 @@ impl EffortEstimator {
             beta: 0.0,
             n: 0,
             since_fault: usize::MAX,
+            freeze: cfg.beta_freeze(),
         }
     }
 
@@ -243,7 +262,13 @@ impl EffortEstimator {
                 q |= SETTLING;
             }
         }
-        if q == 0 && self.n >= self.cfg.window && gamma > self.beta {
+        // `since_fault` is how far back the last flagged sample is: the window, and the filter's
+        // memory before it, must both be past it.
+        if q == 0
+            && self.n >= self.cfg.window
+            && self.since_fault >= self.freeze
+            && gamma > self.beta
+        {
             self.beta = gamma;
         }
         let alpha = if self.beta > 0.0 && self.beta > NOISE_REFERENCE * self.cfg.noise_floor {
@@ -274,11 +299,18 @@ pub struct MuscleEffort {
 }
 
 impl MuscleEffort {
-    pub fn new(cfg: EffortConfig, sos: &[[f64; 6]]) -> Result<MuscleEffort, String> {
+    /// The settling time not stated (`cfg.settle` None) is the filter's: its slowest pole's
+    /// envelope down by [`SETTLE_DECAY`], at most one second.
+    pub fn new(mut cfg: EffortConfig, sos: &[[f64; 6]]) -> Result<MuscleEffort, String> {
         cfg.validate()?;
+        let filter = SosFilter::new(sos)?;
+        if cfg.settle.is_none() {
+            let most = cfg.fs.round().max(1.0) as usize;
+            cfg.settle = Some(filter.settling_samples(SETTLE_DECAY, most));
+        }
         Ok(MuscleEffort {
             monitor: QualityMonitor::new(&cfg),
-            filter: SosFilter::new(sos)?,
+            filter,
             estimator: EffortEstimator::new(&cfg),
             start_level: None,
             cfg,
@@ -395,6 +427,96 @@ mod tests {
             out[4999].beta
         );
         assert!(out[3050].rms > 3.0 * clean_beta, "the burst is loud");
+    }
+
+    /// The default band-pass at 2 kHz: `scipy.signal.butter(5, [20, 150], 'bandpass', fs=2000,
+    /// output='sos')`.
+    const BUTTER_2K: [[f64; 6]; 5] = [
+        [
+            0.0001955724710574047,
+            0.0003911449421148094,
+            0.0001955724710574047,
+            1.0,
+            -1.4397314093353615,
+            0.5683720243984693,
+        ],
+        [1.0, 2.0, 1.0, 1.0, -1.614635597893644, 0.8057068744864406],
+        [1.0, 0.0, -1.0, 1.0, -1.6320628962127062, 0.6568772224012795],
+        [1.0, -2.0, 1.0, 1.0, -1.8986803038887068, 0.9037416729929362],
+        [1.0, -2.0, 1.0, 1.0, -1.965795751909269, 0.969806065936891],
+    ];
+
+    #[test]
+    fn beta_stays_frozen_until_the_filter_has_forgotten_a_clipped_burst() {
+        // 2 kHz, a DC level of 0.5, rails ±1; at 10 s a 1 s burst overdriven into the low rail
+        // (a motion artefact): the band-pass rings from the step back to the level for longer
+        // than the hold-off, and that ringing must not raise β.
+        let fs = 2000.0;
+        let mut c = EffortConfig::new(fs);
+        c.calibration = 4000;
+        c.rails = Some((-1.0, 1.0));
+        let clean = |k: usize| 0.5 + 0.1 * noise(k);
+        let (a, b) = (20_000, 22_000);
+        let burst = |k: usize| {
+            if (a..b).contains(&k) {
+                (-1.5 + 2.0 * noise(k)).clamp(-1.0, 1.0)
+            } else {
+                clean(k)
+            }
+        };
+        let mut p = MuscleEffort::new(c.clone(), &BUTTER_2K).unwrap();
+        let mut q = MuscleEffort::new(c, &BUTTER_2K).unwrap();
+        let settle = p.config().settle.unwrap();
+        assert!((300..600).contains(&settle), "{settle} samples");
+        assert_eq!(p.config().beta_freeze(), 400 + settle);
+        let n = 40_000;
+        let (out, reference): (Vec<_>, Vec<_>) = (0..n)
+            .map(|k| (p.push(burst(k), None), q.push(clean(k), None)))
+            .unzip();
+        let flagged = out[a..b].iter().filter(|s| s.quality != 0).count();
+        assert!(flagged as f64 > 0.99 * (b - a) as f64, "{flagged}");
+        let before = out[a - 1].beta;
+        assert!(
+            out[n - 1].beta < 1.02 * before,
+            "β after the burst {} vs {before} before it",
+            out[n - 1].beta
+        );
+        let last = (a..b)
+            .rev()
+            .find(|&k| out[k].quality & CLIPPED != 0)
+            .unwrap();
+        for (k, s) in out.iter().enumerate().skip(a) {
+            if k < last + p.config().beta_freeze() {
+                assert_eq!(s.beta, before, "β frozen at {k}");
+            }
+        }
+        // And so the effort reads as it would have without the burst.
+        let (mut got, mut want) = (0.0, 0.0);
+        for k in b + 4000..n {
+            got += out[k].alpha;
+            want += reference[k].alpha;
+        }
+        assert!(got > 0.98 * want, "α after the burst: {got} vs {want}");
+    }
+
+    #[test]
+    fn beta_rises_again_after_the_freeze() {
+        let mut p = MuscleEffort::new(cfg(), &SOS).unwrap();
+        let freeze = p.config().beta_freeze();
+        let mut out = Vec::new();
+        for k in 0..6000 {
+            let x = match k {
+                3000 => f64::NAN,
+                k if (3000 + freeze..3000 + freeze + 300).contains(&k) => 2.0 * noise(k),
+                _ => 0.2 * noise(k),
+            };
+            out.push(p.push(x, None));
+        }
+        assert_eq!(out[3000 + freeze - 1].beta, out[2999].beta);
+        assert!(
+            out[5999].beta > 3.0 * out[2999].beta,
+            "a louder clean burst raises β"
+        );
     }
 
     #[test]

@@ -51,6 +51,44 @@ impl SosFilter {
         v
     }
 
+    /// The largest pole radius of the cascade: how slowly its transients (a step, an impulse)
+    /// die away, a factor of `r` per sample.
+    pub fn slowest_pole(&self) -> f64 {
+        self.sections
+            .iter()
+            .map(|c| {
+                // z² + a1 z + a2 = 0
+                let (a1, a2) = (c[3], c[4]);
+                let disc = a1 * a1 - 4.0 * a2;
+                if disc < 0.0 {
+                    a2.abs().sqrt()
+                } else {
+                    let s = disc.sqrt();
+                    (0.5 * (-a1 + s)).abs().max((0.5 * (-a1 - s)).abs())
+                }
+            })
+            .fold(0.0, f64::max)
+    }
+
+    /// Samples until a transient's envelope has fallen by `decay` (for example 1e-3, 60 dB) at
+    /// the slowest pole's rate; `max` when the cascade does not settle within it (a pole on or
+    /// outside the unit circle, perhaps cancelled by a zero).
+    pub fn settling_samples(&self, decay: f64, max: usize) -> usize {
+        let r = self.slowest_pole();
+        if !(r < 1.0) {
+            return max;
+        }
+        if r <= 0.0 {
+            return 1;
+        }
+        let n = (decay.ln() / r.ln()).ceil();
+        if n.is_finite() && n < max as f64 {
+            (n as usize).max(1)
+        } else {
+            max
+        }
+    }
+
     /// Filter a block in place.
     pub fn process(&mut self, x: &mut [f64]) {
         for v in x.iter_mut() {
@@ -79,5 +117,28 @@ mod tests {
         }
         assert!(SosFilter::new(&[]).is_err());
         assert!(SosFilter::new(&[[1.0, 0.0, 0.0, 0.0, 0.0, 0.0]]).is_err());
+    }
+
+    #[test]
+    fn settling_follows_the_slowest_pole() {
+        // Poles 0.5 and 0.9 (real), and a complex pair of radius 0.95.
+        let f = SosFilter::new(&[
+            [1.0, 0.0, 0.0, 1.0, -1.4, 0.45],
+            [1.0, 0.0, 0.0, 1.0, -1.6, 0.9025],
+        ])
+        .unwrap();
+        assert!((f.slowest_pole() - 0.95).abs() < 1e-12);
+        let n = f.settling_samples(1e-3, 10_000);
+        assert!(0.95f64.powi(n as i32) <= 1e-3 && 0.95f64.powi(n as i32 - 1) > 1e-3);
+        // An impulse has died down by then (to within the section gains).
+        let mut g = f.clone();
+        let h: Vec<f64> = (0..n + 200)
+            .map(|k| g.step(if k == 0 { 1.0 } else { 0.0 }))
+            .collect();
+        let peak = h.iter().fold(0.0f64, |m, v| m.max(v.abs()));
+        assert!(h[n..].iter().all(|v| v.abs() < 0.05 * peak));
+        // A pole on the unit circle never settles: the cap.
+        let i = SosFilter::new(&[[1.0, -2.0, 1.0, 1.0, -1.9, 0.9]]).unwrap();
+        assert_eq!(i.settling_samples(1e-3, 777), 777);
     }
 }
