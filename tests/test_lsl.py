@@ -3,6 +3,7 @@ on simulated motors takes it. Discovery stays on this machine (``conftest.py``).
 
 from __future__ import annotations
 
+import socket
 import threading
 import time
 import uuid
@@ -13,8 +14,8 @@ from test_runtime import RIG, rig, scenario
 
 from aanexo import _core
 from aanexo.cli import main
-from aanexo.emg import MuscleEffort, synthetic
-from aanexo.emg.lsl import StreamFault, play
+from aanexo.emg import MuscleEffort, RecordingError, synthetic
+from aanexo.emg.lsl import LslInlet, StreamFault, play
 from aanexo.fuzzy import load_fis
 from aanexo.runtime.log import read_log
 from aanexo.runtime.session import Session, prepare
@@ -23,10 +24,20 @@ from aanexo.runtime.session import Session, prepare
 class Outlet:
     """An LSL outlet playing a recording in a thread, for the length of a ``with``."""
 
-    def __init__(self, x: np.ndarray, fs: float, faults=(), rails=None, labels=None):
-        self.name = f"aanexo-test-{uuid.uuid4().hex[:8]}"
+    def __init__(
+        self,
+        x: np.ndarray,
+        fs: float,
+        faults=(),
+        rails=None,
+        labels=None,
+        name=None,
+        source_id=None,
+    ):
+        self.name = name or f"aanexo-test-{uuid.uuid4().hex[:8]}"
         self.x, self.fs, self.faults, self.rails = x, fs, list(faults), rails
         self.labels = labels
+        self.source_id = source_id
         self.sent: list = []
         self.stop = threading.Event()
 
@@ -46,6 +57,7 @@ class Outlet:
                 self.sent,
                 self.rails,
             ),
+            kwargs={"source_id": self.source_id},
             daemon=True,
         )
         self.thread.start()
@@ -157,3 +169,64 @@ def test_a_live_session_logs_every_sample_and_alpha_lambda_recompute_from_the_lo
     assert (np.diff(b) >= 0).all() and beta[t > stop + 0.6][0] >= beta[t < stop][-1] > 0
     kinds = [ev["text"] for ev in log["topics"]["/events"] if ev["kind"] == "emg"]
     assert any("no samples" in k for k in kinds) and any("samples again" in k for k in kinds)
+
+
+def _run_with(tmp_path, spec: str) -> int:
+    p = tmp_path / "rig.toml"
+    p.write_text(RIG)
+    return main(
+        [
+            "run",
+            "paper-aan-s1",
+            "--rig",
+            str(p),
+            "--motors",
+            "sim",
+            "--emg",
+            spec,
+            "--log",
+            "none",
+            "--duration",
+            "0.5",
+        ]
+    )
+
+
+def test_several_streams_of_one_name_are_refused_listing_each(tmp_path, capsys):
+    """Two amplifiers (or an amplifier and a forgotten replay) publishing the same name: taking
+    either silently could drive the exoskeleton from the wrong person's muscle."""
+    rec = synthetic(1, 10.0)
+    tag = uuid.uuid4().hex[:6]
+    with (
+        Outlet(rec.samples, rec.fs, source_id=f"amp-A-{tag}") as a,
+        Outlet(rec.samples, rec.fs, name=a.name, source_id=f"amp-B-{tag}"),
+    ):
+        status = _run_with(tmp_path, f"lsl:{a.name}")
+    err = [e for e in capsys.readouterr().err.splitlines() if e.startswith("aanexo: error")]
+    assert status == 2 and len(err) == 1, err
+    host = socket.gethostname()
+    for sid in (f"amp-A-{tag}", f"amp-B-{tag}"):
+        assert f"source_id '{sid}' on {host}" in err[0], err[0]
+    assert f"name = '{a.name}'" in err[0] and "lsl:source_id=" in err[0]
+
+
+def test_source_id_takes_only_that_stream_and_refuses_a_shared_one(tmp_path, capsys):
+    rec = synthetic(2, 10.0)
+    tag = uuid.uuid4().hex[:6]
+    with (
+        Outlet(rec.samples, rec.fs, source_id=f"amp-A-{tag}") as a,
+        Outlet(rec.samples, rec.fs, name=a.name, source_id=f"amp-B-{tag}", rails=[(-3.0, 3.0)]),
+        Outlet(rec.samples, rec.fs, source_id=f"dup-{tag}") as c,
+        Outlet(rec.samples, rec.fs, name=c.name, source_id=f"dup-{tag}"),
+    ):
+        inlet = LslInlet(f"lsl:source_id=amp-B-{tag}", rec.fs, timeout=3.0)
+        try:
+            assert inlet.rails == (-3.0, 3.0)  # B's metadata: B's stream, not A's
+            assert inlet.inlet.info().source_id() == f"amp-B-{tag}"
+        finally:
+            inlet.close()
+        with pytest.raises(RecordingError, match=f"2 LSL streams match source_id = 'dup-{tag}'"):
+            LslInlet(f"lsl:source_id=dup-{tag}", rec.fs, timeout=3.0)
+        status = _run_with(tmp_path, f"lsl:source_id=dup-{tag}")
+    err = [e for e in capsys.readouterr().err.splitlines() if e.startswith("aanexo: error")]
+    assert status == 2 and len(err) == 1 and err[0].count(f"source_id 'dup-{tag}'") >= 2, err

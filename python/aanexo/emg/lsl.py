@@ -2,14 +2,15 @@
 plays a recording in real time (``aanexo emg stream``).
 
 Delsys Trigno, Noraxon, Cometa, OpenBCI, BITalino and most research amplifiers publish over LSL.
-The inlet resolves a stream by name, type or source id, picks one channel by index or label,
-refuses a nominal rate other than the pipeline's, and pulls chunks in a thread. Each sample keeps
-its LSL time stamp (clock-synchronised by liblsl, kept monotonic) and gets a session time from
-the sample count: ``1/fs`` after the one before it, unless its stamp jumped more than
-``GAP_TOLERANCE_S`` past that (samples were lost), where the session time jumps with it — so the
-pipeline flags the gap. (liblsl's de-jittering is off: it smooths a lost stretch away.) Session
-times are the stamps minus the offset between LSL's clock and the session's, measured at start.
-Tests keep discovery on this machine with an ``LSLAPICFG`` file (``tests/data/lsl_api.cfg``).
+The inlet resolves exactly one stream by name, type or source id (several matches are refused,
+each named by source id and host), picks one channel by index or label, refuses a nominal rate
+other than the pipeline's, and pulls chunks in a thread. Each sample keeps its LSL time stamp
+(clock-synchronised by liblsl, kept monotonic) and gets a session time from the sample count:
+``1/fs`` after the one before it, unless its stamp jumped more than ``GAP_TOLERANCE_S`` past that
+(samples were lost), where the session time jumps with it — so the pipeline flags the gap.
+(liblsl's de-jittering is off: it smooths a lost stretch away.) Session times are the stamps minus
+the offset between LSL's clock and the session's, measured at start. Tests keep discovery on this
+machine with an ``LSLAPICFG`` file (``tests/data/lsl_api.cfg``).
 """
 
 from __future__ import annotations
@@ -24,6 +25,9 @@ import numpy as np
 from aanexo.emg.recording import RecordingError, channel_index
 
 KEYS = ("name", "type", "source_id")
+# After the first stream that matches, how long to listen for others (two multicast waves).
+CONFIRM_S = 1.0
+
 # Larger steps between two samples' stamps than 1/fs plus this are lost samples (a gap); smaller
 # ones are the outlet's push jitter.
 GAP_TOLERANCE_S = 0.02
@@ -43,7 +47,7 @@ def parse_spec(spec: str) -> tuple[str, str]:
 def _describe(info) -> str:
     return (
         f"{info.name()} (type {info.type()}, {info.channel_count()} ch, "
-        f"{info.nominal_srate():g} Hz, source_id '{info.source_id()}')"
+        f"{info.nominal_srate():g} Hz, source_id '{info.source_id()}' on {info.hostname()})"
     )
 
 
@@ -77,9 +81,12 @@ def channel_rails(info) -> list[tuple[float, float] | None]:
     return out + [None] * (info.channel_count() - len(out))
 
 
-def resolve(spec: str, timeout: float = 5.0):
-    """The stream a spec names; a :class:`RecordingError` naming what was looked for and what
-    streams exist when there is none."""
+def resolve(spec: str, timeout: float = 5.0, confirm: float = CONFIRM_S):
+    """The one stream a spec names. A :class:`RecordingError` naming what was looked for and
+    what streams exist when there is none, and naming every match (source id, host) when there
+    are several: taking one of them silently could drive the controller from another amplifier,
+    another person or a forgotten replay. After the first match it listens ``confirm`` s more
+    for others."""
     import pylsl
 
     key, value = parse_spec(spec)
@@ -90,6 +97,19 @@ def resolve(spec: str, timeout: float = 5.0):
         raise RecordingError(
             f"{spec}: no LSL stream with {key} = '{value}' within {timeout:g} s "
             f"(streams seen: {names})"
+        )
+    # A resolve returns at the first answer; the others may answer a moment later.
+    more = pylsl.resolve_byprop(key, value, minimum=len(found) + 1, timeout=confirm)
+    unique = {s.uid(): s for s in [*found, *more]}
+    if len(unique) > 1:
+        listed = "; ".join(_describe(s) for s in unique.values())
+        hint = (
+            "give each outlet its own source id"
+            if key == "source_id"
+            else "take one with lsl:source_id=ID, or stop the others"
+        )
+        raise RecordingError(
+            f"{spec}: {len(unique)} LSL streams match {key} = '{value}': {listed}; {hint}"
         )
     return found[0]
 
@@ -248,18 +268,20 @@ def play(
     stop: threading.Event | None = None,
     sent: list | None = None,
     rails: list[tuple[float, float] | None] | None = None,
+    source_id: str | None = None,
 ) -> int:
     """Play ``samples`` (shape ``(n, channels)``) on an LSL outlet in real time, a chunk every
     ``chunk_ms``; returns how many samples were pushed. ``sent`` (a list) collects
     ``(first index, chunk)`` of every chunk pushed, for tests. ``rails`` (per channel, or None)
-    go into the metadata as ``physical_min`` / ``physical_max``."""
+    go into the metadata as ``physical_min`` / ``physical_max``. The source id is
+    ``aanexo-NAME`` unless ``source_id`` says otherwise."""
     import pylsl
 
     x = np.atleast_2d(np.asarray(samples, dtype=float))
     if x.shape[0] == 1 and x.shape[1] > 1:
         x = x.T
     n, m = x.shape
-    info = pylsl.StreamInfo(name, stype, m, fs, pylsl.cf_double64, f"aanexo-{name}")
+    info = pylsl.StreamInfo(name, stype, m, fs, pylsl.cf_double64, source_id or f"aanexo-{name}")
     chans = info.desc().append_child("channels")
     for k in range(m):
         c = chans.append_child("channel")
