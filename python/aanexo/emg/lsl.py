@@ -5,16 +5,18 @@ Delsys Trigno, Noraxon, Cometa, OpenBCI, BITalino and most research amplifiers p
 The inlet resolves exactly one stream by name, type or source id (several matches are refused,
 each named by source id and host), picks one channel by index or label, refuses a nominal rate
 other than the pipeline's, and pulls chunks in a thread. Each sample keeps its LSL time stamp
-(clock-synchronised by liblsl, kept monotonic) and gets a session time from the sample count:
-``1/fs`` after the one before it, unless its stamp jumped more than ``GAP_TOLERANCE_S`` past that
-(samples were lost), where the session time jumps with it — so the pipeline flags the gap.
-(liblsl's de-jittering is off: it smooths a lost stretch away.) Session times are the stamps minus
-the offset between LSL's clock and the session's, measured at start. Tests keep discovery on this
-machine with an ``LSLAPICFG`` file (``tests/data/lsl_api.cfg``).
+(clock-synchronised by liblsl, kept monotonic) and gets a session time from the sample count
+(:class:`SampleClock`): ``1/fs`` after the one before it, unless its stamp is later than the count
+says by more than the stream's own measured jitter allows (samples were lost): there the session
+time skips the missing samples, so the pipeline flags the gap. (liblsl's de-jittering is off: it
+smooths a lost stretch away.) Session times are the stamps minus the offset between LSL's clock and
+the session's, measured at start. Tests keep discovery on this machine with an ``LSLAPICFG`` file
+(``tests/data/lsl_api.cfg``).
 """
 
 from __future__ import annotations
 
+import math
 import threading
 import time
 from collections import deque
@@ -28,9 +30,19 @@ KEYS = ("name", "type", "source_id")
 # After the first stream that matches, how long to listen for others (two multicast waves).
 CONFIRM_S = 1.0
 
-# Larger steps between two samples' stamps than 1/fs plus this are lost samples (a gap); smaller
-# ones are the outlet's push jitter.
+# Lost samples (SampleClock). While it measures the stream's jitter (the first WARMUP_S), a stamp
+# later than the count says by more than GAP_TOLERANCE_S is a gap; afterwards, by more than
+# JITTER_FACTOR times the largest lateness seen (forgotten over JITTER_MEMORY_S) plus
+# GAP_MARGIN_SAMPLES periods. The count's clock follows the stamps' floor: down at once, up at
+# most DRIFT (an amplifier's clock a little slower than its nominal rate), the session time
+# paying back the difference at most SLEW of a period per sample.
 GAP_TOLERANCE_S = 0.02
+WARMUP_S = 1.0
+JITTER_FACTOR = 2.0
+JITTER_MEMORY_S = 60.0
+GAP_MARGIN_SAMPLES = 2.0
+DRIFT = 1e-3
+SLEW = 1e-2
 
 
 def parse_spec(spec: str) -> tuple[str, str]:
@@ -114,6 +126,69 @@ def resolve(spec: str, timeout: float = 5.0, confirm: float = CONFIRM_S):
     return found[0]
 
 
+class SampleClock:
+    """Session times on the sample count for a stream's LSL stamps, with lost samples found.
+
+    Each sample is ``1/fs`` after the one before it. Its stamp's lateness against that count
+    (its stamp minus its count time, less the floor of that difference: the stream's own latency
+    and clock offset) is the outlet's jitter — a driver that stamps at push time, the clock
+    synchronisation — while it stays within what the stream has shown; a lateness beyond
+    ``JITTER_FACTOR`` times the largest seen (over the last ``JITTER_MEMORY_S``) plus
+    ``GAP_MARGIN_SAMPLES`` periods is samples lost: the session time skips them (the pipeline
+    then sees a step of more than 1.5 periods and flags a GAP). With exact stamps (an amplifier's
+    sample clock) a gap of three samples is found. The first ``WARMUP_S`` measure the jitter:
+    then only a lateness over ``GAP_TOLERANCE_S`` counts. The floor follows the stamps down at
+    once and up at most ``DRIFT`` (an amplifier's clock slower than its nominal rate), and the
+    session time closes on it at most ``SLEW`` of a period per sample, so it tracks the stamps.
+    """
+
+    def __init__(self, fs: float):
+        self.fs = float(fs)
+        self.period = 1.0 / self.fs
+        self.n = 0
+        self.time = 0.0  # the last sample's session time (on the stamps' clock)
+        self.floor = 0.0  # the stamps' floor minus the count's times
+        #: The largest lateness seen (s), slowly forgotten.
+        self.jitter = 0.0
+        #: Samples found missing, and in how many gaps.
+        self.lost = 0
+        self.gaps = 0
+        self.decay = math.exp(-self.period / JITTER_MEMORY_S)
+        self.warmup = round(WARMUP_S * self.fs)
+
+    def tolerance(self) -> float:
+        """The lateness (s) above which the next sample counts as coming after lost ones."""
+        if self.n < self.warmup:
+            return GAP_TOLERANCE_S
+        return JITTER_FACTOR * self.jitter + GAP_MARGIN_SAMPLES * self.period
+
+    def __call__(self, stamps) -> np.ndarray:
+        out = np.empty(len(stamps))
+        p = self.period
+        slew, drift = SLEW * p, DRIFT * p
+        for i, s in enumerate(np.asarray(stamps, dtype=float).tolist()):
+            if self.n == 0:
+                self.time, self.floor = s, 0.0
+            else:
+                catch = min(max(self.floor, -slew), slew)
+                self.floor -= catch
+                t = self.time + p + catch
+                late = s - t
+                self.floor = min(late, self.floor + drift)
+                late -= self.floor
+                if late > self.tolerance():
+                    missing = max(1, round(late / p))
+                    self.lost += missing
+                    self.gaps += 1
+                    t += missing * p
+                else:
+                    self.jitter = max(late, self.jitter * self.decay)
+                self.time = t
+            self.n += 1
+            out[i] = self.time
+        return out
+
+
 class LslInlet:
     """One channel of an LSL stream, pulled in a background thread.
 
@@ -154,8 +229,9 @@ class LslInlet:
         self.lock = threading.Lock()
         self.stop_evt = threading.Event()
         self.received = 0
-        self.last_stamp = -np.inf
-        self.regular = 0.0
+        #: Session times from the stamps and the count; its ``lost`` and ``gaps`` count what the
+        #: stamps show missing, its ``jitter`` is the stream's measured jitter.
+        self.sample_clock = SampleClock(self.fs)
         self.thread = threading.Thread(target=self._pull, daemon=True, name="lsl-inlet")
         self.thread.start()
 
@@ -192,23 +268,10 @@ class LslInlet:
                 pick = self.channel if self.columns is None else self.columns
                 x = np.asarray(chunk, dtype=float)[:, pick]
                 raw = np.asarray(stamps, dtype=float)
+                regular = self.sample_clock(raw)
                 with self.lock:
-                    self.pending.append((x, raw, self._regular(raw)))
+                    self.pending.append((x, raw, regular))
                     self.received += len(stamps)
-
-    def _regular(self, raw: np.ndarray) -> np.ndarray:
-        """Stamps on the sample count: 1/fs apart, jumping only where the raw stamps jump by
-        more than the tolerance (a gap) — or the first sample."""
-        out = np.empty_like(raw)
-        period = 1.0 / self.fs
-        for i, s in enumerate(raw):
-            if s - self.last_stamp > period + GAP_TOLERANCE_S:
-                self.regular = s
-            else:
-                self.regular += period
-            self.last_stamp = s
-            out[i] = self.regular
-        return out
 
     def take(self, t: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         with self.lock:

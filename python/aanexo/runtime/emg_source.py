@@ -14,6 +14,8 @@ class EmgSource:
 
     name = "none"
     fs = 0.0
+    #: Samples the source's stamps show missing (a source without stamps loses none).
+    lost = 0
 
     def start(self, origin: float) -> None:
         """The session's time 0 is ``origin`` on ``time.perf_counter``'s clock."""
@@ -60,6 +62,11 @@ class Live(EmgSource):
     @property
     def received(self) -> int:
         return self.inlet.received
+
+    @property
+    def lost(self) -> int:
+        """Samples the stream's stamps and count show missing so far (each stretch a GAP)."""
+        return self.inlet.sample_clock.lost
 
     def start(self, origin: float) -> None:
         self.inlet.start(origin)
