@@ -140,31 +140,42 @@ def test_quality_flags_on_crafted_faults(fault, bit):
     assert np.isfinite(tr.alpha).all() and np.isfinite(tr.filtered).all()
 
 
-@pytest.mark.parametrize("rails", [(-1.0, 1.0), None])
-def test_a_clipped_burst_leaves_beta_and_alpha_as_they_were(rails):
-    """A 1 s burst overdriven into the low rail (a motion artefact on a signal with a DC level):
-    flagged, and the band-pass's ringing after it, longer than the hold-off, does not raise β
-    (issue 15: β rose 1.8x 250 ms after such a burst, and α read 44 % low from then on)."""
+@pytest.mark.parametrize(
+    ("burst", "rails"),
+    [("into the rail", (-1.0, 1.0)), ("into the rail", None), ("overdriven", None)],
+)
+def test_a_clipped_burst_leaves_beta_and_alpha_as_they_were(burst, rails):
+    """A 1 s burst clipped at the rails, flagged, must not raise β (issue 15: β rose 1.8x 250 ms
+    after such a burst, and α read 44 % low from then on). Into the rail: overdriven into the low
+    rail (a motion artefact) on a signal with a DC level, whose band-pass rings after it for
+    longer than the hold-off. Overdriven: 20x, clipped at ±1 with no rails stated, so the
+    clipping is found only once a run sits at the extreme, after the burst's first windows."""
     n = int(40 * FS)
-    x = 0.5 + noise(n, seed=11, amp=0.05)
     a, b = int(20 * FS), int(21 * FS)
-    y = x.copy()
-    y[a:b] = -1.5 + 20 * (x[a:b] - 0.5)
+    if burst == "into the rail":
+        x = 0.5 + noise(n, seed=11, amp=0.05)
+        y = x.copy()
+        y[a:b] = -1.5 + 20 * (x[a:b] - 0.5)
+    else:
+        x = noise(n, seed=0)
+        y = x.copy()
+        y[a:b] *= 20
     y = np.clip(y, -1.0, 1.0)
     est = MuscleEffort(FS, rails=rails)
     tr, ref = est.process(y), est.process(x)
-    assert (tr.quality[a:b] != 0).mean() > 0.99
+    assert (tr.quality[a:b] != 0).mean() > 0.96
     before = tr.beta[a - 1]
     after = slice(b + int(2 * FS), None)
     assert tr.beta[after][0] == pytest.approx(before, rel=0.02), "β after the burst vs before it"
     # Later, clean noise raises β as it raises the clean recording's, no more.
     assert tr.beta[-1] == pytest.approx(ref.beta[-1], rel=0.02)
     assert np.median(tr.alpha[after] / ref.alpha[after]) > 0.98, "α after the burst is not low"
-    # Frozen for the filter's settling and one window after the last flagged sample.
-    last = a + int(np.flatnonzero(tr.quality[a:b] & emg.CLIPPED)[-1])
+    # From the first clipped sample on, β is the one before the burst, until the filter's
+    # settling and one window after the last.
+    clipped = a + np.flatnonzero(tr.quality[a:b] & emg.CLIPPED)
     freeze = round(est.beta_freeze_s * FS)
     assert 0.35 < est.beta_freeze_s < 0.5
-    assert (tr.beta[a : last + freeze] == before).all()
+    assert (tr.beta[clipped[0] : clipped[-1] + freeze] == before).all()
 
 
 def test_multichannel_matches_single_and_combines_safely():

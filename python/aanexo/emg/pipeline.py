@@ -8,7 +8,9 @@ a larger RMS later raises it) ▸ effort ``α = γ / β`` in [0, 1].
 Every sample carries quality bits (``QUALITY_BITS``); a sample with any bit set, or inside the
 calibration, must never lower assistance, and no flagged stretch raises ``β``: after a flagged
 sample ``β`` stays frozen until the band-pass has settled and a whole RMS window has passed
-(``MuscleEffort.beta_freeze_s``), so neither the fault nor the filter's ringing from it is learnt.
+(``MuscleEffort.beta_freeze_s``), so neither the fault nor the filter's ringing from it is learnt;
+and a clipped sample takes back what the window before it added to ``β`` (without known rails,
+clipping is found a little after an overdriven burst begins).
 """
 
 from __future__ import annotations

@@ -8,7 +8,9 @@
 //! with any bit set must not be used to lower assistance, and no flagged stretch raises `β`:
 //! after the last flagged sample `β` stays frozen for the band-pass's settling time (its
 //! transients down 60 dB) plus a whole RMS window, so that no window that holds a flagged sample,
-//! or the filter's ringing from one, can raise it ([`EffortConfig::beta_freeze`]).
+//! or the filter's ringing from one, can raise it ([`EffortConfig::beta_freeze`]). A clipped
+//! sample also takes back what the last window's samples added to `β`: without known rails the
+//! clipping is found a little after an overdriven burst begins.
 
 use super::filter::SosFilter;
 use super::rms::SlidingRms;
@@ -235,6 +237,9 @@ pub struct EffortEstimator {
     n: usize,
     since_fault: usize,
     freeze: usize,
+    /// `β` after each of the last `window` samples (a ring; the oldest at `hpos`).
+    history: Vec<f64>,
+    hpos: usize,
 }
 
 impl EffortEstimator {
@@ -246,6 +251,8 @@ impl EffortEstimator {
             n: 0,
             since_fault: usize::MAX,
             freeze: cfg.beta_freeze(),
+            history: vec![0.0; cfg.window.max(1)],
+            hpos: 0,
         }
     }
 
@@ -262,6 +269,12 @@ impl EffortEstimator {
                 q |= SETTLING;
             }
         }
+        // A clipped sample is found late when the rails are not known (the run pinned at the
+        // extreme comes after the overdriven burst began): the windows of the last `window`
+        // samples may already hold its start, so what they added to β is taken back.
+        if raw_quality & CLIPPED != 0 {
+            self.beta = self.beta.min(self.history[self.hpos]);
+        }
         // `since_fault` is how far back the last flagged sample is: the window, and the filter's
         // memory before it, must both be past it.
         if q == 0
@@ -270,6 +283,11 @@ impl EffortEstimator {
             && gamma > self.beta
         {
             self.beta = gamma;
+        }
+        self.history[self.hpos] = self.beta;
+        self.hpos += 1;
+        if self.hpos == self.history.len() {
+            self.hpos = 0;
         }
         let alpha = if self.beta > 0.0 && self.beta > NOISE_REFERENCE * self.cfg.noise_floor {
             (gamma / self.beta).min(1.0)
@@ -497,6 +515,42 @@ mod tests {
             want += reference[k].alpha;
         }
         assert!(got > 0.98 * want, "α after the burst: {got} vs {want}");
+    }
+
+    #[test]
+    fn clipping_found_late_takes_back_what_the_bursts_onset_added_to_beta() {
+        // No rails stated: an overdriven burst, clipped at ±0.6 (beyond every sample before
+        // it), is found only once a run of samples sits at the extreme — tens of ms in, after
+        // its first windows have raised β.
+        let mut c = EffortConfig::new(2000.0);
+        c.calibration = 4000;
+        let (a, b) = (20_000, 22_000);
+        let x = |k: usize| {
+            // splitmix64: consecutive samples independent (runs at the extreme happen).
+            let mut z = (k as u64).wrapping_add(1).wrapping_mul(0x9E3779B97F4A7C15);
+            z = (z ^ (z >> 30)).wrapping_mul(0xBF58476D1CE4E5B9);
+            z = (z ^ (z >> 27)).wrapping_mul(0x94D049BB133111EB);
+            z ^= z >> 31;
+            let v = 0.1 * ((z >> 11) as f64 / (1u64 << 53) as f64 - 0.5);
+            if (a..b).contains(&k) {
+                (16.0 * v).clamp(-0.6, 0.6)
+            } else {
+                v
+            }
+        };
+        let mut p = MuscleEffort::new(c, &BUTTER_2K).unwrap();
+        let out: Vec<_> = (0..30_000).map(|k| p.push(x(k), None)).collect();
+        let first = (a..b).find(|&k| out[k].quality & CLIPPED != 0).unwrap();
+        let before = out[a - 1].beta;
+        assert!(first > a + 40, "found late: {} samples in", first - a);
+        assert!(
+            out[a..first].iter().any(|s| s.beta > 1.5 * before),
+            "the onset raised β: {} samples, {:?} vs {before}",
+            first - a,
+            out[a..first].iter().map(|s| s.beta).fold(0.0, f64::max)
+        );
+        assert_eq!(out[first].beta, before, "and the clipping took it back");
+        assert!(out[29_999].beta < 1.02 * before, "{}", out[29_999].beta);
     }
 
     #[test]
