@@ -75,7 +75,7 @@ impl SosFilter {
     /// outside the unit circle, perhaps cancelled by a zero).
     pub fn settling_samples(&self, decay: f64, max: usize) -> usize {
         let r = self.slowest_pole();
-        if !(r < 1.0) {
+        if r.is_nan() || r >= 1.0 {
             return max;
         }
         if r <= 0.0 {
