@@ -86,6 +86,8 @@ def test_no_stream_is_exit_2_naming_what_was_looked_for(tmp_path, capsys):
                 "lsl:nobody-streams-this",
                 "--log",
                 "none",
+                "--set",
+                "controller.theta=2.0",
             ]
         )
     err = [e for e in capsys.readouterr().err.splitlines() if e.startswith("aanexo: error")]
@@ -188,6 +190,8 @@ def _run_with(tmp_path, spec: str) -> int:
             "none",
             "--duration",
             "0.5",
+            "--set",
+            "controller.theta=2.0",
         ]
     )
 

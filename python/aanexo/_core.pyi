@@ -1,5 +1,7 @@
 """Type stubs of the compiled module aanexo._core (PyO3 bindings of aanexo-core)."""
 
+from typing import Any
+
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
@@ -176,25 +178,53 @@ class Simulation:
 
 RUNTIME_FRAME_RECORD: int
 # (joint 0-based, can_id, bus 0-based, kt, rated_torque, direction, zero_deg, brake)
-MotorTuple = tuple[int, int, int, float, float, float, float, bool]
+#: A motor by name: joint, can_id, bus (0-based joint and bus), kt, rated_torque, direction,
+#: zero_deg, brake (``Motor.as_config()``).
+MotorConfig = dict[str, Any]
+#: The safety settings in SI units by name (``Rig.safety_config()``).
+SafetyConfig = dict[str, Any]
+#: rate_hz, fine_every, status_every.
+ScheduleConfig = dict[str, Any]
+#: ``(lower, upper, velocity, effort)`` of a joint.
+LimitTuple = tuple[float, float, float, float]
 
 class Runtime:
     def __init__(
         self,
         controller: Controller,
-        motors: list[MotorTuple],
+        *,
+        motors: list[MotorConfig],
         n_buses: int,
-        safety: tuple[float, int, float, float, float, int, float, float],
-        schedule: tuple[float, int, int],
+        safety: SafetyConfig,
+        schedule: ScheduleConfig,
         velocity_bandwidth_hz: float,
+        limits: list[LimitTuple] | None = None,
     ) -> None: ...
     def start(
         self, q0: list[float], v_max: list[float], a_max: list[float], duration: float
     ) -> float: ...
-    def tick(self, t: float, rx: bytearray, n_rx: int, emg: F64, late: bool, row: F64) -> bytes: ...
+    def tick(
+        self,
+        t: float,
+        now: float,
+        rx: bytearray,
+        n_rx: int,
+        emg: F64,
+        emg_t: F64,
+        late: bool,
+        row: F64,
+    ) -> bytes: ...
     def joint_pose(self, motor_deg: list[float]) -> list[float]: ...
     def inject_nan_torque_at(self, t: float) -> None: ...
-    def request_stop(self, code: int) -> None: ...
+    def request_stop(self, code: int, index: int = -1) -> None: ...
+    def arm(self, now: float) -> bytes: ...
+    def confirm_comm_loss(self, rx: bytearray, n_rx: int) -> list[str]: ...
+    @property
+    def rest_pose(self) -> list[float]: ...
+    @property
+    def limits(self) -> list[LimitTuple]: ...
+    @property
+    def torque_limits(self) -> list[float]: ...
     @property
     def state(self) -> str: ...
     @property
@@ -203,7 +233,6 @@ class Runtime:
     def end_time(self) -> float: ...
     @property
     def width(self) -> int: ...
-    def start_frames(self) -> bytes: ...
     def shutdown_frames(self) -> bytes: ...
     def start_problems(
         self, probes: list[tuple[bool, tuple[int, bool, int, int] | None, int | None]]
@@ -214,7 +243,7 @@ class SimMotors:
         self,
         plant: Model,
         disturbances: list[tuple[int, float, float, float]],
-        motors: list[MotorTuple],
+        motors: list[MotorConfig],
         q0: list[float],
     ) -> None: ...
     def handle(self, t: float, id: int, bus: int, data: bytes) -> tuple[int, int, bytes] | None: ...
@@ -226,7 +255,9 @@ class SimMotors:
         error_at: float = ...,
         error_bits: int = 0,
         stuck_at: float = ...,
+        frozen_at: float = ...,
     ) -> None: ...
+    def set_state(self, q: list[float], qd: list[float]) -> None: ...
     @property
     def time(self) -> float: ...
     def state(self) -> tuple[F64, F64]: ...

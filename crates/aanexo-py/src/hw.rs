@@ -487,6 +487,18 @@ impl PySimMotors {
         (PyArray1::from_slice(py, q), PyArray1::from_slice(py, qd))
     }
 
+    /// Move the arm (as the person would): the joint state `(q, qd)` from now on.
+    fn set_state(&mut self, q: Vec<f64>, qd: Vec<f64>) -> PyResult<()> {
+        let n = self.inner.state().0.len();
+        if q.len() != n || qd.len() != n {
+            return Err(PyValueError::new_err(format!(
+                "set_state: expected {n} joints"
+            )));
+        }
+        self.inner.set_state(&q, &qd);
+        Ok(())
+    }
+
     /// The joint torque the motors apply now.
     fn torque<'py>(&self, py: Python<'py>) -> Bound<'py, PyArray1<f64>> {
         PyArray1::from_slice(py, self.inner.torque())

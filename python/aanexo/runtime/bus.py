@@ -240,6 +240,11 @@ class MotorServer:
         ]
         self.handled = 0
         self._tripped: set[int] = set()
+        #: Replies for which ``drop_reply(can_id, data)`` is true are not sent (a motor whose
+        #: echo is lost, for tests of the runtime's confirmations).
+        self.drop_reply: Callable[[int, bytes], bool] | None = None
+        #: Set to a list to record every request the motors receive: ``(time, can_id, data)``.
+        self.received: list[tuple[float, int, bytes]] | None = None
 
     def _from_first_torque(self) -> float:
         t0 = self.first_torque
@@ -264,7 +269,11 @@ class MotorServer:
                 else:
                     reply = self.sim.handle(now, msg.arbitration_id, i, bytes(msg.data))
                     self.handled += 1
+                    if self.received is not None:
+                        self.received.append((now, msg.arbitration_id, bytes(msg.data)))
                 self._check_trips()
+            if reply is not None and self.drop_reply is not None and self.drop_reply(*reply[::2]):
+                reply = None
             if reply is not None:
                 can_id, _, data = reply
                 try:

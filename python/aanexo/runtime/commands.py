@@ -94,7 +94,7 @@ def run(args: argparse.Namespace) -> int:
     from aanexo.runtime.rig import Rig
     from aanexo.runtime.session import Fault, Session, prepare
     from aanexo.runtime.subject import Subject
-    from aanexo.scenario import Scenario
+    from aanexo.scenario import Scenario, ScenarioError
 
     sc = Scenario.load(args.scenario)
     if args.set:
@@ -102,6 +102,8 @@ def run(args: argparse.Namespace) -> int:
     rig = Rig.load(args.rig)
     subject = Subject.load(args.subject) if args.subject else None
     prep = prepare(sc, rig, rate=args.rate, duration=args.duration, subject=subject)
+    if prep.unstable:
+        raise ScenarioError(prep.unstable)
     faults = [Fault.parse(f) for f in args.fault]
     log = args.log
     if log is None:

@@ -118,6 +118,12 @@ impl SimMotors {
         self.t
     }
 
+    /// Move the arm (the person moves it, tests): the joint state from now on.
+    pub fn set_state(&mut self, q: &[f64], qd: &[f64]) {
+        self.q.copy_from_slice(q);
+        self.qd.copy_from_slice(qd);
+    }
+
     /// The true joint state.
     pub fn state(&self) -> (&[f64], &[f64]) {
         (&self.q, &self.qd)

@@ -30,9 +30,10 @@
 //!    [`STOP_DECEL`] to rest;
 //! 2. the reference then moves to the rig's rest pose (`[safety] rest_pose_deg`), no joint faster
 //!    than `lower_speed_dps`, under a compliant position law with gravity compensation,
-//!    `τ = g(q) + k_p (r − q) + k_d (ṙ − q̇) + ∫ k_p (r − q) dt` (the integral bounded to
-//!    [`INTEGRAL_SHARE`] of the torque limit, for the model's gravity error), within the torque
-//!    limits;
+//!    `τ = g(q) + k_p (r − q) + k_d (ṙ − q̇) + I`, `İ = k_p (r − q)`, within the torque limits.
+//!    `I` starts from the support the controller gave beyond `g(q)` (its torque's mean over
+//!    [`TORQUE_MEAN_S`]: a bumpless switch, and the model's gravity error or the person's weight
+//!    stays compensated), bounded to [`INTEGRAL_SHARE`] of the torque limit;
 //! 3. only with every joint within [`REST_TOLERANCE_DEG`] of the rest pose and at rest does the
 //!    torque ramp to zero over `stop_ramp_s`; then Off.
 //!
@@ -59,6 +60,10 @@ pub const REST_SPEED_DPS: f64 = 2.0;
 pub const INTEGRAL_SHARE: f64 = 0.3;
 /// The controlled stop's time budget beyond moving and ramping, s.
 pub const STOP_SLACK_S: f64 = 2.0;
+/// The time constant of the commanded torque's running mean, s: the controlled stop's integral
+/// starts from it, so the limb keeps the support it had (a chattering controller's mean, not
+/// its last extreme).
+pub const TORQUE_MEAN_S: f64 = 0.05;
 
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub enum State {
@@ -499,6 +504,8 @@ pub struct Supervisor {
     r: Vec<f64>,
     rd: Vec<f64>,
     integral: Vec<f64>,
+    seed_integral: bool,
+    tau_mean: Vec<f64>,
     last_tau: Vec<f64>,
     last_t: f64,
     slew_bits: u32,
@@ -571,6 +578,8 @@ impl Supervisor {
             r: vec![0.0; n],
             rd: vec![0.0; n],
             integral: vec![0.0; n],
+            seed_integral: false,
+            tau_mean: vec![0.0; n],
             last_tau: vec![0.0; n],
             last_t: f64::NAN,
             slew_bits: 0,
@@ -664,6 +673,7 @@ impl Supervisor {
     fn begin_stop(&mut self, o: &Observation) {
         self.phase = StopPhase::Lower;
         self.stop_t0 = o.t;
+        self.seed_integral = true;
         let mut longest: f64 = 0.0;
         for j in 0..self.r.len() {
             self.r[j] = o.q[j];
@@ -817,11 +827,18 @@ impl Supervisor {
                     _ => 1.0,
                 };
                 let (kp, kd) = (self.cfg.hold_kp, self.cfg.hold_kd);
+                let seed = std::mem::take(&mut self.seed_integral);
                 for j in 0..n {
                     let lim = self.tau_limit[j];
                     let e = self.r[j] - o.q[j];
+                    let cap = INTEGRAL_SHARE * lim;
+                    if seed {
+                        // Bumpless: the support the controller gave beyond the model's gravity
+                        // (the model's error, a disturbance, the person) carries on.
+                        let pd = kp * e + kd * (self.rd[j] - o.qd[j]);
+                        self.integral[j] = (self.tau_mean[j] - gravity[j] - pd).clamp(-cap, cap);
+                    }
                     if self.phase == StopPhase::Lower {
-                        let cap = INTEGRAL_SHARE * lim;
                         self.integral[j] = (self.integral[j] + kp * e * dt).clamp(-cap, cap);
                     }
                     let law = gravity[j] + kp * e + kd * (self.rd[j] - o.qd[j]) + self.integral[j];
@@ -857,6 +874,10 @@ impl Supervisor {
         }
         if self.state == State::Off {
             out.fill(0.0);
+        }
+        let a = dt / (TORQUE_MEAN_S + dt);
+        for (m, &v) in self.tau_mean.iter_mut().zip(out.iter()) {
+            *m += a * (v - *m);
         }
         self.last_tau.copy_from_slice(out);
         self.state
