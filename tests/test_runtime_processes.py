@@ -146,15 +146,9 @@ def udp_rig() -> str:
     )
 
 
-def test_a_stalled_host_sends_no_torque_after_the_motors_switched_off(tmp_path):
-    """SIGSTOP for 150 ms (a VM under load, a USB hiccup): the motors' 0xB3 protection (50 ms)
-    switches them off; the runtime wakes, sends no torque, only 0x80, and says why."""
-    # The rig's own protection (the tests' RIG allows for this VM's stalls with 200 ms).
-    udp = (
-        udp_rig()
-        .replace("watchdog_ms = 100", "watchdog_ms = 40")
-        .replace("comm_loss_ms = 200", "comm_loss_ms = 50")
-    )
+def start_with_motors(tmp_path: Path, udp: str) -> tuple[subprocess.Popen, subprocess.Popen]:
+    """`aanexo motors simulate` in a process of its own, then `aanexo run` on real-motor code
+    against it; both started (the caller ends them)."""
     rig = tmp_path / "rig.toml"
     rig.write_text(udp)
     motors = subprocess.Popen(
@@ -169,6 +163,25 @@ def test_a_stalled_host_sends_no_torque_after_the_motors_switched_off(tmp_path):
         wait_for(motors, motors.stdout, "simulating")
         run = start_run(tmp_path, udp, "--motors", "can", "--yes")
         wait_for(run, run.stderr, "start:")
+    except BaseException:
+        for proc in (run, motors):
+            if proc is not None:
+                finish(proc, 1)
+        raise
+    return motors, run
+
+
+def test_a_stalled_host_sends_no_torque_after_the_motors_switched_off(tmp_path):
+    """SIGSTOP for 150 ms (a VM under load, a USB hiccup): the motors' 0xB3 protection (50 ms)
+    switches them off; the runtime wakes, sends no torque, only 0x80, and says why."""
+    # The rig's own protection (the tests' RIG allows for this VM's stalls with 200 ms).
+    udp = (
+        udp_rig()
+        .replace("watchdog_ms = 100", "watchdog_ms = 40")
+        .replace("comm_loss_ms = 200", "comm_loss_ms = 50")
+    )
+    motors, run = start_with_motors(tmp_path, udp)
+    try:
         time.sleep(1.0)
         os.kill(run.pid, signal.SIGSTOP)
         time.sleep(0.15)
@@ -177,8 +190,7 @@ def test_a_stalled_host_sends_no_torque_after_the_motors_switched_off(tmp_path):
         err = run.stderr.read()
         assert "host stalled" in err, err
     finally:
-        if run is not None:
-            finish(run, 1)
+        finish(run, 1)
         motors.send_signal(signal.SIGINT)
         finish(motors, 10)
     t = ticks(tmp_path / "s.mcap")
@@ -190,20 +202,8 @@ def test_a_stalled_host_sends_no_torque_after_the_motors_switched_off(tmp_path):
 
 def test_sigkill_leaves_a_readable_log_and_the_motors_turn_themselves_off(tmp_path):
     udp = udp_rig()
-    rig = tmp_path / "rig.toml"
-    rig.write_text(udp)
-    motors = subprocess.Popen(
-        [*AANEXO, "motors", "simulate", str(rig), "--duration", "40"],
-        stdout=subprocess.PIPE,
-        stderr=subprocess.PIPE,
-        text=True,
-        stdin=subprocess.DEVNULL,
-    )
-    run = None
+    motors, run = start_with_motors(tmp_path, udp)
     try:
-        wait_for(motors, motors.stdout, "simulating")
-        run = start_run(tmp_path, udp, "--motors", "can", "--yes")
-        wait_for(run, run.stderr, "start:")
         time.sleep(2.0)
         os.kill(run.pid, signal.SIGKILL)
         run.wait(timeout=10)
@@ -215,8 +215,7 @@ def test_sigkill_leaves_a_readable_log_and_the_motors_turn_themselves_off(tmp_pa
                 tripped.add(line.split(":")[1].strip())  # "motor N"
         assert tripped == {"motor 1", "motor 2", "motor 3", "motor 4"}
     finally:
-        if run is not None:
-            finish(run, 1)
+        finish(run, 1)
         motors.send_signal(signal.SIGINT)
         finish(motors, 10)
     log = read_log(tmp_path / "s.mcap")

@@ -316,8 +316,9 @@ def runtime_lines(rt: dict, results: dict[str, sim.Result]) -> list[str]:
         "says why that rate): 1° and 1 dps in the torque replies, 0.01° fine angles, 0.01 A "
         "currents, one tick of delay and a 0.3 ms reply latency, velocity from the α-β filter. "
         "Ranges are over the tracking (the lead-in and the run, not the final stop). The "
-        f"paper's θ = 0.5 is unstable at this rate (the runtime warns); θ = {RUNTIME_THETA:g} "
-        "is what the runtime needs.",
+        f"paper's θ = 0.5 is unstable at this rate: `aanexo run` refuses it (the lock-step run "
+        "here shows why; the torque slew limit, 9 N·m in 50 ms, caps its steps at 0.72 N·m a "
+        f"tick); θ = {RUNTIME_THETA:g} is what the runtime needs.",
         "",
         "| scenario | θ | e₄ range (rad) | τ₄ range (N·m) | largest τ step (N·m) | all "
         "joints within ±5e−2 rad and ±5 N·m | offline e₄ (1 kHz, θ = 0.5) |",

@@ -25,12 +25,7 @@ fn bench(c: &mut Criterion) {
     rt.start(&[0.0; 4], &[0.24; 4], &[1.0; 4], 1e6).unwrap();
     let plant = Plant::new(model, vec![], vec![]).unwrap();
     let mut sim = SimMotors::new(plant, motors, &[0.0; 4]).unwrap();
-    let echoes: Vec<Frame> = rt
-        .arm(0.0)
-        .iter()
-        .filter_map(|f| sim.handle(0.0, f))
-        .collect();
-    assert!(rt.confirm_comm_loss(&echoes).is_empty());
+    assert!(aanexo_core::hw::lockstep::arm(&mut rt, &mut sim).is_empty());
     // Record a second of a moving session (the elbow at 0.24 rad/s) after a warm-up: each tick's
     // time and the replies it read. The benchmark replays them into a copy of the runtime as it
     // was at the start of the second, so every benchmarked tick sees a moving arm.

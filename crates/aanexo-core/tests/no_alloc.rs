@@ -216,12 +216,7 @@ fn a_runtime_tick_allocates_nothing() {
     rt.start(&[0.0; 4], &[0.24; 4], &[1.0; 4], 10.0).unwrap();
     let plant = Plant::new(model, vec![], vec![]).unwrap();
     let mut sim = SimMotors::new(plant, motors, &[0.0; 4]).unwrap();
-    let echoes: Vec<Frame> = rt
-        .arm(0.0)
-        .iter()
-        .filter_map(|f| sim.handle(0.0, f))
-        .collect();
-    assert!(rt.confirm_comm_loss(&echoes).is_empty());
+    assert!(aanexo_core::hw::lockstep::arm(&mut rt, &mut sim).is_empty());
     let mut rx: Vec<Frame> = Vec::with_capacity(64);
     let mut tx: Vec<Frame> = Vec::with_capacity(64);
     let mut allocs = 0;

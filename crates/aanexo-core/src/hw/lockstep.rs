@@ -8,6 +8,17 @@ use super::sim_motor::SimMotors;
 use super::supervisor::State;
 use super::Frame;
 
+/// Write the comm-loss timeout to the simulated motors at time 0 and confirm their echoes, as a
+/// session does before its first tick; the motors still unconfirmed (empty: all are).
+pub fn arm(rt: &mut Runtime, sim: &mut SimMotors) -> Vec<String> {
+    let echoes: Vec<Frame> = rt
+        .arm(0.0)
+        .iter()
+        .filter_map(|f| sim.handle(0.0, f))
+        .collect();
+    rt.confirm_comm_loss(&echoes)
+}
+
 /// Run ticks at the schedule's rate until the supervisor is off or `max_ticks` have run. Each
 /// tick's requests reach the motors `latency` s after the tick; their replies are read at the
 /// next tick (a reply later than a whole tick is read at the tick after). `emg` is the sEMG at
@@ -28,12 +39,7 @@ pub fn run(
     let mut inbox: Vec<(f64, Frame)> = Vec::new();
     let mut rx: Vec<Frame> = Vec::new();
     let mut emg_pos = 0;
-    let echoes: Vec<Frame> = rt
-        .arm(0.0)
-        .iter()
-        .filter_map(|f| sim.handle(0.0, f))
-        .collect();
-    rt.confirm_comm_loss(&echoes);
+    arm(rt, sim);
     for k in 0..max_ticks {
         let t = k as f64 * dt;
         rx.clear();
@@ -225,14 +231,40 @@ mod tests {
     }
 
     #[test]
+    fn a_brake_locked_while_driving_is_category0() {
+        let model = Model::from_toml_str(PAPER_MODEL_TOML).unwrap();
+        let (rt0, _) = rig(2.0);
+        let mut cfg = rt0.config().clone();
+        cfg.motors[3].brake = true;
+        let ctrl = rt0.controller().clone();
+        let mut rt = Runtime::new(ctrl, cfg.clone()).unwrap();
+        rt.start(&[0.0; 4], &[0.24; 4], &[1.0; 4], 20.0).unwrap();
+        let plant = Plant::new(model, vec![], vec![]).unwrap();
+        let mut sim = SimMotors::new(plant, cfg.motors.clone(), &[0.0; 4]).unwrap();
+        assert!(arm(&mut rt, &mut sim).is_empty());
+        let mut rx: Vec<Frame> = Vec::new();
+        for k in 0..500 {
+            let t = k as f64 / 250.0;
+            if k == 250 {
+                // The brake locks (its comm-loss protection, a fault) while the session drives.
+                sim.handle(t, &crate::hw::rmd::request(0, 4, 0x78));
+            }
+            let tx = rt.tick(t, &rx, &[], &[], false).to_vec();
+            rx.clear();
+            for f in &tx {
+                rx.extend(sim.handle(t + 3e-4, f));
+            }
+            if k < 250 {
+                assert_ne!(rt.state(), State::Off, "{k}: {:?}", rt.cause());
+            }
+        }
+        assert_eq!(rt.cause(), Cause::BrakeLocked(3));
+    }
+
+    #[test]
     fn a_stalled_host_sends_no_torque_after_it() {
         let (mut rt, mut sim) = rig(2.0);
-        let echoes: Vec<Frame> = rt
-            .arm(0.0)
-            .iter()
-            .filter_map(|f| sim.handle(0.0, f))
-            .collect();
-        assert!(rt.confirm_comm_loss(&echoes).is_empty());
+        assert!(arm(&mut rt, &mut sim).is_empty());
         let dt = 0.004;
         let mut rx: Vec<Frame> = Vec::new();
         for k in 0..500 {
@@ -252,12 +284,7 @@ mod tests {
         }
         // A stall just under comm_loss_ms minus a tick is not one.
         let (mut rt, mut sim) = rig(2.0);
-        let echoes: Vec<Frame> = rt
-            .arm(0.0)
-            .iter()
-            .filter_map(|f| sim.handle(0.0, f))
-            .collect();
-        rt.confirm_comm_loss(&echoes);
+        assert!(arm(&mut rt, &mut sim).is_empty());
         let mut tick = |t: f64, now: f64| {
             let tx = rt.tick_at(t, now, &[], &[], &[], false).to_vec();
             // Answered at once (the next tick reads nothing: the watchdog is not the point).

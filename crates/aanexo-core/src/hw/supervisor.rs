@@ -35,7 +35,9 @@
 //!    [`TORQUE_MEAN_S`]: a bumpless switch, and the model's gravity error or the person's weight
 //!    stays compensated), bounded to [`INTEGRAL_SHARE`] of the torque limit;
 //! 3. only with every joint within [`REST_TOLERANCE_DEG`] of the rest pose and at rest does the
-//!    torque ramp to zero over `stop_ramp_s`; then Off.
+//!    torque ramp to zero over `stop_ramp_s`; then Off. A joint moved more than
+//!    [`RAMP_RELEASE_DEG`] from the rest pose meanwhile (the person moving the resting arm, which
+//!    the fading law no longer holds) ends the ramp at once: Off, still category 1.
 //!
 //! A joint whose error from the stop's reference exceeds `max_following_error_deg`, or a stop
 //! that takes longer than its budget (the largest `distance / lower_speed` plus the time to
@@ -56,6 +58,9 @@ pub const STOP_DECEL: f64 = 2.0;
 pub const REST_TOLERANCE_DEG: f64 = 2.0;
 /// At rest: every joint slower than this, degrees per second.
 pub const REST_SPEED_DPS: f64 = 2.0;
+/// A joint moved this far from the rest pose while the torque ramps out (the person moves the
+/// resting arm) ends the ramp: the motors let go at once, the stop stays category 1.
+pub const RAMP_RELEASE_DEG: f64 = 5.0;
 /// The controlled stop's integral term is bounded to this share of the torque limit.
 pub const INTEGRAL_SHARE: f64 = 0.3;
 /// The controlled stop's time budget beyond moving and ramping, s.
@@ -848,6 +853,11 @@ impl Supervisor {
             State::Off => out.fill(0.0),
         }
         self.slew_bits = 0;
+        let moved = RAMP_RELEASE_DEG.to_radians();
+        if self.phase == StopPhase::Ramp && (0..n).any(|j| (o.q[j] - self.rest[j]).abs() > moved) {
+            self.state = State::Off;
+            self.phase = StopPhase::None;
+        }
         if self.state != State::Off {
             for j in 0..n {
                 let step = self.slew[j] * dt;
@@ -1178,6 +1188,29 @@ mod tests {
         let t = k as f64 * DT;
         // 0.5 rad at 15°/s (1.9 s) + the ramp (1 s) + 2 s, and a little for the deceleration.
         assert!(t > 4.9 && t < 5.2, "{t}");
+    }
+
+    #[test]
+    fn an_arm_moved_away_while_the_torque_ramps_out_is_let_go() {
+        let mut s = sup();
+        s.enabled();
+        let mut o = obs();
+        o.q = [0.0, 0.0];
+        o.end = true;
+        let mut k = 0;
+        while s.phase() != StopPhase::Ramp {
+            step(&mut s, k as f64 * DT, &o);
+            k += 1;
+            assert!(k < 1000);
+        }
+        // Half-way through the ramp the person moves the resting forearm 6°.
+        for _ in 0..125 {
+            step(&mut s, k as f64 * DT, &o);
+            k += 1;
+        }
+        o.q[1] = 6f64.to_radians();
+        assert_eq!(step(&mut s, k as f64 * DT, &o), ([0.0, 0.0], State::Off));
+        assert_eq!(s.cause(), Cause::EndOfTrajectory);
     }
 
     #[test]
