@@ -25,6 +25,7 @@ import signal
 import sys
 import threading
 import time
+from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -339,6 +340,82 @@ def percentiles(x: np.ndarray) -> dict[str, float]:
     return {"p50": float(p[0]), "p99": float(p[1]), "p99.9": float(p[2]), "max": float(np.max(x))}
 
 
+class Pacer:
+    """Fixed-rate deadlines on a clock: absolute (no drift), a sleep then a short spin before
+    each; a tick that overran its next deadline skips the ticks it swallowed."""
+
+    def __init__(self, clock: Callable[[], float], start: float, period: float):
+        self.clock, self.start, self.period = clock, start, period
+        self.k = 0  # deadlines, skipped ones included
+
+    @property
+    def deadline(self) -> float:
+        return self.start + self.k * self.period
+
+    @property
+    def t(self) -> float:
+        """The tick's place on the schedule (session time)."""
+        return self.k * self.period
+
+    def wait(self) -> float:
+        """Sleep, then spin, to the deadline; returns when the tick began."""
+        deadline = self.deadline
+        now = self.clock()
+        if now < deadline - SPIN_S:
+            time.sleep(deadline - SPIN_S - now)
+        while self.clock() < deadline:
+            time.sleep(0)  # spin, but let other threads take the GIL
+        return self.clock()
+
+    def advance(self) -> int:
+        """On to the next deadline; returns how many were skipped (missed)."""
+        self.k += 1
+        behind = int((self.clock() - self.start) / self.period) - self.k
+        if behind > 0:
+            self.k += behind
+            return behind
+        return 0
+
+
+class TickTimes:
+    """When each tick began, how late and for how long it ran (the first ``cap`` ticks)."""
+
+    def __init__(self, cap: int, period: float):
+        self.cap, self.period, self.n = cap, period, 0
+        self.wake = np.zeros(cap)
+        self.compute = np.zeros(cap)
+        self.starts = np.zeros(cap)
+        self.numbers = np.zeros(cap, dtype=np.int64)
+
+    def record(self, k: int, deadline: float, begin: float, end: float) -> tuple:
+        """Record a tick; returns the log's timing ``(period_us, wake_us, compute_us, miss)``."""
+        i = self.n
+        if i < self.cap:
+            self.wake[i], self.compute[i], self.starts[i], self.numbers[i] = (
+                begin - deadline,
+                end - begin,
+                begin,
+                k,
+            )
+        self.n += 1
+        per = (begin - self.starts[i - 1]) * 1e6 if 0 < i < self.cap else self.period * 1e6
+        miss = int(end > deadline + self.period)
+        return per, (begin - deadline) * 1e6, (end - begin) * 1e6, miss
+
+    def summarize(self, summary: Summary) -> None:
+        m = min(self.n, self.cap)
+        w, c = self.wake[:m] * 1e6, self.compute[:m] * 1e6
+        # The period between ticks that ran one after the other (a skipped tick is a miss).
+        next_one = np.diff(self.numbers[:m]) == 1
+        per = np.abs(np.diff(self.starts[:m])[next_one] - self.period) * 1e6
+        summary.period_us, summary.wake_us, summary.compute_us = (
+            percentiles(per),
+            percentiles(w),
+            percentiles(c),
+        )
+        summary.ticks = self.n
+
+
 class Session:
     """One session on real (``motors="can"``) or simulated (``"sim"``) motors.
 
@@ -503,9 +580,7 @@ class Session:
             probes.append((old, status, angle))
         problems = self.p.runtime.start_problems(probes) + problems
         if problems:
-            raise SessionError(
-                "refusing to start (no torque was sent):\n  " + "\n  ".join(problems)
-            )
+            raise _refused(problems)
         return [a / 100.0 for (_, _, a) in probes]
 
     def _reread_pose(self, frames: Frames) -> list[float]:
@@ -526,9 +601,7 @@ class Session:
                 )
             now.append(angle)
         if problems:
-            raise SessionError(
-                "refusing to start (no torque was sent):\n  " + "\n  ".join(problems)
-            )
+            raise _refused(problems)
         return now
 
     def _arm(self, frames: Frames) -> float:
@@ -547,11 +620,8 @@ class Session:
             else:
                 time.sleep(2e-4)
         if problems:
-            self._shutdown(frames)
-            raise SessionError(
-                "refusing to start (no torque was sent; 0x80 sent to every motor):\n  "
-                + "\n  ".join(problems)
-            )
+            # (run() sends 0x80 to every motor on its way out.)
+            raise _refused(problems, "no torque was sent; 0x80 sent to every motor")
         return max(start, self.clock() + SPIN_S)
 
     def _shutdown(self, frames: Frames) -> list[int]:
@@ -721,42 +791,28 @@ class Session:
             gc.enable()
 
     def _loop(self, frames: Frames, summary: Summary, n: int, t_start: float, q0, lead) -> None:
+        """The pacer and the tick-time recorder around one call into Rust a tick."""
         p, rt = self.p, self.p.runtime
         period = 1.0 / p.rate
-        width = rt.width
-        row = np.zeros(width)
-        cap = int((rt.end_time + 60.0) * p.rate) + 16
-        wake = np.zeros(cap)
-        compute = np.zeros(cap)
-        starts = np.zeros(cap)
-        numbers = np.zeros(cap, dtype=np.int64)
-        i = 0  # ticks that ran (k counts deadlines, skipped ones too)
+        row = np.zeros(rt.width)
+        pacer = Pacer(self.clock, t_start, period)
+        times = TickTimes(int((rt.end_time + 60.0) * p.rate) + 16, period)
         col = {name: i for i, name in enumerate(p.names)}
         ie = [col[f"q{j + 1}"] for j in range(n)], [col[f"q_d{j + 1}"] for j in range(n)]
         it = [col[f"tau{j + 1}"] for j in range(n)]
         max_err, max_tau = np.zeros(n), np.zeros(n)
         exception_at = min((f.at for f in self.faults if f.kind == "exception"), default=math.inf)
         miss = 0
-        k = 0
         last_status = -1.0
         state_prev = "enable"
         self.loop_start = t_start
         self.emg.start(self.t0 + t_start)
-        stale = float(p.scenario.raw["emg"]["stale_s"]) if p.scenario.has_emg else math.inf
-        last_sample = 0.0
-        silent = False
+        watch = _EmgWatch(self, p)
         log_failed = False
-        started = False
         try:
             while True:
-                deadline = t_start + k * period
-                now = self.clock()
-                if now < deadline - SPIN_S:
-                    time.sleep(deadline - SPIN_S - now)
-                while self.clock() < deadline:
-                    time.sleep(0)  # spin, but let other threads take the GIL
-                begin = self.clock()
-                t = k * period
+                begin = pacer.wait()
+                t = pacer.t
                 if self.stop_requests:
                     for code, index in self.stop_requests:
                         rt.request_stop(code, index)
@@ -769,48 +825,26 @@ class Session:
                     exception_at = math.inf
                     raise InjectedFault(f"fault injected at t = {t:.3f} s")
                 n_rx = frames.drain()
-                samples, times, stamps = self.emg.take(t)
-                if len(samples):
-                    last_sample = t
-                    if silent:
-                        silent = False
-                        self.event(t, "emg", f"{self.emg.name}: samples again")
-                elif not silent and self.emg.fs and t - last_sample > stale:
-                    silent = True
-                    self.event(
-                        t,
-                        "emg",
-                        f"{self.emg.name}: no samples for {stale:g} s: "
-                        "full assistance until they come back",
-                    )
-                late = miss > 0
+                samples, stamps_t, stamps = self.emg.take(t)
+                watch.saw(t, len(samples))
                 # A live stream's session times (on its sample count) let the pipeline flag
                 # lost samples; a recording's are regular and need no check.
-                timed = times if len(stamps) else stamps
+                timed = stamps_t if len(stamps) else stamps
                 tx = rt.tick(
-                    t, begin - t_start, frames.buf, n_rx, np.ravel(samples), timed, late, row
+                    t, begin - t_start, frames.buf, n_rx, np.ravel(samples), timed, miss > 0, row
                 )
                 frames.send(tx)
                 end = self.clock()
-                if not started:
-                    started = True
+                if times.n == 0:
                     self.event(
                         0.0,
                         "start",
                         f"q0 = {np.round(np.rad2deg(q0), 2).tolist()} deg, "
                         f"lead-in {lead:.2f} s, {p.rate:g} Hz, {self.motors} motors",
                     )
-                if i < cap:
-                    wake[i], compute[i], starts[i], numbers[i] = (
-                        begin - deadline,
-                        end - begin,
-                        begin,
-                        k,
-                    )
-                i += 1
-                miss_now = int(end > deadline + period)
-                miss = miss_now
-                summary.misses += miss_now
+                timing = times.record(pacer.k, pacer.deadline, begin, end)
+                miss = timing[3]
+                summary.misses += miss
                 summary.late_replies += int(row[col["late_replies"]])
                 if row[col["state"]] <= 1:  # tracking: enable and run, not the stop
                     np.maximum(max_err, np.abs(row[ie[0]] - row[ie[1]]), out=max_err)
@@ -818,12 +852,9 @@ class Session:
                 if self.live is not None:
                     self.live.publish(row)
                 if self.logw is not None:
-                    per = (begin - starts[i - 2]) * 1e6 if 1 < i <= cap else period * 1e6
-                    self.logw.tick(
-                        row.copy(), (per, (begin - deadline) * 1e6, (end - begin) * 1e6, miss_now)
-                    )
+                    self.logw.tick(row.copy(), timing)
                     if len(samples):
-                        self.logw.emg(t, times, stamps, samples)
+                        self.logw.emg(t, stamps_t, stamps, samples)
                 state = rt.state
                 if state != state_prev:
                     code, index, cat, text = rt.cause
@@ -837,12 +868,7 @@ class Session:
                 if t - last_status >= 0.25:
                     last_status = t
                     self._status_line(t, row, col, summary, state, n)
-                k += 1
-                # A tick that overran its next deadline: skip the ticks it swallowed.
-                behind = int((self.clock() - t_start) / period) - k
-                if behind > 0:
-                    summary.misses += behind
-                    k += behind
+                summary.misses += pacer.advance()
                 if state == "off":
                     break
         except Exception as e:
@@ -851,7 +877,7 @@ class Session:
             summary.exception = f"{type(e).__name__}: {e}"
             try:
                 tx = rt.tick(
-                    k * period,
+                    pacer.t,
                     self.clock() - t_start,
                     frames.buf,
                     0,
@@ -862,19 +888,9 @@ class Session:
                 )
                 frames.send(tx)
             finally:
-                self.event(k * period, "exception", summary.exception)
-        m = min(i, cap)
-        summary.ticks = i
-        summary.duration_s = k * period
-        w, c = wake[:m] * 1e6, compute[:m] * 1e6
-        # The period between ticks that ran one after the other (a skipped tick is a miss).
-        next_one = np.diff(numbers[:m]) == 1
-        per = np.abs(np.diff(starts[:m])[next_one] - period) * 1e6
-        summary.period_us, summary.wake_us, summary.compute_us = (
-            percentiles(per),
-            percentiles(w),
-            percentiles(c),
-        )
+                self.event(pacer.t, "exception", summary.exception)
+        times.summarize(summary)
+        summary.duration_s = pacer.t
         summary.max_error, summary.max_torque = max_err.tolist(), max_tau.tolist()
         if self._tty():
             self.say("\r\033[K")
@@ -924,6 +940,38 @@ class Session:
             "model.toml": p.built.model.to_toml_string(),
             **({"subject.toml": p.subject.text} if p.subject is not None else {}),
         }
+
+
+class _EmgWatch:
+    """Says when a live sEMG source falls silent for ``stale_s`` and when it comes back."""
+
+    def __init__(self, session: Session, p: Prepared):
+        self.s = session
+        sc = p.scenario
+        self.stale = float(sc.raw["emg"]["stale_s"]) if sc.has_emg else math.inf
+        self.last = 0.0
+        self.silent = False
+
+    def saw(self, t: float, n: int) -> None:
+        emg = self.s.emg
+        if n:
+            self.last = t
+            if self.silent:
+                self.silent = False
+                self.s.event(t, "emg", f"{emg.name}: samples again")
+        elif not self.silent and emg.fs and t - self.last > self.stale:
+            self.silent = True
+            self.s.event(
+                t,
+                "emg",
+                f"{emg.name}: no samples for {self.stale:g} s: "
+                "full assistance until they come back",
+            )
+
+
+def _refused(problems: list[str], note: str = "no torque was sent") -> SessionError:
+    """A refused start, in one line: every problem, each naming its motor or joint."""
+    return SessionError(f"refusing to start ({note}): " + "; ".join(problems))
 
 
 def _scenario_text(sc: Scenario) -> str:

@@ -1,7 +1,8 @@
-//! One tick of the real-time runtime, everything numeric in one call:
-//! the host-stall check ▸ reply frames ▸ joint state (direction, zero offset, unwrapping, α-β
-//! velocity) and the encoder cross-check ▸ the assist-as-needed controller ▸ the supervisor ▸
-//! command frames ▸ the output guard ▸ one log row.
+//! One tick of the real-time runtime, everything numeric in one call, in the cycle of
+//! ros2_control: **read** (the host-stall check ▸ reply frames ▸ joint state: direction, zero
+//! offset, unwrapping, α-β velocity ▸ the encoder and brake checks) ▸ **update** (the
+//! assist-as-needed controller ▸ the supervisor) ▸ **write** (command frames ▸ the output guard)
+//! ▸ **fill_row** (one log row).
 //!
 //! The feedback a tick uses is the replies to the previous tick's requests: one tick of delay, as
 //! on a real bus. The caller (Python) only moves frames and keeps time; nothing here allocates
@@ -532,6 +533,17 @@ impl Runtime {
         late: bool,
     ) -> &[Frame] {
         self.tx.clear();
+        let late_replies = self.read(now, rx);
+        let state = self.update(t, emg, emg_t, late);
+        let state = self.write(t, now, state);
+        self.fill_row(t, now, state, late, late_replies, rx.len());
+        self.tick += 1;
+        &self.tx
+    }
+
+    /// The tick's inputs: the host-stall check, the replies, the encoder and brake checks, the
+    /// joint state and each motor's silence. Returns how many motors still owe a reply.
+    fn read(&mut self, now: f64, rx: &[Frame]) -> u32 {
         let dt = 1.0 / self.cfg.schedule.rate_hz;
         // The host stalled: the motors may have switched themselves off. No torque, ever again.
         let gap = now - self.last_tx_now;
@@ -547,9 +559,8 @@ impl Runtime {
         if let Some(m) = self.brake_locked.iter().position(|&b| b) {
             self.sup.fault(Cause::BrakeLocked(m));
         }
-        let n = self.dof();
         let mut late_replies = 0;
-        for m in 0..n {
+        for m in 0..self.dof() {
             let p = self.pending_since[m];
             self.silent[m] = if p.is_nan() { 0.0 } else { now - p };
             late_replies += !p.is_nan() as u32;
@@ -558,6 +569,11 @@ impl Runtime {
             self.q[j] = q;
             self.qd[j] = v;
         }
+        late_replies
+    }
+
+    /// The controller, then the supervisor: the torque the motors get, in `self.tau`.
+    fn update(&mut self, t: f64, emg: &[f64], emg_t: &[f64], late: bool) -> State {
         let out = self.ctrl.tick_timed(t, &self.q, &self.qd, emg, emg_t);
         self.tau_ctrl.copy_from_slice(&out.tau);
         if t >= self.nan_at {
@@ -577,14 +593,20 @@ impl Runtime {
             late,
             end: t >= self.end_s,
         };
-        // The hold of a controlled stop needs g(q); the rest of the time it is not computed.
+        // The controlled stop needs g(q); the rest of the time it is not computed.
         let g: &[f64] = if self.sup.update(&obs) == State::Stopping {
             gravity(&self.model, &mut self.data, &self.q, None)
         } else {
             &[]
         };
-        let mut state = self.sup.command(&obs, g, &mut self.tau);
+        self.sup.command(&obs, g, &mut self.tau)
+    }
+
+    /// The frames of this tick (the torque commands and the schedule's reads, or the shutdown),
+    /// through the output guard. Returns the state after it.
+    fn write(&mut self, t: f64, now: f64, mut state: State) -> State {
         if state != State::Off {
+            let n = self.dof();
             let sched = self.cfg.schedule;
             let limits = self.sup.torque_limits();
             for (m, mc) in self.cfg.motors.iter().enumerate() {
@@ -629,6 +651,20 @@ impl Runtime {
                 let _ = self.guard.check(t, &self.tx, false, &self.qd);
             }
         }
+        state
+    }
+
+    /// The log row ([`row_names`]).
+    fn fill_row(
+        &mut self,
+        t: f64,
+        now: f64,
+        state: State,
+        late: bool,
+        late_replies: u32,
+        rx_frames: usize,
+    ) {
+        let n = self.dof();
         let (cause, index) = self.sup.cause().code();
         let out = &self.ctrl.out;
         // The row's quality word: every sample of this tick's bits (a gap flags one sample).
@@ -660,7 +696,7 @@ impl Runtime {
             cal,
             late as u8 as f64,
             late_replies as f64,
-            rx.len() as f64,
+            rx_frames as f64,
         ]);
         let base = ROW_SCALARS.len();
         for j in 0..n {
@@ -686,7 +722,5 @@ impl Runtime {
             r[at + 1] = out.alphas[k];
             r[at + 2] = out.assists[k] as f64;
         }
-        self.tick += 1;
-        &self.tx
     }
 }
