@@ -16,7 +16,7 @@ from aanexo.runtime import stability
 from aanexo.runtime.log import read_log
 from aanexo.runtime.rig import Rig, RigError
 from aanexo.runtime.session import Fault, Session, lockstep, prepare
-from aanexo.scenario import Scenario
+from aanexo.scenario import Scenario, ScenarioError
 
 RIG = """
 [bus]
@@ -279,15 +279,11 @@ def test_an_exception_in_the_loop_is_category0(tmp_path):
     assert log["complete"]
 
 
-def test_a_soft_limit_is_a_controlled_stop(tmp_path):
+def test_a_trajectory_past_the_soft_limits_is_refused_before_any_torque(tmp_path):
+    # (The supervisor's soft-limit stop itself: hw::supervisor's category-1 tests.)
     over = {"trajectory.waypoints_deg": [[0, 0, 0, 0], [0, 0, 0, 150]]}
-    summary, log, s = session(tmp_path, duration=12.0, **over)
-    t = ticks(log)
-    assert summary.exit_status == 3 and "soft position limit" in summary.cause
-    stop = np.flatnonzero(t["state"] == 2)[0]
-    assert np.rad2deg(t["q4"][stop]) > 145 - 0.5
-    assert np.rad2deg(t["q4"]).max() < 150  # never at the hard limit
-    assert t["state"][-1] == 3
+    with pytest.raises(ScenarioError, match="joint 4 goes to 149.9 deg, outside its soft limits"):
+        prepare(scenario(**over), rig(), duration=12.0)
 
 
 def test_the_codec_from_python_matches_the_manual():

@@ -91,7 +91,7 @@ def test_a_motor_whose_0xb3_echo_is_missing_or_wrong_refuses_the_start(tmp_path,
                     data = bytes([0xB3, 0, 0, 0, value, 0, 0, 0])
                 return handle(t, can_id, bus, data)
 
-            s.server.sim = _Wrapped(s.sim, handle=zero)
+            s.server.sim = Wrapped(s.sim, handle=zero)
 
     with pytest.raises(SessionError, match="motor 3") as e:
         run(tmp_path, on_open=lose_b3)
@@ -101,7 +101,7 @@ def test_a_motor_whose_0xb3_echo_is_missing_or_wrong_refuses_the_start(tmp_path,
     assert any(r[2][0] == 0x80 for r in s.server.received)
 
 
-class _Wrapped:
+class Wrapped:
     """A simulated motor set with some methods replaced."""
 
     def __init__(self, inner, **methods):
@@ -198,7 +198,7 @@ id = "S07"
 joint = 4
 rom_deg = [-5, 130]
 max_speed_dps = 60
-max_torque_nm = 0.8
+max_torque_nm = 1.3
 """
 
 
@@ -207,10 +207,10 @@ def test_the_subjects_torque_cap_holds_on_the_motors_and_goes_into_the_log(tmp_p
     s, summary = run(tmp_path, duration=3.0, subject=subject)
     log = read_log(tmp_path / "s.mcap")
     t = ticks(log)
-    assert np.abs(t["tau4"]).max() <= 0.8 + 1e-9
-    # What the motors were told: 0.8 N*m through Kt, rounded toward zero.
+    assert np.abs(t["tau4"]).max() <= 1.3 + 1e-9
+    # What the motors were told: 1.3 N*m through Kt, rounded toward zero.
     iq = [int.from_bytes(r[2][4:6], "little", signed=True) for r in torque_commands(s)]
-    assert max(abs(i) for i in iq[3::4]) * 0.01 * 2.09 <= 0.8
+    assert max(abs(i) for i in iq[3::4]) * 0.01 * 2.09 <= 1.3
     assert log["metadata"]["session"]["subject_id"] == "S07"
     assert "subject.toml" in log["attachments"]
 

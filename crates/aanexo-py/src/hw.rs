@@ -316,6 +316,23 @@ impl PyRuntime {
         Ok(self.inner.confirm_comm_loss(&frames))
     }
 
+    /// The latest `now` (the loop's clock) by which the last tick's frames must be sent.
+    #[getter]
+    fn send_by(&self) -> f64 {
+        self.inner.send_by()
+    }
+
+    /// The host stalled after the tick began: category 0; the frames to send instead, packed.
+    fn host_stalled<'py>(&mut self, py: Python<'py>, now: f64) -> Bound<'py, PyBytes> {
+        pack(py, &self.inner.host_stalled(now))
+    }
+
+    /// Whether any torque command has gone out.
+    #[getter]
+    fn torque_sent(&self) -> bool {
+        self.inner.torque_sent()
+    }
+
     /// The rest pose the controlled stop lowers the limb to (rad, per joint).
     #[getter]
     fn rest_pose(&self) -> Vec<f64> {

@@ -166,8 +166,13 @@ class Frames:
         self.received += n
         return n
 
-    def send(self, packed: bytes) -> None:
+    def send(self, packed: bytes, not_after: float = float("inf")) -> bool:
+        """Send the packed frames; stop, and return False, if the clock (``time.perf_counter``)
+        passes ``not_after`` before they are all out (the motors may have switched themselves
+        off meanwhile: the rest must not go)."""
         for off in range(0, len(packed), RECORD.size):
+            if time.perf_counter() > not_after:
+                return False
             can_id, bus, _dlc, data = RECORD.unpack_from(packed, off)
             msg = can.Message(arbitration_id=can_id, data=data, is_extended_id=False)
             try:
@@ -176,6 +181,7 @@ class Frames:
             except can.CanError:
                 # A full transmit queue or a bus-off: the watchdog sees the silence.
                 self.send_errors += 1
+        return True
 
     def try_request(self, can_id: int, bus: int, data: bytes) -> bool:
         """:meth:`request` that reports a bus error instead of raising it (the stop path)."""
@@ -189,11 +195,14 @@ class Frames:
     def request(self, can_id: int, bus: int, data: bytes) -> None:
         self.buses[bus].send(can.Message(arbitration_id=can_id, data=data, is_extended_id=False))
 
-    def collect(self, seconds: float) -> list[tuple[int, int, bytes]]:
-        """Every frame that arrives within ``seconds`` (for the start-up probe)."""
-        out = []
+    def collect(
+        self, seconds: float, done: Callable[[list], bool] | None = None
+    ) -> list[tuple[int, int, bytes]]:
+        """Every frame that arrives within ``seconds`` (for the start-up probe), or until
+        ``done(frames so far)`` says every expected one is in."""
+        out: list[tuple[int, int, bytes]] = []
         end = time.monotonic() + seconds
-        while time.monotonic() < end:
+        while time.monotonic() < end and not (done is not None and done(out)):
             got = False
             for i, bus in enumerate(self.buses):
                 msg = bus.recv(timeout=0.002)

@@ -79,7 +79,7 @@ BOUNDS: dict[str, tuple[float, bool, float, bool]] = {
     "max_following_error_deg": (0.0, False, 45.0, True),
     "hold_kp": (0.0, True, 500.0, True),
     "hold_kd": (0.0, True, 50.0, True),
-    "lower_speed_dps": (0.0, False, 30.0, True),
+    "lower_speed_dps": (1.0, True, 30.0, True),
 }
 UNITS = {
     "stop_ramp_s": " s",

@@ -219,9 +219,12 @@ def prepare(
     dur = float(duration if duration is not None else sc.duration)
     if not (math.isfinite(dur) and dur > 0):
         raise ScenarioError(f"--duration: must be > 0 s, got {dur}")
+    ts = np.arange(0.0, max(b.trajectory.duration, 0.1), 0.05)
+    qs, qds, _ = b.trajectory.sample(ts)
     if subject is not None:
-        ts = np.arange(0.0, max(b.trajectory.duration, 0.1), 0.05)
-        subject.check_path(b.trajectory.sample(ts)[0], safety["soft_margin"])
+        subject.check_path(qs, safety["soft_margin"])
+    bandwidth = float(rt_cfg["velocity_bandwidth_hz"])
+    warnings = _check_limb(sc, rig, b.model, limits, safety, runtime, qs, qds, rate, bandwidth)
     c = sc.raw["controller"]
     checks = stability.check(
         b.model,
@@ -232,11 +235,79 @@ def prepare(
         float(c["rho"]),
         b.trajectory,
         rate,
-        float(rt_cfg["velocity_bandwidth_hz"]),
+        bandwidth,
+        fine,
     )
-    warnings = [ch.describe(rate) for ch in checks if not ch.ok]
+    warnings += [ch.describe(rate) for ch in checks if not ch.ok]
     names = _core.runtime_row_names(n, list(b.controller.adapted_joints))
     return Prepared(sc, rig, runtime, b, rate, dur, loads, warnings, names, subject, checks)
+
+
+#: A rest pose where gravity still pulls a joint with more than this (N*m) is not a rest: the
+#: limb would fall from it when the torque ramps out.
+REST_GRAVITY_NM = 0.2
+
+
+def _check_limb(sc, rig, model, limits, safety, runtime, qs, qds, rate, bandwidth) -> list[str]:
+    """What the limb will meet, checked before anything is sent: the trajectory inside the
+    soft limits and within the velocity limits (the model's and the subject's), the torque
+    limits able to carry the limb's weight along it, the controlled stop's law stable at the
+    rate, and a rest pose where the limb rests. Raises a one-line error; returns warnings."""
+    margin = safety["soft_margin"]
+    fine = int(rig.runtime["fine_every"])
+    for j, (lo, hi, vel, _) in enumerate(limits):
+        q, v = qs[:, j], np.abs(qds[:, j])
+        if q.min() < lo + margin or q.max() > hi - margin:
+            raise ScenarioError(
+                f"{sc.name}: trajectory: joint {j + 1} goes to "
+                f"{np.rad2deg(q.min() if q.min() < lo + margin else q.max()):.1f} deg, outside "
+                f"its soft limits {np.rad2deg(lo + margin):.1f}..{np.rad2deg(hi - margin):.1f} "
+                "deg (the limits less soft_margin_deg)"
+            )
+        if v.max() > vel:
+            raise ScenarioError(
+                f"{sc.name}: trajectory: joint {j + 1} moves at up to {np.rad2deg(v.max()):.0f} "
+                f"deg/s, faster than its velocity limit {np.rad2deg(vel):.0f} deg/s"
+            )
+    caps = runtime.torque_limits
+    for j in range(model.dof):
+        need = max(abs(model.gravity(q)[j]) for q in qs[:: max(1, len(qs) // 200)])
+        if need > caps[j]:
+            raise RigError(
+                f"{sc.name}: joint {j + 1} needs up to {need:.2f} N*m to carry the limb's weight "
+                f"on this trajectory, more than its torque limit {caps[j]:.2f} N*m (the model's, "
+                "the motor's and the subject's): the arm could not be held"
+            )
+    rest = np.asarray(runtime.rest_pose)
+    poses = [*qs[:: max(1, len(qs) // 50)], rest]
+    bad = stability.stop_law_check(
+        model, safety["hold_kp"], safety["hold_kd"], poses, rate, bandwidth, fine
+    )
+    if bad:
+        j, radius, zeta = bad[0]
+        state = "unstable" if radius >= 1 else f"damped only {zeta:.2f}"
+        raise RigError(
+            f"{rig.source}: safety.hold_kp = {safety['hold_kp']:g}, hold_kd = "
+            f"{safety['hold_kd']:g}: the controlled stop's law is {state} at {rate:g} Hz on "
+            f"joint {j} (needs a damping ratio of {stability.MIN_DAMPING}): the stop would drop "
+            "the limb"
+        )
+    load = np.abs(model.gravity(rest))
+    heavy = [j for j in range(model.dof) if load[j] > REST_GRAVITY_NM]
+    if not heavy:
+        return []
+    where = ", ".join(f"joint {j + 1} {load[j]:.2f} N*m" for j in heavy)
+    pose = " ".join(f"{np.rad2deg(x):.1f}" for x in rest)
+    if rig.safety.get("rest_pose_deg") is None:
+        raise RigError(
+            f"{rig.source}: safety.rest_pose_deg: the default rest pose [{pose}] deg (the zero "
+            f"pose moved inside the limits) still carries weight ({where}): the limb would fall "
+            "from it when the torque ramps out; give a rest pose where it is supported"
+        )
+    return [
+        f"the rest pose [{pose}] deg carries weight ({where}): the limb must be supported there "
+        "(a table, a sling) before the torque ramps out"
+    ]
 
 
 def _set_realtime() -> list[str]:
@@ -473,17 +544,17 @@ class Session:
         self.live_port = live
         self.live = None
         self.pose_deg: list[float] = []
+        self.writer: _Writer | None = None
 
-    # --- output that cannot break the stop -------------------------------------------------
+    # --- output that cannot break or hold up the stop ------------------------------------------
     def say(self, text: str) -> None:
-        """Write a line to the status stream; a closed one (a broken pipe) only silences it."""
+        """Hand a line to the status stream's writer thread (a slow, stopped or closed stream
+        neither holds up nor breaks the loop)."""
         if self.status is None:
             return
-        try:
-            self.status.write(text)
-            self.status.flush()
-        except (OSError, ValueError):
-            self.status = None
+        if self.writer is None:
+            self.writer = _Writer(self.status)
+        self.writer.write(text)
 
     def _tty(self) -> bool:
         try:
@@ -536,17 +607,26 @@ class Session:
         self.sim = sim
         return frames
 
-    def _ask(self, frames: Frames, cmds: tuple[int, ...]) -> list[tuple[int, int, bytes]]:
-        """Send ``cmds`` to every motor; every reply that arrives within ``PROBE_S``."""
+    def _ask(
+        self, frames: Frames, cmds: tuple[int, ...], wait_all: bool = False
+    ) -> list[tuple[int, int, bytes]]:
+        """Send ``cmds`` to every motor; every reply that arrives within ``PROBE_S`` (with
+        ``wait_all``, only until every motor has answered every command)."""
         sent = set()
         for m in self._motors():
             for cmd in cmds:
                 can_id, data = _core.rmd_request(m.can_id, cmd)
                 frames.request(can_id, m.bus - 1, data)
                 sent.add((can_id, m.bus - 1, data))
+        want = {(0x240 + m.can_id, m.bus - 1, cmd) for m in self._motors() for cmd in cmds}
+
+        def answered(got) -> bool:
+            return want <= {(i, bus, d[0]) for i, bus, d in got if d}
+
         # A bus that echoes our own requests shows them on 0x140 + id too: those are not an
         # old-protocol motor's replies (which carry temperature, voltage, angle).
-        return [f for f in frames.collect(PROBE_S) if f not in sent]
+        got = frames.collect(PROBE_S, answered if wait_all else None)
+        return [f for f in got if f not in sent]
 
     def _replies(self, got, m) -> list[tuple]:
         out = []
@@ -586,7 +666,7 @@ class Session:
     def _reread_pose(self, frames: Frames) -> list[float]:
         """Every joint's fine angle again, immediately before the first torque: refuse if one
         is missing or moved more than ``POSE_MOVED_DEG`` since the checks."""
-        got = self._ask(frames, (0x92,))
+        got = self._ask(frames, (0x92,), wait_all=True)
         now, problems = [], []
         for k, m in enumerate(self._motors()):
             angle = next((d[3] for d in self._replies(got, m) if d[2] == "angle"), None)
@@ -622,7 +702,9 @@ class Session:
         if problems:
             # (run() sends 0x80 to every motor on its way out.)
             raise _refused(problems, "no torque was sent; 0x80 sent to every motor")
-        return max(start, self.clock() + SPIN_S)
+        # The loop's clock starts where arm()'s did: a stall while the echoes were awaited
+        # shows in the first tick's gap (the pacer skips the deadlines it missed).
+        return start
 
     def _shutdown(self, frames: Frames) -> list[int]:
         """0x78 (brakes) and 0x80 to every motor, again to each whose 0x80 echo has not come,
@@ -760,6 +842,8 @@ class Session:
             summary.exit_status = (
                 EXIT_FAULT
                 if cat == 0
+                else EXIT_BAD_INPUT  # stopped before any torque went out
+                if code and not rt.torque_sent
                 else EXIT_UNCONFIRMED
                 if unconfirmed
                 else EXIT_END
@@ -774,6 +858,8 @@ class Session:
         if self.logw is not None:
             summary.log = str(self.log_path)
             summary.emg_samples = self.logw.counts["emg_samples"]
+        if self.writer is not None:
+            self.writer.close()
         return summary
 
     def _loop_setup(self) -> list[str]:
@@ -833,7 +919,14 @@ class Session:
                 tx = rt.tick(
                     t, begin - t_start, frames.buf, n_rx, np.ravel(samples), timed, miss > 0, row
                 )
-                frames.send(tx)
+                # A stall after the tick began (draining, computing, sending): what is not out
+                # by then must not go; the shutdown goes instead.
+                if not frames.send(tx, not_after=self.t0 + t_start + rt.send_by):
+                    frames.send(rt.host_stalled(self.clock() - t_start))
+                    row[col["state"]], row[col["cause"]] = 3, rt.cause[0]
+                    row[col["cause_index"]] = rt.cause[1]
+                    for j in range(1, n + 1):
+                        row[col[f"tau{j}"]] = row[col[f"current{j}"]] = 0.0
                 end = self.clock()
                 if times.n == 0:
                     self.event(
@@ -940,6 +1033,43 @@ class Session:
             "model.toml": p.built.model.to_toml_string(),
             **({"subject.toml": p.subject.text} if p.subject is not None else {}),
         }
+
+
+class _Writer:
+    """Lines for a terminal or a pipe, written by a thread of its own: a reader that stops
+    (Ctrl-S, a stalled SSH connection, a paused pager) never holds the loop up; past ``size``
+    lines waiting the newest are dropped (and counted); a closed stream only silences it."""
+
+    def __init__(self, stream, size: int = 2000):
+        import queue
+
+        self.stream, self.q, self.dropped = stream, queue.Queue(size), 0
+        self.full = queue.Full
+        self.thread = threading.Thread(target=self._run, daemon=True, name="status")
+        self.thread.start()
+
+    def write(self, text: str) -> None:
+        try:
+            self.q.put_nowait(text)
+        except self.full:
+            self.dropped += 1
+
+    def _run(self) -> None:
+        while (text := self.q.get()) is not None:
+            try:
+                self.stream.write(text)
+                self.stream.flush()
+            except (OSError, ValueError):
+                return
+
+    def close(self, timeout: float = 1.0) -> None:
+        """Let what is queued out, for ``timeout`` s at most (then the thread is left behind:
+        a daemon, it ends with the process)."""
+        try:
+            self.q.put(None, timeout=timeout)
+        except self.full:
+            return
+        self.thread.join(timeout)
 
 
 class _EmgWatch:

@@ -28,34 +28,59 @@ MIN_DAMPING = 0.2
 TARGET_DAMPING = 0.3
 
 
-def loop_matrix(a: float, lam: float, dt: float, bandwidth_hz: float) -> np.ndarray:
-    """The tick-to-tick map of the state ``[e, ė, q̂, v̂, y]`` (``y``: the last measurement)."""
+def law_matrix(
+    c0: float, c1: float, dt: float, bandwidth_hz: float, fine_every: int = 1
+) -> np.ndarray:
+    """The map over one period of the schedule (``fine_every`` ticks) of the state
+    ``[e, ė, q̂, v̂, y]`` (``y``: the measurement in flight) under the linear law
+    ``ë = −c1 v̂ − c0 q̂``: the fine angle is requested on the period's first tick and its reply
+    corrects the α-β filter on the next tick; on the other ticks the filter only predicts."""
     r = math.exp(-2 * math.pi * bandwidth_hz * dt)
     alpha, beta = 1 - r * r, (1 - r) ** 2
+    m = max(1, int(fine_every))
 
-    def step(s: np.ndarray) -> np.ndarray:
+    def step(s: np.ndarray, k: int) -> np.ndarray:
         e, ed, qh, vh, y = s
         qh = qh + dt * vh
-        res = y - qh
-        qh, vh = qh + alpha * res, vh + beta / dt * res
-        u = -lam * vh - a * (vh + lam * qh)
-        return np.array([e + dt * ed + 0.5 * dt * dt * u, ed + dt * u, qh, vh, e])
+        if (k - 1) % m == 0:  # the reply to the period's request is in
+            res = y - qh
+            qh, vh = qh + alpha * res, vh + beta / dt * res
+        u = -c1 * vh - c0 * qh
+        y = e if k % m == 0 else y  # the request goes out
+        return np.array([e + dt * ed + 0.5 * dt * dt * u, ed + dt * u, qh, vh, y])
 
-    return np.column_stack([step(col) for col in np.eye(5)])
+    total = np.eye(5)
+    for k in range(m):
+        total = np.column_stack([step(col, k) for col in total.T])
+    return total
 
 
-def damping(a: float, lam: float, dt: float, bandwidth_hz: float) -> tuple[float, float]:
-    """``(spectral radius, smallest damping ratio of the poles)`` of the discrete loop."""
-    z = np.linalg.eigvals(loop_matrix(a, lam, dt, bandwidth_hz))
+def loop_matrix(a: float, lam: float, dt: float, bandwidth_hz: float, fine_every: int = 1):
+    """The sliding-mode law inside its boundary layer, ``ë = −Λ ė − a (ė + Λ e)``."""
+    return law_matrix(a * lam, lam + a, dt, bandwidth_hz, fine_every)
+
+
+def poles_damping(mat: np.ndarray, period: float) -> tuple[float, float]:
+    """``(spectral radius, smallest damping ratio of the oscillating poles)`` of a map over
+    ``period`` s (−1 for the damping when unstable)."""
+    z = np.linalg.eigvals(mat)
     rho = float(np.abs(z).max())
     zeta = 1.0
     for p in z:
         if abs(p) < 1e-12:
             continue
-        s = np.log(complex(p)) / dt
+        s = np.log(complex(p)) / period
         if abs(s.imag) > 1e-9:
             zeta = min(zeta, -s.real / abs(s))
     return rho, zeta if rho < 1 else -1.0
+
+
+def damping(
+    a: float, lam: float, dt: float, bandwidth_hz: float, fine_every: int = 1
+) -> tuple[float, float]:
+    """``(spectral radius, smallest damping ratio of the poles)`` of the discrete loop."""
+    m = max(1, int(fine_every))
+    return poles_damping(loop_matrix(a, lam, dt, bandwidth_hz, m), m * dt)
 
 
 @dataclass
@@ -84,13 +109,19 @@ class JointCheck:
 
 
 def theta_for(
-    k: float, m: float, lam: float, dt: float, bandwidth_hz: float, target: float = TARGET_DAMPING
+    k: float,
+    m: float,
+    lam: float,
+    dt: float,
+    bandwidth_hz: float,
+    target: float = TARGET_DAMPING,
+    fine_every: int = 1,
 ) -> float | None:
     """The smallest θ whose loop has damping ≥ ``target`` (bisection), or None."""
     lo, hi = 1e-4, 1e4
 
     def good(theta: float) -> bool:
-        rho, z = damping(k / (theta * m), lam, dt, bandwidth_hz)
+        rho, z = damping(k / (theta * m), lam, dt, bandwidth_hz, fine_every)
         return rho < 1 and z >= target
 
     if not good(hi):
@@ -101,8 +132,9 @@ def theta_for(
     return hi
 
 
-def check(model, theta, eta, dist, lam, rho, traj, rate: float, bandwidth_hz: float):
-    """Per joint, the worst case over ``traj``'s poses (sampled every 0.1 s)."""
+def check(model, theta, eta, dist, lam, rho, traj, rate: float, bandwidth_hz: float, fine_every=1):
+    """Per joint, the worst case over ``traj``'s poses (sampled every 0.1 s), with a fine angle
+    every ``fine_every`` ticks."""
     n = model.dof
     ts = np.arange(0.0, max(traj.duration, 0.1), 0.1)
     qs, _, _ = traj.sample(ts)
@@ -116,10 +148,37 @@ def check(model, theta, eta, dist, lam, rho, traj, rate: float, bandwidth_hz: fl
     for j in range(n):
         k = eta[j] + dist[j] + rho * g_max[j]
         a = k / (theta[j] * m_min[j])
-        radius, zeta = damping(a, lam[j], dt, bandwidth_hz)
+        radius, zeta = damping(a, lam[j], dt, bandwidth_hz, fine_every)
         c = JointCheck(j + 1, a, radius, zeta, float(theta[j]), None)
         if not c.ok:
-            c.theta_needed = theta_for(k, m_min[j], lam[j], dt, bandwidth_hz)
-            c.theta_passing = theta_for(k, m_min[j], lam[j], dt, bandwidth_hz, MIN_DAMPING)
+            c.theta_needed = theta_for(k, m_min[j], lam[j], dt, bandwidth_hz, fine_every=fine_every)
+            c.theta_passing = theta_for(
+                k, m_min[j], lam[j], dt, bandwidth_hz, MIN_DAMPING, fine_every
+            )
         out.append(c)
     return out
+
+
+def stop_law_check(model, kp: float, kd: float, poses, rate, bandwidth_hz, fine_every=1):
+    """The controlled stop's position law ``k_p (r − q) + k_d (ṙ − q̇)`` (gravity compensated)
+    on every joint at its lightest and heaviest ``M_jj`` over ``poses``: per joint
+    ``(joint, radius, damping)`` of the worst, for those below ``MIN_DAMPING`` or unstable."""
+    n = model.dof
+    m_lo, m_hi = np.full(n, np.inf), np.zeros(n)
+    for q in poses:
+        d = np.diag(model.mass_matrix(np.asarray(q, dtype=float)))
+        m_lo, m_hi = np.minimum(m_lo, d), np.maximum(m_hi, d)
+    dt, m = 1.0 / rate, max(1, int(fine_every))
+    bad = []
+    for j in range(n):
+        worst = (2.0, 1.0)
+        for mass in (m_lo[j], m_hi[j]):
+            radius, zeta = poles_damping(
+                law_matrix(kp / mass, kd / mass, dt, bandwidth_hz, m), m * dt
+            )
+            if (radius, -zeta) > (worst[0], -worst[1]) or worst[0] == 2.0:
+                worst = (radius, zeta)
+        radius, zeta = worst
+        if not (radius < 1 and zeta >= MIN_DAMPING):
+            bad.append((j + 1, radius, zeta))
+    return bad

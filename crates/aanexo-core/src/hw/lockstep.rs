@@ -341,11 +341,84 @@ mod tests {
                 ..MotorFault::default()
             },
         );
-        run(&mut rt, &mut sim, &[], 0.0, 3e-4, 100_000);
+        let width = rt.row().len();
+        let rows = run(&mut rt, &mut sim, &[], 0.0, 3e-4, 100_000);
+        // Both angles stick, so they agree; the controller pushes on a joint that does not
+        // move: caught 40 ms after its torque passes gravity's by a quarter of the limit, before
+        // the following error (which took 0.5 s at up to 9 N·m).
+        assert_eq!(rt.cause(), Cause::EncoderFrozen(3));
+        let t_off = *col(&rows, width, 0).last().unwrap();
+        assert!(t_off > 3.0 && t_off < 3.3, "{t_off}");
+        let (q, _) = sim.state();
+        assert!(q[3].to_degrees() < 150.0, "{}", q[3].to_degrees());
+    }
+
+    /// Run ticks by hand, the replies passing through `keep(t, reply)`.
+    fn run_filtered(
+        rt: &mut Runtime,
+        sim: &mut SimMotors,
+        ticks: usize,
+        keep: impl Fn(f64, &Frame) -> bool,
+    ) -> f64 {
+        assert!(arm(rt, sim).is_empty());
+        let mut rx: Vec<Frame> = Vec::new();
+        for k in 0..ticks {
+            let t = k as f64 / 250.0;
+            let tx = rt.tick(t, &rx, &[], &[], false).to_vec();
+            rx.clear();
+            for f in &tx {
+                if let Some(r) = sim.handle(t + 3e-4, f) {
+                    if keep(t, &r) {
+                        rx.push(r);
+                    }
+                }
+            }
+            if rt.state() == State::Off {
+                return t;
+            }
+        }
+        f64::INFINITY
+    }
+
+    #[test]
+    fn a_motor_that_answers_everything_but_0x92_is_lost() {
+        let (mut rt, mut sim) = rig(2.0);
+        let t_off = run_filtered(&mut rt, &mut sim, 5000, |t, r| {
+            !(t > 2.0 && r.id == 0x244 && r.data[0] == 0x92)
+        });
+        assert_eq!(rt.cause(), Cause::NoFineAngle(3));
+        // One fine angle a tick, the watchdog's 20 ms and a tick.
         assert!(
-            matches!(rt.cause(), Cause::FollowingError(_)),
-            "{:?}",
-            rt.cause()
+            t_off > 2.0 && t_off <= 2.0 + 0.02 + 2.0 / 250.0 + 1e-9,
+            "{t_off}"
         );
+    }
+
+    #[test]
+    fn a_coarse_angle_that_wraps_at_its_i16_is_no_mismatch() {
+        // Motor 4's multi-turn zero far out, where the 1° field (an i16) wraps: 32760°.
+        let (rt0, _) = rig(2.0);
+        let mut cfg = rt0.config().clone();
+        cfg.motors[3].zero_deg = 32760.0;
+        let mut rt = Runtime::new(rt0.controller().clone(), cfg.clone()).unwrap();
+        rt.start(&[0.0, 0.0, 0.0, 0.1], &[0.24; 4], &[1.0; 4], 4.0)
+            .unwrap();
+        let model = Model::from_toml_str(PAPER_MODEL_TOML).unwrap();
+        let plant = Plant::new(model, vec![], vec![]).unwrap();
+        let mut sim = SimMotors::new(plant, cfg.motors.clone(), &[0.0, 0.0, 0.0, 0.1]).unwrap();
+        run_filtered(&mut rt, &mut sim, 5000, |_, _| true);
+        assert_eq!(rt.cause(), Cause::EndOfTrajectory);
+    }
+
+    #[test]
+    fn replies_late_tick_after_tick_are_a_controlled_stop() {
+        // Every reply 5 ms after its request: read two ticks later, not one.
+        let (mut rt, mut sim) = rig(2.0);
+        let rows = run(&mut rt, &mut sim, &[], 0.0, 2.5e-3, 100_000);
+        assert_eq!(rt.cause(), Cause::LateReplies);
+        let width = rt.row().len();
+        let t = col(&rows, width, 0);
+        let stop = col(&rows, width, 3).iter().position(|&s| s == 2.0).unwrap();
+        assert!(t[stop] < 0.2, "{}", t[stop]);
     }
 }

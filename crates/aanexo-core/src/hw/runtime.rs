@@ -32,6 +32,14 @@ use crate::model::{Limits, Model};
 pub const ENCODER_AGREEMENT_DEG: f64 = 2.0;
 /// Status replies this many ticks after the brake release say whether it took.
 const BRAKE_SETTLE_TICKS: u64 = 3;
+/// A joint whose fine angle repeats to the last bit on this many fresh readings in a row, while
+/// the torque it was given exceeds gravity's by [`FROZEN_TORQUE_SHARE`] of its limit, has a
+/// stuck encoder or is jammed (a free joint under that torque moves 0.01° within milliseconds).
+pub const FROZEN_READINGS: u32 = 10;
+pub const FROZEN_TORQUE_SHARE: f64 = 0.25;
+/// A session's first fine angle this far from its start pose (degrees) is category 0: the arm
+/// moved after the last check, and the trajectory starts from a pose that is not there.
+pub const START_POSE_TOLERANCE_DEG: f64 = 3.0;
 
 /// Everything the runtime needs besides the controller (the rig, resolved).
 #[derive(Clone, Debug)]
@@ -146,7 +154,18 @@ pub struct Runtime {
     guard: OutputGuard,
     /// When the last commands went out (`now`), s; NaN before [`Runtime::arm`].
     last_tx_now: f64,
+    /// This tick's frames must be on the bus by then (`now`), or the motors may have switched
+    /// themselves off meanwhile ([`Runtime::send_by`]).
+    send_by: f64,
     fine_deg: Vec<Option<f64>>,
+    fine_raw: Vec<Option<i32>>,
+    frozen: Vec<u32>,
+    /// Per motor: requests sent and not yet answered (each request has one reply).
+    outstanding: Vec<u32>,
+    /// Per joint: the start pose, until the joint's first fine angle has been checked against it.
+    start_pose: Vec<Option<f64>>,
+    last_fine_now: Vec<f64>,
+    g: Vec<f64>,
     coarse_fresh: Vec<Option<f64>>,
     brake_locked: Vec<bool>,
     brake_release_tick: u64,
@@ -260,7 +279,14 @@ impl Runtime {
             nan_at: f64::INFINITY,
             guard,
             last_tx_now: f64::NAN,
+            send_by: f64::INFINITY,
             fine_deg: vec![None; n],
+            fine_raw: vec![None; n],
+            frozen: vec![0; n],
+            outstanding: vec![0; n],
+            start_pose: vec![None; n],
+            last_fine_now: vec![f64::NAN; n],
+            g: vec![0.0; n],
             coarse_fresh: vec![None; n],
             brake_locked: vec![false; n],
             brake_release_tick: 1,
@@ -294,6 +320,7 @@ impl Runtime {
         for m in 0..self.dof() {
             let j = self.cfg.motors[m].joint;
             self.est[m].reset(q0[j]);
+            self.start_pose[j] = Some(q0[j]);
         }
         self.lead_in_s = lead;
         self.end_s = lead + duration;
@@ -331,6 +358,34 @@ impl Runtime {
     /// Stop at the next tick (a signal, a key, an exception).
     pub fn request_stop(&mut self, cause: Cause) {
         self.sup.request(cause);
+    }
+
+    /// The latest `now` at which the frames of the last tick may still go out: past it the
+    /// motors' comm-loss protection may have switched them off while the tick ran (a stall
+    /// after the tick began). The caller checks it before it sends, and calls
+    /// [`Runtime::host_stalled`] instead.
+    pub fn send_by(&self) -> f64 {
+        self.send_by
+    }
+
+    /// The host stalled after the tick began (its frames were not sent in time): category 0,
+    /// and the frames to send instead (the shutdown).
+    pub fn host_stalled(&mut self, now: f64) -> Vec<Frame> {
+        let gap = now - self.last_tx_now;
+        self.sup.fault(Cause::HostStall(
+            (gap * 1e3).round().clamp(0.0, u32::MAX as f64) as u32,
+        ));
+        self.off_sent = true;
+        self.tau.fill(0.0);
+        self.iq_cmd.fill(0);
+        let frames = self.shutdown_frames();
+        let _ = self.guard.check(now, &frames, false, &self.qd);
+        frames
+    }
+
+    /// Whether any torque command has gone out (a stop before it sends none).
+    pub fn torque_sent(&self) -> bool {
+        self.sup.has_sent_torque()
     }
 
     /// The supervisor (its limits, rest pose, phase).
@@ -391,6 +446,7 @@ impl Runtime {
     /// within `comm_loss_ms` minus a tick.
     pub fn arm(&mut self, now: f64) -> Vec<Frame> {
         self.last_tx_now = now;
+        self.last_fine_now.fill(now);
         self.cfg
             .motors
             .iter()
@@ -463,6 +519,7 @@ impl Runtime {
             }
             let m = m as usize;
             self.pending_since[m] = f64::NAN;
+            self.outstanding[m] = self.outstanding[m].saturating_sub(1);
             let mc = &self.cfg.motors[m];
             match reply {
                 Reply::Feedback(cmd, fb) => {
@@ -482,6 +539,16 @@ impl Runtime {
                     let deg = a as f64 * rmd::FINE_ANGLE_LSB_DEG;
                     self.fine_deg[m] = Some(deg);
                     self.fresh[m] = Some(mc.joint_angle(deg));
+                    // Pushed hard, yet not a single 0.01° step since the last reading.
+                    let j = mc.joint;
+                    let pushed = (self.tau[j] - self.g[j]).abs()
+                        > FROZEN_TORQUE_SHARE * self.sup.torque_limits()[j];
+                    self.frozen[m] = if pushed && self.fine_raw[m] == Some(a) {
+                        self.frozen[m] + 1
+                    } else {
+                        0
+                    };
+                    self.fine_raw[m] = Some(a);
                 }
                 Reply::Status1(s) => {
                     self.errors[m] = s.errors;
@@ -495,13 +562,15 @@ impl Runtime {
     }
 
     /// The first motor whose 0xA1 angle (1°) and 0x92 angle (0.01°), both of this tick,
-    /// disagree by more than [`ENCODER_AGREEMENT_DEG`], compared modulo a turn (the 1° field
-    /// may wrap).
+    /// disagree by more than [`ENCODER_AGREEMENT_DEG`], compared modulo the 1° field's own wrap
+    /// (an i16: 65536°) or modulo a turn (firmware that reports the single-turn angle there):
+    /// agreement in either is agreement.
     fn encoder_mismatch(&self) -> Option<usize> {
+        let apart = |d: f64, modulus: f64| (d - modulus * (d / modulus).round()).abs();
         (0..self.dof()).find(|&m| match (self.coarse_fresh[m], self.fine_deg[m]) {
             (Some(c), Some(f)) => {
                 let d = c - f;
-                (d - 360.0 * (d / 360.0).round()).abs() > ENCODER_AGREEMENT_DEG
+                apart(d, 65536.0).min(apart(d, 360.0)) > ENCODER_AGREEMENT_DEG
             }
             _ => false,
         })
@@ -534,7 +603,7 @@ impl Runtime {
     ) -> &[Frame] {
         self.tx.clear();
         let late_replies = self.read(now, rx);
-        let state = self.update(t, emg, emg_t, late);
+        let state = self.update(t, emg, emg_t, late, late_replies > 0);
         let state = self.write(t, now, state);
         self.fill_row(t, now, state, late, late_replies, rx.len());
         self.tick += 1;
@@ -545,9 +614,11 @@ impl Runtime {
     /// joint state and each motor's silence. Returns how many motors still owe a reply.
     fn read(&mut self, now: f64, rx: &[Frame]) -> u32 {
         let dt = 1.0 / self.cfg.schedule.rate_hz;
+        let window = self.cfg.safety.comm_loss_ms as f64 * 1e-3 - dt;
+        self.send_by = self.last_tx_now + window;
         // The host stalled: the motors may have switched themselves off. No torque, ever again.
         let gap = now - self.last_tx_now;
-        if self.sup.state() != State::Off && gap > self.cfg.safety.comm_loss_ms as f64 * 1e-3 - dt {
+        if self.sup.state() != State::Off && gap > window {
             self.sup.fault(Cause::HostStall(
                 (gap * 1e3).round().min(u32::MAX as f64) as u32
             ));
@@ -559,21 +630,43 @@ impl Runtime {
         if let Some(m) = self.brake_locked.iter().position(|&b| b) {
             self.sup.fault(Cause::BrakeLocked(m));
         }
+        if let Some(m) = self.frozen.iter().position(|&k| k >= FROZEN_READINGS) {
+            self.sup.fault(Cause::EncoderFrozen(m));
+        }
+        // A motor that answers everything but the fine angle is lost all the same.
+        let fine_period = self.cfg.schedule.fine_every as f64 * dt;
+        for m in 0..self.dof() {
+            let j = self.cfg.motors[m].joint;
+            if let (Some(q), Some(q0)) = (self.fresh[m], self.start_pose[j]) {
+                self.start_pose[j] = None;
+                if (q - q0).abs() > START_POSE_TOLERANCE_DEG.to_radians() {
+                    self.sup.fault(Cause::PoseMoved(j));
+                }
+            }
+            if self.fresh[m].is_some() {
+                self.last_fine_now[m] = now;
+            } else if now - self.last_fine_now[m] > fine_period + self.cfg.safety.watchdog_s {
+                self.sup.fault(Cause::NoFineAngle(m));
+            }
+        }
         let mut late_replies = 0;
         for m in 0..self.dof() {
             let p = self.pending_since[m];
             self.silent[m] = if p.is_nan() { 0.0 } else { now - p };
-            late_replies += !p.is_nan() as u32;
+            // Every reply to the last tick's requests should be in by now (one tick of delay).
+            late_replies += (self.outstanding[m] > 0) as u32;
             let (q, v) = self.est[m].step(self.fresh[m]);
             let j = self.cfg.motors[m].joint;
             self.q[j] = q;
             self.qd[j] = v;
         }
+        self.g
+            .copy_from_slice(gravity(&self.model, &mut self.data, &self.q, None));
         late_replies
     }
 
     /// The controller, then the supervisor: the torque the motors get, in `self.tau`.
-    fn update(&mut self, t: f64, emg: &[f64], emg_t: &[f64], late: bool) -> State {
+    fn update(&mut self, t: f64, emg: &[f64], emg_t: &[f64], late: bool, stale: bool) -> State {
         let out = self.ctrl.tick_timed(t, &self.q, &self.qd, emg, emg_t);
         self.tau_ctrl.copy_from_slice(&out.tau);
         if t >= self.nan_at {
@@ -591,15 +684,11 @@ impl Runtime {
             silent_s: &self.silent,
             errors: &self.errors,
             late,
+            stale,
             end: t >= self.end_s,
         };
-        // The controlled stop needs g(q); the rest of the time it is not computed.
-        let g: &[f64] = if self.sup.update(&obs) == State::Stopping {
-            gravity(&self.model, &mut self.data, &self.q, None)
-        } else {
-            &[]
-        };
-        self.sup.command(&obs, g, &mut self.tau)
+        self.sup.update(&obs);
+        self.sup.command(&obs, &self.g, &mut self.tau)
     }
 
     /// The frames of this tick (the torque commands and the schedule's reads, or the shutdown),
@@ -610,6 +699,7 @@ impl Runtime {
             let sched = self.cfg.schedule;
             let limits = self.sup.torque_limits();
             for (m, mc) in self.cfg.motors.iter().enumerate() {
+                let before = self.tx.len();
                 let lim = limits[mc.joint];
                 let iq = rmd::current_within(mc.direction * self.tau[mc.joint], mc.kt, lim);
                 self.iq_cmd[mc.joint] = iq;
@@ -630,6 +720,7 @@ impl Runtime {
                 if self.pending_since[m].is_nan() {
                     self.pending_since[m] = now;
                 }
+                self.outstanding[m] += (self.tx.len() - before) as u32;
             }
             let stopping = state == State::Stopping;
             if let Err((m, kind)) = self.guard.check(t, &self.tx, stopping, &self.qd) {

@@ -17,7 +17,11 @@
 //!  a following error beyond its bound       a joint faster than its velocity limit
 //!  an exception or internal error           overrun_streak missed deadlines in a row
 //!  the host stalled (no frame for           the session log cannot be written
-//!    comm_loss_ms minus a tick)
+//!    comm_loss_ms minus a tick)             replies late overrun_streak ticks in a row
+//!  no fine angle for the schedule's period
+//!    plus the watchdog
+//!  an angle frozen under a torque far
+//!    beyond gravity
 //!  0x92 and 0xA1 angles disagree by > 2°
 //!  a brake locked while driving
 //!  the controlled stop cannot be followed
@@ -52,17 +56,21 @@ use super::rmd::{error_names, Status1};
 use super::MotorConfig;
 use crate::model::Limits;
 
-/// The controlled stop's deceleration of its reference, rad/s².
-pub const STOP_DECEL: f64 = 2.0;
+/// The controlled stop's deceleration of its reference, rad/s² (a joint at 60 °/s stops within
+/// 6°).
+pub const STOP_DECEL: f64 = 5.0;
 /// The rest pose is reached within this, degrees.
 pub const REST_TOLERANCE_DEG: f64 = 2.0;
 /// At rest: every joint slower than this, degrees per second.
 pub const REST_SPEED_DPS: f64 = 2.0;
 /// A joint moved this far from the rest pose while the torque ramps out (the person moves the
 /// resting arm) ends the ramp: the motors let go at once, the stop stays category 1.
-pub const RAMP_RELEASE_DEG: f64 = 5.0;
-/// The controlled stop's integral term is bounded to this share of the torque limit.
+pub const RAMP_RELEASE_DEG: f64 = 3.0;
+/// The controlled stop's integral term is bounded to this share of the torque limit…
 pub const INTEGRAL_SHARE: f64 = 0.3;
+/// …and starts from at most this share (the controller's torque beyond gravity also drove the
+/// motion being stopped, not only the support).
+pub const SEED_SHARE: f64 = 0.1;
 /// The controlled stop's time budget beyond moving and ramping, s.
 pub const STOP_SLACK_S: f64 = 2.0;
 /// The time constant of the commanded torque's running mean, s: the controlled stop's integral
@@ -140,6 +148,9 @@ pub enum Cause {
     VelocityLimit(usize),
     OverrunStreak,
     LogFailure,
+    /// Some motor owed a reply at the start of this many ticks in a row: the feedback is older
+    /// than the rate check assumed.
+    LateReplies,
     // Category 0.
     LostFeedback(usize),
     MotorError(usize, u16),
@@ -160,6 +171,15 @@ pub enum Cause {
     Guard(usize, GuardKind),
     /// Motor `m`'s brake is locked while the runtime drives it.
     BrakeLocked(usize),
+    /// Motor `m`'s angle did not change while it was given far more torque than gravity needs
+    /// (a stuck encoder, a jammed joint).
+    EncoderFrozen(usize),
+    /// Motor `m` has sent no fine angle (0x92) for longer than the schedule and the watchdog
+    /// allow, though it answers other requests.
+    NoFineAngle(usize),
+    /// Joint `j`'s first fine angle of the session is more than a few degrees from the pose
+    /// the session started from (the arm moved after the last check).
+    PoseMoved(usize),
 }
 
 pub const SIGHUP: u8 = 1;
@@ -173,7 +193,7 @@ impl Cause {
         match self {
             None => 255,
             EndOfTrajectory | UserStop | Terminate(_) | SoftLimit(_) | VelocityLimit(_)
-            | OverrunStreak | LogFailure => 1,
+            | OverrunStreak | LogFailure | LateReplies => 1,
             _ => 0,
         }
     }
@@ -190,6 +210,7 @@ impl Cause {
             VelocityLimit(j) => (5, j as i64),
             OverrunStreak => (6, -1),
             LogFailure => (7, -1),
+            LateReplies => (8, -1),
             LostFeedback(m) => (10, m as i64),
             MotorError(m, bits) => (11, ((bits as i64) << 8) | m as i64),
             HardLimit(j) => (12, j as i64),
@@ -203,6 +224,9 @@ impl Cause {
             StopTimeout => (20, -1),
             Guard(m, kind) => (21, ((kind as i64) << 8) | m as i64),
             BrakeLocked(m) => (22, m as i64),
+            EncoderFrozen(m) => (23, m as i64),
+            NoFineAngle(m) => (24, m as i64),
+            PoseMoved(j) => (25, j as i64),
         }
     }
 
@@ -218,6 +242,7 @@ impl Cause {
             5 => VelocityLimit(i),
             6 => OverrunStreak,
             7 => LogFailure,
+            8 => LateReplies,
             10 => LostFeedback(i),
             11 => MotorError(i & 0xFF, (index >> 8) as u16),
             12 => HardLimit(i),
@@ -231,6 +256,9 @@ impl Cause {
             20 => StopTimeout,
             21 => Guard(i & 0xFF, GuardKind::from_u8((index >> 8) as u8)?),
             22 => BrakeLocked(i),
+            23 => EncoderFrozen(i),
+            24 => NoFineAngle(i),
+            25 => PoseMoved(i),
             _ => return Option::None,
         })
     }
@@ -275,6 +303,24 @@ impl Cause {
             StopTimeout => "the controlled stop overran its time budget".into(),
             Guard(m, kind) => format!("output guard: {} (motor {})", kind.describe(), m + 1),
             BrakeLocked(m) => format!("motor {}: its brake is locked while driving", m + 1),
+            LateReplies => "the motors' replies came too late too many ticks in a row (the \
+                            feedback is older than the controller's rate check assumed)"
+                .into(),
+            EncoderFrozen(m) => format!(
+                "motor {}: its angle did not move while it was given far more torque than \
+                 gravity needs (a stuck encoder or a jammed joint)",
+                m + 1
+            ),
+            NoFineAngle(m) => format!(
+                "motor {}: no fine angle (0x92) for longer than the schedule allows (lost \
+                 feedback)",
+                m + 1
+            ),
+            PoseMoved(j) => format!(
+                "joint {} moved after the last check: its first angle is more than 3° from the \
+                 start pose",
+                j + 1
+            ),
         }
     }
 }
@@ -483,6 +529,8 @@ pub struct Observation<'a> {
     pub errors: &'a [u16],
     /// This tick missed its deadline.
     pub late: bool,
+    /// Some motor still owed a reply when this tick began.
+    pub stale: bool,
     /// The trajectory is over.
     pub end: bool,
 }
@@ -498,7 +546,9 @@ pub struct Supervisor {
     slew: Vec<f64>,
     period: f64,
     overruns: u32,
+    stale_ticks: u32,
     requested: Cause,
+    user_stops: u32,
     torque_sent: bool,
     // The controlled stop.
     phase: StopPhase,
@@ -573,7 +623,9 @@ impl Supervisor {
             slew,
             period,
             overruns: 0,
+            stale_ticks: 0,
             requested: Cause::None,
+            user_stops: 0,
             torque_sent: false,
             phase: StopPhase::None,
             stop_t0: 0.0,
@@ -634,6 +686,10 @@ impl Supervisor {
         self.torque_sent = true;
     }
 
+    pub fn has_sent_torque(&self) -> bool {
+        self.torque_sent
+    }
+
     /// The lead-in is done: the scenario's trajectory runs.
     pub fn enabled(&mut self) {
         if self.state == State::Enable {
@@ -642,13 +698,22 @@ impl Supervisor {
     }
 
     /// A stop from outside the tick (a signal, a key, an exception); acted on at the next tick.
-    /// A second user stop during a controlled stop makes it category 0.
+    /// A second user stop makes the controlled stop category 0; a first one during a stop that
+    /// had another cause lets that stop go on.
     pub fn request(&mut self, cause: Cause) {
-        let cause = if self.state == State::Stopping && cause == Cause::UserStop {
+        let cause = if cause == Cause::UserStop && self.user_stops > 0 {
             Cause::SecondInterrupt
         } else {
+            if cause == Cause::UserStop {
+                self.user_stops += 1;
+            }
             cause
         };
+        // A first Ctrl-C while another controlled stop lowers the arm changes nothing: the stop
+        // goes on (a second one cuts the torque).
+        if cause == Cause::UserStop && self.state == State::Stopping {
+            return;
+        }
         if self.requested == Cause::None || cause.category() < self.requested.category() {
             self.requested = cause;
         }
@@ -734,6 +799,10 @@ impl Supervisor {
         self.overruns = if o.late { self.overruns + 1 } else { 0 };
         if self.overruns >= self.cfg.overrun_streak {
             return Some(Cause::OverrunStreak);
+        }
+        self.stale_ticks = if o.stale { self.stale_ticks + 1 } else { 0 };
+        if self.stale_ticks >= self.cfg.overrun_streak {
+            return Some(Cause::LateReplies);
         }
         for j in 0..o.q.len() {
             let l = &self.limits[j];
@@ -841,7 +910,8 @@ impl Supervisor {
                         // Bumpless: the support the controller gave beyond the model's gravity
                         // (the model's error, a disturbance, the person) carries on.
                         let pd = kp * e + kd * (self.rd[j] - o.qd[j]);
-                        self.integral[j] = (self.tau_mean[j] - gravity[j] - pd).clamp(-cap, cap);
+                        let seed = SEED_SHARE * lim;
+                        self.integral[j] = (self.tau_mean[j] - gravity[j] - pd).clamp(-seed, seed);
                     }
                     if self.phase == StopPhase::Lower {
                         self.integral[j] = (self.integral[j] + kp * e * dt).clamp(-cap, cap);
@@ -956,6 +1026,7 @@ mod tests {
             silent_s: &o.silent,
             errors: &o.errors,
             late: o.late,
+            stale: false,
             end: o.end,
         };
         let st = s.step(&ob, &g, &mut out);
@@ -1002,6 +1073,10 @@ mod tests {
             Cause::StopTimeout,
             Cause::Guard(1, GuardKind::Slew),
             Cause::BrakeLocked(0),
+            Cause::LateReplies,
+            Cause::EncoderFrozen(2),
+            Cause::NoFineAngle(1),
+            Cause::PoseMoved(3),
         ] {
             let (code, i) = c.code();
             assert_eq!(Cause::from_code(code, i), Some(c));
@@ -1191,6 +1266,29 @@ mod tests {
     }
 
     #[test]
+    fn soft_limits_velocity_limits_and_overruns_are_controlled_stops() {
+        let cases: [(Fault, Cause); 3] = [
+            (|o| o.q[0] = 1.95, Cause::SoftLimit(0)),
+            (|o| o.qd[1] = -1.5, Cause::VelocityLimit(1)),
+            (|o| o.late = true, Cause::OverrunStreak),
+        ];
+        for (fault, cause) in cases {
+            let mut s = sup();
+            s.enabled();
+            let mut o = obs();
+            step(&mut s, 0.0, &o);
+            fault(&mut o);
+            let mut k = 1;
+            while step(&mut s, k as f64 * DT, &o).1 != State::Stopping {
+                k += 1;
+                assert!(k < 10, "{cause:?}");
+            }
+            assert_eq!(s.cause(), cause);
+            assert_eq!(cause.category(), 1);
+        }
+    }
+
+    #[test]
     fn an_arm_moved_away_while_the_torque_ramps_out_is_let_go() {
         let mut s = sup();
         s.enabled();
@@ -1221,6 +1319,22 @@ mod tests {
         let (tau, st) = step(&mut s, 0.0, &obs());
         assert_eq!((tau, st), ([0.0, 0.0], State::Off));
         assert_eq!(s.cause(), Cause::UserStop);
+    }
+
+    #[test]
+    fn one_ctrl_c_during_another_stop_lets_it_go_on_a_second_cuts() {
+        let mut s = sup();
+        s.enabled();
+        let mut o = obs();
+        step(&mut s, 0.0, &o);
+        o.end = true;
+        assert_eq!(step(&mut s, DT, &o).1, State::Stopping);
+        s.request(Cause::UserStop);
+        assert_eq!(step(&mut s, 2.0 * DT, &o).1, State::Stopping);
+        assert_eq!(s.cause(), Cause::EndOfTrajectory);
+        s.request(Cause::UserStop);
+        assert_eq!(step(&mut s, 3.0 * DT, &o).1, State::Off);
+        assert_eq!(s.cause(), Cause::SecondInterrupt);
     }
 
     #[test]
