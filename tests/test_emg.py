@@ -206,6 +206,30 @@ def test_bad_arguments():
         MuscleEffort(FS).process(np.zeros((2, 2, 2)))
 
 
+def test_the_rust_pipeline_takes_its_settings_by_name():
+    """``_core.EffortPipeline`` takes the rate and then EffortConfig's fields by keyword, the
+    band-pass as a ``(sections, 6)`` array: the same pipeline as ``MuscleEffort``'s."""
+    est = MuscleEffort(FS)
+    x = noise(4000, 3)
+    settings = {
+        "sos": est.sos,
+        "window": 400,
+        "calibration": 20_000,
+        "rails": None,
+        "flat_samples": 100,
+        "flat_tol": 0.0,
+        "gap_factor": 1.5,
+        "holdoff": 500,
+    }
+    ours = _core.EffortPipeline(FS, **settings).push(x)
+    for a, b in zip(ours, est.pipeline().push(x), strict=True):
+        np.testing.assert_array_equal(a, b)
+    with pytest.raises(TypeError):
+        _core.EffortPipeline(FS, est.sos, 400, 20_000, None, 100, 0.0, 1.5, 500)
+    with pytest.raises(ValueError, match=r"sos: expected shape \(sections, 6\)"):
+        _core.EffortPipeline(FS, **{**settings, "sos": est.sos[:, :5].copy()})
+
+
 # --- loaders -------------------------------------------------------------------------------
 
 

@@ -88,7 +88,8 @@ class EffortPipeline:
     def __init__(
         self,
         fs: float,
-        sos: list[list[float]],
+        *,
+        sos: F64,
         window: int,
         calibration: int,
         rails: tuple[float, float] | None,
@@ -96,6 +97,7 @@ class EffortPipeline:
         flat_tol: float,
         gap_factor: float,
         holdoff: int,
+        noise_floor: float = 0.0,
     ) -> None: ...
     def reset(self) -> None: ...
     def push(

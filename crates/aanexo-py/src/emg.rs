@@ -2,7 +2,7 @@
 
 use super::{f64_slice, Pair};
 use aanexo_core::emg::{EffortConfig, EffortEstimator, EffortSample, MuscleEffort, QualityMonitor};
-use numpy::{IntoPyArray, PyArray1, PyArrayMethods};
+use numpy::{IntoPyArray, PyArray1, PyArrayMethods, PyReadonlyArray2, PyUntypedArrayMethods};
 use pyo3::exceptions::PyValueError;
 use pyo3::prelude::*;
 
@@ -21,13 +21,20 @@ type EffortArrays<'py> = (
     Bound<'py, PyArray1<u32>>,
 );
 
-fn sos_rows(sos: Vec<Vec<f64>>) -> PyResult<Vec<[f64; 6]>> {
-    sos.into_iter()
-        .map(|r| {
-            <[f64; 6]>::try_from(r.as_slice())
-                .map_err(|_| PyValueError::new_err("sos: each section needs 6 coefficients"))
-        })
-        .collect()
+fn sos_rows(sos: &PyReadonlyArray2<'_, f64>) -> PyResult<Vec<[f64; 6]>> {
+    let shape = sos.shape();
+    if shape[1] != 6 {
+        return Err(PyValueError::new_err(format!(
+            "sos: expected shape (sections, 6), got ({}, {})",
+            shape[0], shape[1]
+        )));
+    }
+    Ok(sos
+        .as_array()
+        .rows()
+        .into_iter()
+        .map(|r| std::array::from_fn(|k| r[k]))
+        .collect())
 }
 
 /// Run `step` over the samples, writing the pipeline's arrays.
@@ -62,12 +69,15 @@ fn collect_effort<'py>(
 
 #[pymethods]
 impl PyEffort {
+    /// `fs` Hz; the rest by name, the fields of [`EffortConfig`] in samples: `sos` the band-pass
+    /// as a `(sections, 6)` array, `window` (RMS), `calibration`, `rails` `(low, high)` or None,
+    /// `flat_samples`, `flat_tol`, `gap_factor`, `holdoff`, `noise_floor`.
     #[new]
     #[allow(clippy::too_many_arguments)]
-    #[pyo3(signature = (fs, sos, window, calibration, rails, flat_samples, flat_tol, gap_factor, holdoff, noise_floor = 0.0))]
+    #[pyo3(signature = (fs, *, sos, window, calibration, rails, flat_samples, flat_tol, gap_factor, holdoff, noise_floor = 0.0))]
     fn new(
         fs: f64,
-        sos: Vec<Vec<f64>>,
+        sos: PyReadonlyArray2<'_, f64>,
         window: usize,
         calibration: usize,
         rails: Option<(f64, f64)>,
@@ -89,7 +99,7 @@ impl PyEffort {
             ..EffortConfig::new(fs)
         };
         cfg.validate().map_err(PyValueError::new_err)?;
-        let inner = MuscleEffort::new(cfg, &sos_rows(sos)?).map_err(PyValueError::new_err)?;
+        let inner = MuscleEffort::new(cfg, &sos_rows(&sos)?).map_err(PyValueError::new_err)?;
         Ok(PyEffort { inner })
     }
 

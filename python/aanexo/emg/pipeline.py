@@ -153,26 +153,27 @@ class MuscleEffort:
         self.calibration_s = float(calibration_s)
         self.sos = sps.butter(self.order, [lo, hi], "bandpass", fs=fs, output="sos")
         window = max(1, round(window_s * fs))
-        self._args = (
-            fs,
-            self.sos.tolist(),
-            window,
-            round(calibration_s * fs),
-            None if rails is None else (float(rails[0]), float(rails[1])),
-            max(2, round(flat_s * fs)),
-            float(flat_tol),
-            float(gap_factor),
-            window + round(0.05 * fs) if holdoff_s is None else round(holdoff_s * fs),
-            float(noise_floor),
-        )
+        # The Rust pipeline's settings by name (EffortConfig's fields, in samples).
+        self._settings = {
+            "fs": fs,
+            "sos": self.sos,
+            "window": window,
+            "calibration": round(calibration_s * fs),
+            "rails": None if rails is None else (float(rails[0]), float(rails[1])),
+            "flat_samples": max(2, round(flat_s * fs)),
+            "flat_tol": float(flat_tol),
+            "gap_factor": float(gap_factor),
+            "holdoff": window + round(0.05 * fs) if holdoff_s is None else round(holdoff_s * fs),
+            "noise_floor": float(noise_floor),
+        }
         # Validated now, not at the first sample.
-        self.beta_freeze_s = _core.EffortPipeline(*self._args).beta_freeze / fs
+        self.beta_freeze_s = _core.EffortPipeline(**self._settings).beta_freeze / fs
         self._stream: list | None = None
 
     def pipeline(self) -> _core.EffortPipeline:
         """A fresh Rust pipeline of one channel with these settings (what the closed loop and
         the real-time runtime run)."""
-        return _core.EffortPipeline(*self._args)
+        return _core.EffortPipeline(**self._settings)
 
     def _pipes(self, channels: int) -> list:
         return [self.pipeline() for _ in range(channels)]
