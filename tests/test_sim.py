@@ -225,6 +225,26 @@ def test_bad_scenarios_are_clear_errors(tmp_path, text, message):
     )
 
 
+def test_a_result_is_built_by_keyword_from_its_log():
+    sc = Scenario.load("paper-aan-s2").with_overrides({"scenario.duration": 12.0})
+    ref = sim.simulate(sc)
+    b = sim.build(sc)
+    b.simulation.advance(b.simulation.ticks)
+    log = b.simulation.log()
+    r = sim.Result.from_log(
+        sc,
+        log,
+        emg_fs=b.emg_fs,
+        emg_raw=b.emg[: len(log["emg_filtered"])],
+        wall_time_s=ref.wall_time_s,
+        aan_joint=b.aan_joint,
+        adapted_joints=b.controller.adapted_joints,
+    )
+    assert r.metrics == ref.metrics and r.adapted_joints == [3]
+    with pytest.raises(TypeError):
+        sim.Result(sc, r.t, r.q)  # positional
+
+
 def test_cli_simulate_and_missing_file(tmp_path):
     sc = tmp_path / "short.toml"
     sc.write_text('[scenario]\nname = "short"\nduration = 2.0\n[[disturbance]]\njoint = 4\n')

@@ -11,7 +11,7 @@ from __future__ import annotations
 import json
 import sys
 import time
-from collections.abc import Callable
+from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -34,13 +34,14 @@ BAND_RAD = 0.05  # the paper's error bound, ±5e-2 rad
 CHATTER_HZ = 10.0  # torque content above this is counted as chattering
 
 
-@dataclass
+@dataclass(kw_only=True)
 class Result:
     """One run: arrays per control tick (``t``, ``q``, ``qd``, ``q_d``, ``qd_d``, ``e``, ``tau``
     of shape ``(ticks, dof)``; ``alpha``, ``lam``, ``flags``, ``emg_quality``, ``calibrating`` of
     shape ``(ticks,)``) and per sEMG sample (``emg_t``, ``emg_raw``, ``emg_filtered``).
 
     ``flags`` says why a tick used full assistance (``ASSIST_*`` bits; 0 = the fuzzy λ was used).
+    Built by keyword; a run's log becomes one with :meth:`from_log`.
     """
 
     scenario: Scenario
@@ -72,6 +73,52 @@ class Result:
     assists: np.ndarray | None = None
     #: The human's torque per tick and joint (zeros without ``[human]``).
     tau_human: np.ndarray | None = None
+
+    @classmethod
+    def from_log(
+        cls,
+        scenario: Scenario,
+        log: Mapping[str, np.ndarray],
+        *,
+        emg_fs: float,
+        emg_raw: np.ndarray,
+        wall_time_s: float,
+        aan_joint: int,
+        adapted_joints: Sequence[int] = (),
+        emg_rails: tuple[float, float] | None = None,
+    ) -> Result:
+        """A run from its log, with its metrics computed. ``log`` holds the arrays by the names
+        :meth:`aanexo._core.Simulation.log` gives them (``lam``, ``assist`` for ``flags``, …;
+        ``lambdas``, ``alphas``, ``assists`` and ``tau_human`` may be missing); ``emg_raw`` is
+        channel 0's sEMG at ``emg_fs``."""
+        r = cls(
+            scenario=scenario,
+            t=log["t"],
+            q=log["q"],
+            qd=log["qd"],
+            q_d=log["q_d"],
+            qd_d=log["qd_d"],
+            tau=log["tau"],
+            alpha=log["alpha"],
+            lam=log["lam"],
+            flags=log["assist"],
+            emg_quality=log["emg_quality"],
+            calibrating=log["calibrating"],
+            fis_flags=log["fis_flags"],
+            emg_fs=emg_fs,
+            emg_raw=emg_raw,
+            emg_filtered=log["emg_filtered"],
+            wall_time_s=wall_time_s,
+            aan_joint=aan_joint,
+            emg_rails=emg_rails,
+            adapted_joints=list(adapted_joints),
+            lambdas=log.get("lambdas"),
+            alphas=log.get("alphas"),
+            assists=log.get("assists"),
+            tau_human=log.get("tau_human"),
+        )
+        r.compute_metrics()
+        return r
 
     @property
     def e(self) -> np.ndarray:
@@ -547,7 +594,7 @@ def simulate(scenario: Scenario | str, progress: Callable[[float], None] | None 
     sc = scenario if isinstance(scenario, Scenario) else Scenario.load(scenario)
     t0 = time.perf_counter()
     b = build(sc)
-    sim, emg, emg_fs, joint = b.simulation, b.emg, b.emg_fs, b.aan_joint
+    sim = b.simulation
     chunk = max(1, sim.ticks // 50)
     while sim.done < sim.ticks:
         sim.advance(chunk)
@@ -555,34 +602,16 @@ def simulate(scenario: Scenario | str, progress: Callable[[float], None] | None 
             progress(sim.done / sim.ticks)
     wall = time.perf_counter() - t0
     log = sim.log()
-    r = Result(
+    return Result.from_log(
         sc,
-        log["t"],
-        log["q"],
-        log["qd"],
-        log["q_d"],
-        log["qd_d"],
-        log["tau"],
-        log["alpha"],
-        log["lam"],
-        log["assist"],
-        log["emg_quality"],
-        log["calibrating"],
-        log["fis_flags"],
-        emg_fs,
-        emg[: len(log["emg_filtered"])],
-        log["emg_filtered"],
-        wall,
-        joint,
+        log,
+        emg_fs=b.emg_fs,
+        emg_raw=b.emg[: len(log["emg_filtered"])],
+        wall_time_s=wall,
+        aan_joint=b.aan_joint,
+        adapted_joints=b.controller.adapted_joints,
         emg_rails=b.emg_rails,
-        adapted_joints=list(b.controller.adapted_joints),
-        lambdas=log["lambdas"],
-        alphas=log["alphas"],
-        assists=log["assists"],
-        tau_human=log["tau_human"],
     )
-    r.compute_metrics()
-    return r
 
 
 def progress_bar(label: str, stream=sys.stderr) -> Callable[[float], None]:

@@ -117,32 +117,29 @@ def to_result(rec: Recorded):
         cols = [rec.ticks[f"{name}_j{j + 1}"][run] for j in adapted]
         return np.column_stack(cols) if cols else np.zeros((int(run.sum()), 0))
 
-    r = Result(
+    log = {
+        "t": t,
+        **{k: col(k)[run] for k in ("q", "qd", "q_d", "qd_d", "tau")},
+        "alpha": rec.ticks["alpha"][run],
+        "lam": rec.ticks["lambda"][run],
+        "assist": rec.ticks["assist"][run].astype(np.uint32),
+        "emg_quality": rec.ticks["emg_quality"][run].astype(np.uint32),
+        "calibrating": rec.ticks["calibrating"][run].astype(bool),
+        "fis_flags": rec.ticks["fis_flags"][run].astype(np.uint32),
+        "emg_filtered": np.zeros(int(keep.sum())),
+        "lambdas": per_unit("lambda"),
+        "alphas": per_unit("alpha"),
+        "assists": per_unit("assist").astype(np.uint32),
+    }  # no tau_human: a session does not measure the human's torque
+    return Result.from_log(
         rec.scenario,
-        t,
-        col("q")[run],
-        col("qd")[run],
-        col("q_d")[run],
-        col("qd_d")[run],
-        col("tau")[run],
-        rec.ticks["alpha"][run],
-        rec.ticks["lambda"][run],
-        rec.ticks["assist"][run].astype(np.uint32),
-        rec.ticks["emg_quality"][run].astype(np.uint32),
-        rec.ticks["calibrating"][run].astype(bool),
-        rec.ticks["fis_flags"][run].astype(np.uint32),
-        fs,
-        first,
-        np.zeros(int(keep.sum())),
-        float(t[-1] - t[0]) if len(t) > 1 else 0.0,
-        rec.scenario.aan_units[0]["joint"] - 1 if rec.scenario.aan else rec.n - 1,
+        log,
+        emg_fs=fs,
+        emg_raw=first,
+        wall_time_s=float(t[-1] - t[0]) if len(t) > 1 else 0.0,
+        aan_joint=rec.scenario.aan_units[0]["joint"] - 1 if rec.scenario.aan else rec.n - 1,
         adapted_joints=adapted,
-        lambdas=per_unit("lambda"),
-        alphas=per_unit("alpha"),
-        assists=per_unit("assist").astype(np.uint32),
     )
-    r.compute_metrics()
-    return r
 
 
 def timing(rec: Recorded) -> dict:
