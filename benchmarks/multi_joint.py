@@ -15,7 +15,7 @@ from __future__ import annotations
 
 import time
 
-from aanexo import sim
+from aanexo import assemble, sim
 from aanexo.scenario import Scenario, to_toml
 
 PAIRS = [
@@ -48,7 +48,7 @@ def best(sc: Scenario, rounds: int = 5) -> tuple[float, float]:
     """(best loop time, best simulate time), s."""
     loop, whole = [], []
     for _ in range(rounds):
-        b = sim.build(sc)
+        b = assemble.build(sc)
         t1 = time.perf_counter()
         b.simulation.advance(b.simulation.ticks)
         loop.append(time.perf_counter() - t1)
@@ -62,7 +62,7 @@ def main() -> None:
     one = Scenario.load("paper-aan-s2")
     four = four_joints()
     r = sim.simulate(four)
-    assert r.adapted_joints == [0, 1, 2, 3] and sim.build(four).emg_all.shape[1] == 8
+    assert r.adapted_joints == [0, 1, 2, 3] and assemble.build(four).emg_all.shape[1] == 8
     l1, w1 = best(one)
     l4, w4 = best(four)
     print("90 s at 1 kHz, best of 5")

@@ -15,7 +15,7 @@ import numpy as np
 import pinocchio as pin
 
 import aanexo
-from aanexo import sim
+from aanexo import assemble, sim
 from aanexo.scenario import Scenario
 
 
@@ -87,7 +87,7 @@ def main() -> None:
     sc = Scenario.load("paper-smc")
     sc.raw["scenario"]["duration"] = args.duration
     ctrl_model = aanexo.Model.paper()
-    plant_model = sim.plant_model(sc, ctrl_model)
+    plant_model = assemble.plant_model(sc, ctrl_model)
 
     sim.simulate(sc)  # warm-up (imports, first-call costs)
     ours_times = []

@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from aanexo import _core, sim
+from aanexo import _core, assemble, sim
 from aanexo.emg import synthetic
 from aanexo.scenario import Scenario, ScenarioError, to_toml
 
@@ -21,7 +21,7 @@ def test_one_adapted_joint_through_the_multi_joint_controller_is_bit_identical()
     raw = dict(base.raw)
     raw["aan"] = [{**base.raw["aan"], "channels": [0]}]  # [[aan]], its channel named
     multi = Scenario.from_text(to_toml(raw), "multi.toml")
-    assert sim.multi_channel(multi) and not sim.multi_channel(base)
+    assert assemble.multi_channel(multi) and not assemble.multi_channel(base)
     a, b = sim.simulate(base), sim.simulate(multi)
     for k in ("q", "tau", "lam", "alpha", "flags", "emg_filtered"):
         assert np.array_equal(a.arrays()[k], b.arrays()[k], equal_nan=True), k
@@ -36,13 +36,13 @@ def per_channel_alpha(sc: Scenario, r: sim.Result, names: list[str]) -> dict[str
         sc.duration,
         fs=e["fs"],
         seed=e["seed"],
-        trajectory=sim.build(sc).trajectory,
+        trajectory=assemble.build(sc).trajectory,
         muscles=list(e["muscles"]),
     )
     last = np.floor(r.t * e["fs"] + 1e-9).astype(int)
     out = {}
     for name in names:
-        trace = sim.muscle_effort(sc, e["fs"]).process(rec.signal(name))
+        trace = assemble.muscle_effort(sc, e["fs"]).process(rec.signal(name))
         out[name] = trace.alpha[last]
     return out
 
@@ -105,7 +105,7 @@ def test_the_works_add_up_to_the_change_of_energy():
     r = sim.simulate(sc)
     m = r.metrics
     assert 0 < m["exo_work_share"][2] < 1 and 0 < m["exo_work_share"][3] < 1
-    plant = sim.build(sc).plant
+    plant = assemble.build(sc).plant
     dq = np.diff(r.q, axis=0)
     work = float(((r.tau[:-1] + r.tau_human[:-1]) * dq).sum())
     ke = [0.5 * r.qd[k] @ plant.mass_matrix(r.q[k]) @ r.qd[k] for k in (0, -1)]
@@ -118,17 +118,17 @@ def test_the_works_add_up_to_the_change_of_energy():
 def test_multi_joint_scenario_errors():
     sc = Scenario.load("shoulder-elbow-s1")
     with pytest.raises(ScenarioError, match="unknown muscle 'pectoralis'"):
-        sim.build(sc.with_overrides({"emg.muscles": ["pectoralis"]}))
+        assemble.build(sc.with_overrides({"emg.muscles": ["pectoralis"]}))
     with pytest.raises(ScenarioError, match="aan\\[0\\].agonist: .*'pectoralis' is not a channel"):
-        sim.build(sc.with_overrides({"aan.0.agonist": ["pectoralis"]}))
+        assemble.build(sc.with_overrides({"aan.0.agonist": ["pectoralis"]}))
     with pytest.raises(ScenarioError, match="direction.? needs agonist and antagonist"):
         sc.with_overrides({"aan.0.antagonist": []})
     with pytest.raises(ScenarioError, match="adapted twice"):
-        sim.build(sc.with_overrides({"aan.1.joint": 3}))
+        assemble.build(sc.with_overrides({"aan.1.joint": 3}))
     with pytest.raises(ScenarioError, match="weights: expected 2"):
-        sim.build(sc.with_overrides({"aan.1.combine": "weighted", "aan.1.weights": [1.0]}))
+        assemble.build(sc.with_overrides({"aan.1.combine": "weighted", "aan.1.weights": [1.0]}))
     with pytest.raises(ScenarioError, match="one gain per joint"):
-        sim.build(sc.with_overrides({"human.gains": [1.0]}))
+        assemble.build(sc.with_overrides({"human.gains": [1.0]}))
 
 
 def test_every_metrics_json_has_the_sharing_metrics(tmp_path):
@@ -146,7 +146,7 @@ def test_every_metrics_json_has_the_sharing_metrics(tmp_path):
 def four_channel_csv(tmp_path, sc: Scenario, nan_in: str | None = None, at=(14.0, 14.5)):
     """The scenario's four muscles as a CSV recording, one of them NaN over ``at``."""
     muscles = list(sc.raw["emg"]["muscles"])
-    rec = synthetic(2, sc.duration, trajectory=sim.build(sc).trajectory, muscles=muscles)
+    rec = synthetic(2, sc.duration, trajectory=assemble.build(sc).trajectory, muscles=muscles)
     x = rec.samples.copy()
     if nan_in:
         x[(rec.t >= at[0]) & (rec.t < at[1]), muscles.index(nan_in)] = np.nan

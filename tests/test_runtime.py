@@ -305,9 +305,9 @@ def test_the_codec_from_python_matches_the_manual():
 
 
 def test_motors_scan_lists_who_answers(tmp_path, capsys):
+    from aanexo.assemble import build
     from aanexo.runtime.bus import MotorServer, open_bus
     from aanexo.runtime.rig import Bus
-    from aanexo.sim import build
 
     channel = f"scan-{tmp_path.name}"
     r = rig()

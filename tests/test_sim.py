@@ -4,6 +4,7 @@ the safety fallbacks, scenarios and their errors, saving and plotting."""
 from __future__ import annotations
 
 import json
+import re
 import subprocess
 import sys
 
@@ -11,7 +12,7 @@ import numpy as np
 import pytest
 from scipy.integrate import solve_ivp
 
-from aanexo import sim
+from aanexo import assemble, sim
 from aanexo.scenario import Scenario, ScenarioError
 from aanexo.trajectory import Trajectory
 
@@ -43,7 +44,7 @@ def test_rk4_loop_matches_solve_ivp():
     sc = Scenario.load("paper-smc")
     sc.raw["scenario"]["duration"] = 2.0
     ours = sim.simulate(sc)
-    built = sim.build(sc)
+    built = assemble.build(sc)
     ctrl, plant, dist = built.controller, built.plant, built.disturbances
     n = plant.dof
 
@@ -225,10 +226,41 @@ def test_bad_scenarios_are_clear_errors(tmp_path, text, message):
     )
 
 
+@pytest.mark.parametrize(
+    ("text", "message"),
+    [
+        (
+            "[human]\njoints = [3, 4]\ngains = [1.0]\n",
+            "x.toml: human: joints and gains: one gain per joint, got 2 and 1",
+        ),
+        (
+            "[human]\nlimbs = [{ link = 4, weight = 1.0 }]\n",
+            "x.toml: human.limbs[0]: expected { link, mass, com }",
+        ),
+        ("[human]\nlimbs = [{ link = 4, com = [0.1, 0.0] }]\n", "x.toml: human.limbs[0]: 'mass'"),
+        (
+            '[aan]\n[emg]\nsource = "synthetic:x"\n',
+            "x.toml: emg.source: expected synthetic:N, got synthetic:x",
+        ),
+    ],
+)
+def test_what_the_file_alone_decides_is_refused_when_it_is_read(text, message):
+    """Checks that need nothing but the scenario file are its validation's, not the assembly's:
+    the file is refused when it is read (and with --set), before any model is loaded."""
+    with pytest.raises(ScenarioError, match=f"^{re.escape(message)}$"):
+        Scenario.from_text('[scenario]\nname = "x"\n' + text, "x.toml")
+
+
+def test_an_override_the_file_alone_refuses_is_refused_when_set():
+    base = Scenario.load("shoulder-elbow-s1")
+    with pytest.raises(ScenarioError, match=r"\(with --set\): human: joints and gains: one gain"):
+        base.with_overrides({"human.gains": [1.0]})
+
+
 def test_a_result_is_built_by_keyword_from_its_log():
     sc = Scenario.load("paper-aan-s2").with_overrides({"scenario.duration": 12.0})
     ref = sim.simulate(sc)
-    b = sim.build(sc)
+    b = assemble.build(sc)
     b.simulation.advance(b.simulation.ticks)
     log = b.simulation.log()
     r = sim.Result.from_log(

@@ -9,9 +9,8 @@ from pathlib import Path
 
 import numpy as np
 
-from aanexo import sim
+from aanexo import assemble, sim
 from aanexo.fuzzy import FuzzySystem
-from aanexo.model import load_model
 from aanexo.scenario import MULTI_JOINT_SCENARIOS, PAPER_SCENARIOS, Scenario
 
 SUBJECTS = {1: "paper-aan-s1", 2: "paper-aan-s2", 3: "paper-aan-s3", 4: "paper-aan-s4"}
@@ -158,9 +157,9 @@ def heavier_plant_check() -> dict:
     """paper-smc with the other reading of "20 % uncertainty": the plant 20 % heavier than the
     model (instead of the model 20 % heavier than the plant)."""
     sc = Scenario.load("paper-smc")
-    model = load_model(sc.path(sc.raw["model"]["controller"]))
+    model = assemble.controller_model(sc)
     heavy = model.scaled([1.2] * model.dof, [1.2] * model.dof)
-    b = sim.build_with_plant(sc, heavy)
+    b = assemble.build(sc, plant=heavy)
     b.simulation.advance(b.simulation.ticks)
     log = b.simulation.log()
     e = log["q"][:, 3] - log["q_d"][:, 3]

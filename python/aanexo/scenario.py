@@ -120,6 +120,39 @@ def _check_type(value, t, where: str):
         raise ScenarioError(f"{where}: expected {_typename(t)}, got {type(value).__name__}")
 
 
+def synthetic_subject(value: str, source: str) -> int | None:
+    """The subject N of an ``emg.source`` of ``synthetic:N`` (None for a recording's path)."""
+    if not value.startswith("synthetic:"):
+        return None
+    try:
+        return int(value.split(":", 1)[1])
+    except ValueError:
+        raise ScenarioError(f"{source}: emg.source: expected synthetic:N, got {value}") from None
+
+
+def _check_human(h: dict, source: str) -> None:
+    """``[human]``: one gain per joint, and each limb a ``{ link, mass, com }`` of numbers."""
+    joints, gains = h["joints"], h["gains"]
+    if (joints or gains) and len(joints) != len(gains):
+        raise ScenarioError(
+            f"{source}: human: joints and gains: one gain per joint, got "
+            f"{len(joints)} and {len(gains)}"
+        )
+    try:
+        [(int(j), float(g)) for j, g in zip(joints, gains, strict=True)]
+    except (TypeError, ValueError) as err:
+        raise ScenarioError(f"{source}: human: joints and gains: {err}") from None
+    for k, limb in enumerate(h["limbs"]):
+        where = f"{source}: human.limbs[{k}]"
+        if not isinstance(limb, dict) or set(limb) - {"link", "mass", "com"}:
+            raise ScenarioError(f"{where}: expected {{ link, mass, com }}")
+        try:  # as the plant reads them (aanexo.assemble.with_limbs)
+            [float(c) for c in limb.get("com", [0.0, 0.0, 0.0])]
+            int(limb["link"]), float(limb["mass"])
+        except (KeyError, TypeError, ValueError) as err:
+            raise ScenarioError(f"{where}: {err}") from None
+
+
 @dataclass
 class Scenario:
     """A parsed, checked scenario. ``raw`` holds every table with the defaults filled in."""
@@ -231,6 +264,10 @@ class Scenario:
                     raise ScenarioError(f"{where}.{key}: expected channel labels or indices")
             if u["combine"] == "direction" and not (u["agonist"] and u["antagonist"]):
                 raise ScenarioError(f'{where}: combine = "direction" needs agonist and antagonist')
+        if "emg" in out:
+            synthetic_subject(out["emg"]["source"], source)
+        if "human" in out:
+            _check_human(out["human"], source)
         return out
 
     @staticmethod

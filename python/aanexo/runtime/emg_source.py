@@ -81,8 +81,8 @@ class Live(EmgSource):
 def open_source(spec: str | None, sc: Scenario, built, duration: float, channel=None) -> EmgSource:
     """``none``, ``synthetic:N``, ``file:PATH``, ``lsl:NAME`` (``lsl:type=EMG``,
     ``lsl:source_id=ID``), or None for the scenario's own ``[emg]``."""
+    from aanexo.assemble import emg_recording
     from aanexo.emg.recording import RecordingError
-    from aanexo.sim import emg_recording
 
     wired = built.wiring
     several = built.controller.channels > 1

@@ -177,7 +177,7 @@ def prepare(
     """Check everything and build the runtime; sends nothing. With a ``subject``, the joint
     limits are the intersection of the model's and the person's, and a trajectory that leaves
     the person's range of motion is refused."""
-    from aanexo.sim import build
+    from aanexo.assemble import build
 
     if rig.emg and sc.has_emg:
         # The bench's amplifier and electrodes: their rails and noise floor, not the scenario's.

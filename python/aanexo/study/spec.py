@@ -188,8 +188,7 @@ class Study:
         """Every run's overrides are keys of the scenario with values of the right type, every
         plant draw is a physical body, and each axis's extreme values build a runnable loop:
         otherwise a :class:`StudyError` naming the axis, before anything runs."""
-        from aanexo.model import load_model
-        from aanexo.sim import build, plant_model
+        from aanexo.assemble import build, controller_model, plant_model
 
         for axis in self.axes:  # each axis alone first: the error names it, whatever the rest
             probe = axis.values[0] if axis.kind == "grid" else axis.draw(np.random.default_rng(0))
@@ -198,7 +197,7 @@ class Study:
         for run_id in range(self.n_runs):
             sc = self.scenario(run_id)
             if self.plant_rho is not None:
-                controller = controller or load_model(sc.path(sc.raw["model"]["controller"]))
+                controller = controller or controller_model(sc)
                 try:
                     plant_model(sc, controller)
                 except (ScenarioError, ValueError) as e:

@@ -1,0 +1,333 @@
+"""A scenario assembled into the engine's objects, in one place.
+
+:func:`build` turns a validated :class:`~aanexo.scenario.Scenario` into what runs: the
+controller's model and the simulated plant (SPEC §4's uncertainty, the human's limbs), the
+trajectory, the sEMG and its pipelines wired to the adapted joints, the Rust controller and the
+closed-loop simulation. The simulator (:func:`aanexo.sim.simulate`), the runtime
+(:func:`aanexo.runtime.session.prepare`), studies and reports all take their objects from here.
+
+What the scenario file alone decides was checked when it was read (:mod:`aanexo.scenario`).
+What is refused here needs the files the scenario names, or the engine: the model's number of
+joints (per-joint settings, the adapted joints, the waypoints, the limbs' links), the
+recording's channels and rate, and what the engine's constructors refuse. Each is a
+:class:`~aanexo.scenario.ScenarioError` of one line naming the scenario file.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from aanexo import _core
+from aanexo.emg import MuscleEffort, RecordingError, load, synthetic
+from aanexo.fuzzy import load_fis
+from aanexo.model import Model, load_model
+from aanexo.scenario import Scenario, ScenarioError, synthetic_subject
+from aanexo.trajectory import Trajectory
+
+#: The adapted joint (0-based) a scenario without ``[aan]`` reports: the paper's elbow.
+DEFAULT_AAN_JOINT = 3
+#: How long without an sEMG sample counts as lost when the scenario has no ``[emg]``, s.
+DEFAULT_STALE_S = 0.05
+
+
+@dataclass
+class Wiring:
+    """Which recording channels feed the pipelines, and each adapted joint's channels in them."""
+
+    columns: list[int]  # recording column of each pipeline
+    units: list[tuple]  # the controller's unit tuples (see _core.Controller.multi)
+    specs: list  # the channel (label or index) each pipeline was first named by
+
+
+@dataclass(kw_only=True)
+class Built:
+    """What a scenario turns into: the Rust controller and simulation, and their inputs."""
+
+    controller: _core.Controller
+    simulation: _core.Simulation
+    plant: Model
+    #: ``(joint 0-based, amplitude, period, phase)`` each, as ``_core.SimMotors`` takes them.
+    disturbances: list[tuple[int, float, float, float]]
+    #: The human's torque: ``(joint 0-based, gain N·m)`` each.
+    human: list[tuple[int, float]]
+    #: Channel 0's sEMG (``emg_all`` has every pipeline's channel).
+    emg: np.ndarray
+    emg_fs: float
+    aan_joint: int
+    dt: float
+    trajectory: Trajectory
+    model: Model
+    emg_rails: tuple[float, float] | None = None
+    #: Every pipeline's sEMG, ``(samples, channels)``.
+    emg_all: np.ndarray | None = None
+    #: The multi-joint wiring (None for the paper's one channel).
+    wiring: Wiring | None = None
+
+
+def build(sc: Scenario, plant: Model | None = None) -> Built:
+    """The Rust controller and simulation for a scenario, and the sEMG they replay; ``plant``
+    is the simulated robot instead of the one ``[model]`` describes."""
+    model = controller_model(sc)
+    n = model.dof
+    if plant is None:
+        plant = plant_model(sc, model)
+    traj = trajectory(sc, n)
+    smc = smc_settings(sc, n)
+    lam = sc.vector("controller", "lambda", n).tolist()
+    units = sc.aan_units
+    fises = [load_fis(sc.path(u["fis"])) for u in units]
+    multi = multi_channel(sc)
+    emg = np.zeros((0, 1))
+    emg_fs = 0.0
+    efforts: list = []
+    file_rails: list = [None]
+    wired = None
+    if sc.has_emg:
+        rec = emg_recording(sc, sc.duration, traj, whole=multi)
+        emg_fs = rec.fs
+        if multi:
+            wired = wiring(sc, rec, fises, n)
+            columns = wired.columns or [0]
+        else:
+            columns = [0]
+        emg = rec.samples[:, columns].astype(float)
+        file_rails = [rec.rails_of(c) for c in columns]
+        try:
+            efforts = [muscle_effort(sc, emg_fs, r).pipeline() for r in file_rails]
+        except ValueError as err:
+            raise ScenarioError(f"{sc.source}: emg: {err}") from None
+    joint = units[0]["joint"] - 1 if units else DEFAULT_AAN_JOINT
+    if not 0 <= joint < n:
+        raise ScenarioError(f"{sc.source}: aan.joint: must be in 1..{n}, got {joint + 1}")
+    stale = float(sc.raw["emg"]["stale_s"]) if sc.has_emg else DEFAULT_STALE_S
+    dist = disturbances(sc)
+    human = human_torques(sc)
+    dt = 1.0 / float(sc.raw["controller"]["rate_hz"])
+    try:
+        if multi:
+            ctrl = _core.Controller.multi(model, traj, smc, lam, wired.units, efforts, stale)
+        else:
+            fis = fises[0] if fises else None
+            output = units[0]["output"] - 1 if units else 0
+            effort = efforts[0] if efforts else None
+            ctrl = _core.Controller(model, traj, smc, lam, joint, output, fis, effort, stale)
+        simulation = _core.Simulation(
+            ctrl,
+            plant,
+            dist,
+            human,
+            dt,
+            sc.raw["integrator"]["substeps"],
+            sc.duration,
+            emg.ravel().tolist(),
+            emg_fs,
+        )
+    except ValueError as err:
+        raise ScenarioError(f"{sc.source}: {err}") from None
+    return Built(
+        controller=ctrl,
+        simulation=simulation,
+        plant=plant,
+        disturbances=dist,
+        human=human,
+        emg=emg[:, 0] if len(emg) else np.zeros(0),
+        emg_fs=emg_fs,
+        aan_joint=joint,
+        dt=dt,
+        trajectory=traj,
+        model=model,
+        emg_rails=file_rails[0],
+        emg_all=emg,
+        wiring=wired,
+    )
+
+
+def controller_model(sc: Scenario) -> Model:
+    """The model the controller computes with (``model.controller``)."""
+    return load_model(sc.path(sc.raw["model"]["controller"]))
+
+
+def plant_model(sc: Scenario, controller: Model) -> Model:
+    """The simulated robot: SPEC §4's uncertainty applied to the plant model, carrying the
+    human's limbs."""
+    m = sc.raw["model"]
+    base = load_model(sc.path(m["plant"])) if m["plant"] else controller
+    rho = float(m["rho"])
+    n = base.dof
+    if m["uncertainty"] == "none":
+        plant = base
+    elif m["uncertainty"] == "scaled":
+        # The estimate is 20 % high: the real masses and inertias are the model's over 1 + ρ.
+        plant = base.scaled_inertia(1.0 + rho)
+    elif m["uncertainty"] == "random":
+        rng = np.random.default_rng(m["seed"])
+        plant = base.scaled(rng.uniform(1 - rho, 1 + rho, n), rng.uniform(1 - rho, 1 + rho, n))
+    else:  # "parameters": every link's mass, COM and inertia on its own (Model.perturbed)
+        try:
+            plant = base.perturbed(rho, np.random.default_rng(m["seed"]))
+        except ValueError as err:
+            raise ScenarioError(f"{sc.source}: model: {err}") from None
+    return with_limbs(sc, plant)
+
+
+def with_limbs(sc: Scenario, plant: Model) -> Model:
+    """The plant carrying the human's limb segments (``[human] limbs``) as point masses; the
+    controller does not know them (an unmodelled load)."""
+    for k, limb in enumerate(sc.raw.get("human", {}).get("limbs", [])):
+        com = [float(c) for c in limb.get("com", [0.0, 0.0, 0.0])]
+        try:
+            plant = plant.with_point_mass(int(limb["link"]) - 1, float(limb["mass"]), com)
+        except ValueError as err:  # the link is not one of the plant's
+            raise ScenarioError(f"{sc.source}: human.limbs[{k}]: {err}") from None
+    return plant
+
+
+def trajectory(sc: Scenario, n: int) -> Trajectory:
+    """``[trajectory]`` for a model of ``n`` joints."""
+    tr = sc.raw["trajectory"]
+    way = np.deg2rad(np.asarray(tr["waypoints_deg"], dtype=float))
+    if way.ndim != 2 or way.shape[1] != n:
+        raise ScenarioError(
+            f"{sc.source}: trajectory.waypoints_deg: expected rows of {n} angles, "
+            f"got {tr['waypoints_deg']}"
+        )
+    try:
+        return Trajectory(
+            way,
+            sc.vector("trajectory", "v_max", n),
+            sc.vector("trajectory", "a_max", n),
+            tr["dwell"],
+            tr["repeats"],
+        )
+    except ValueError as err:
+        raise ScenarioError(f"{sc.source}: trajectory: {err}") from None
+
+
+def smc_settings(sc: Scenario, n: int) -> tuple:
+    """The sliding-mode law's settings: ``(eta, theta, rho, disturbance_bound)``."""
+    return (
+        sc.vector("controller", "eta", n).tolist(),
+        sc.vector("controller", "theta", n).tolist(),
+        float(sc.raw["controller"]["rho"]),
+        sc.vector("controller", "disturbance_bound", n).tolist(),
+    )
+
+
+def disturbances(sc: Scenario) -> list[tuple[int, float, float, float]]:
+    """``[[disturbance]]`` as ``[(0-based joint, amplitude, period, phase)]``."""
+    return [
+        (d["joint"] - 1, float(d["amplitude"]), float(d["period"]), float(d["phase"]))
+        for d in sc.raw.get("disturbance", [])
+    ]
+
+
+def human_torques(sc: Scenario) -> list[tuple[int, float]]:
+    """``[human]`` as ``[(0-based joint, gain)]``: ``joints``/``gains``, or ``joint``/``gain``."""
+    h = sc.raw.get("human")
+    if not h:
+        return []
+    joints, gains = h.get("joints", []), h.get("gains", [])
+    if joints or gains:
+        return [(int(j) - 1, float(g)) for j, g in zip(joints, gains, strict=True)]
+    gain = h.get("gain", 0.0)
+    return [(h.get("joint", 4) - 1, float(gain))] if gain != 0 else []
+
+
+def muscle_effort(sc: Scenario, fs: float, rails=None) -> MuscleEffort:
+    """The scenario's sEMG pipeline at ``fs``: its band, window, calibration, noise floor, and
+    the amplifier's rails (the scenario's, or ``rails`` the recording's format states)."""
+    e = sc.raw["emg"]
+    return MuscleEffort(
+        fs,
+        band=tuple(e["band"]),
+        window_s=e["window_s"],
+        calibration_s=e["calibration_s"],
+        rails=tuple(e["rails"]) if e["rails"] else rails,
+        noise_floor=float(e["noise_floor"]),
+    )
+
+
+def emg_recording(sc: Scenario, duration: float, trajectory: Trajectory, whole: bool = False):
+    """The scenario's sEMG: a synthetic subject (``emg.muscles``: one channel per muscle) or
+    a recording — its ``emg.channel`` alone, or every channel with ``whole``."""
+    e = sc.raw["emg"]
+    subject = synthetic_subject(e["source"], sc.source)
+    if subject is not None:
+        try:
+            return synthetic(
+                subject,
+                duration,
+                fs=float(e["fs"]),
+                seed=e["seed"],
+                trajectory=trajectory,
+                muscles=list(e["muscles"]) or None,
+            )
+        except ValueError as err:
+            raise ScenarioError(f"{sc.source}: emg: {err}") from None
+    try:
+        return load(sc.path(e["source"]), channel=None if whole else e["channel"])
+    except RecordingError as err:
+        raise ScenarioError(f"{sc.source}: emg.source: {err}") from None
+
+
+def multi_channel(sc: Scenario) -> bool:
+    """Whether the scenario needs the multi-joint controller: several ``[[aan]]``, or a joint's
+    own channel list, or a synthetic subject with several muscles."""
+    units = sc.aan_units
+    named = any(u["channels"] or u["agonist"] or u["antagonist"] for u in units)
+    return len(units) > 1 or named or bool(sc.has_emg and sc.raw["emg"]["muscles"])
+
+
+def wiring(sc: Scenario, rec, fises: list, n: int) -> Wiring:
+    """The scenario's adapted joints wired to the recording's channels (labels or indices)."""
+    columns: list[int] = []
+    specs: list = []
+
+    def pipe(spec, where: str) -> int:
+        try:
+            col = rec.channel_index(spec)
+        except RecordingError as err:
+            raise ScenarioError(f"{sc.source}: {where}: {err}") from None
+        if col not in columns:
+            columns.append(col)
+            specs.append(spec)
+        return columns.index(col)
+
+    default = sc.raw["emg"]["channel"]
+    units = []
+    for k, (u, fis) in enumerate(zip(sc.aan_units, fises, strict=True)):
+        where = f"aan[{k}]"
+        j = u["joint"] - 1
+        if not 0 <= j < n:
+            raise ScenarioError(f"{sc.source}: {where}.joint: must be in 1..{n}, got {u['joint']}")
+        ag = [pipe(c, f"{where}.agonist") for c in u["agonist"]]
+        an = [pipe(c, f"{where}.antagonist") for c in u["antagonist"]]
+        chans = [pipe(c, f"{where}.channels") for c in u["channels"]]
+        for c in ag + an:
+            if c not in chans:
+                chans.append(c)
+        if not chans:
+            chans = [pipe(0 if default is None else default, f"{where} (emg.channel)")]
+        local = {c: i for i, c in enumerate(chans)}
+        weights = [float(w) for w in u["weights"]]
+        if u["combine"] == "weighted" and len(weights) != len(chans):
+            raise ScenarioError(
+                f"{sc.source}: {where}.weights: expected {len(chans)} (one per channel), got "
+                f"{len(weights)}"
+            )
+        units.append(
+            (
+                j,
+                u["output"] - 1,
+                fis,
+                chans,
+                u["combine"],
+                weights,
+                [local[c] for c in ag],
+                [local[c] for c in an],
+                float(u["blend"]),
+            )
+        )
+    return Wiring(columns, units, specs)
