@@ -257,6 +257,64 @@ def test_an_override_the_file_alone_refuses_is_refused_when_set():
         base.with_overrides({"human.gains": [1.0]})
 
 
+def test_settings_cross_into_the_engine_by_name():
+    """The controller and the closed loop take their settings by keyword, as mappings keyed by
+    the Rust fields' names and numpy arrays: a tuple in their place, a missing key or a list
+    for an array is refused, never read in the wrong order; sEMG in either memory layout is
+    read sample by sample."""
+    from aanexo import _core
+
+    sc = Scenario.load("shoulder-elbow-s2").with_overrides({"scenario.duration": 12.0})
+    b = assemble.build(sc)
+    n = b.model.dof
+    smc = assemble.smc_settings(sc, n)
+    aan = {"lambda": np.full(n, 15.0), "joint": 3, "output": 0, "stale_s": 0.05}
+    with pytest.raises(TypeError):
+        _core.Controller(b.model, b.trajectory, smc, aan)  # positional
+    with pytest.raises(TypeError):
+        _core.Controller(b.model, b.trajectory, smc=tuple(smc.values()), aan=aan)
+    no_theta = {k: v for k, v in smc.items() if k != "theta"}
+    with pytest.raises(KeyError, match="theta"):
+        _core.Controller(b.model, b.trajectory, smc=no_theta, aan=aan)
+    with pytest.raises(TypeError, match="eta"):
+        _core.Controller(b.model, b.trajectory, smc={**smc, "eta": [4.0] * n}, aan=aan)
+    with pytest.raises(TypeError):
+        _core.Simulation(
+            b.controller,
+            b.plant,
+            disturbances=[(3, 0.5, 2.0, 0.0)],  # a tuple, not by name
+            human=[],
+            dt=b.dt,
+            substeps=1,
+            duration=1.0,
+            emg=np.zeros((0, 1)),
+            emg_fs=0.0,
+        )
+
+    def run(emg: np.ndarray) -> dict:
+        s = _core.Simulation(
+            b.controller,
+            b.plant,
+            disturbances=assemble.disturbances(sc),
+            human=assemble.human_torques(sc),
+            dt=b.dt,
+            substeps=1,
+            duration=sc.duration,
+            emg=emg,
+            emg_fs=b.emg_fs,
+        )
+        s.advance(s.ticks)
+        return s.log()
+
+    assert b.emg_all.shape[1] == 4
+    ref = sim.simulate(sc)
+    for layout in (np.ascontiguousarray, np.asfortranarray):
+        log = run(layout(b.emg_all))
+        assert np.array_equal(log["lambdas"], ref.lambdas) and np.array_equal(log["tau"], ref.tau)
+    with pytest.raises(ValueError, match=r"emg: expected shape \(samples, 4\)"):
+        run(b.emg_all[:, :2])
+
+
 def test_a_result_is_built_by_keyword_from_its_log():
     sc = Scenario.load("paper-aan-s2").with_overrides({"scenario.duration": 12.0})
     ref = sim.simulate(sc)

@@ -1,6 +1,6 @@
 """Type stubs of the compiled module aanexo._core (PyO3 bindings of aanexo-core)."""
 
-from typing import Any
+from typing import Any, TypedDict
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
@@ -123,29 +123,67 @@ class Trajectory:
     def duration(self) -> float: ...
     def _sample(self, t: F64) -> tuple[F64, F64, F64]: ...
 
+class SmcSettings(TypedDict):
+    """The sliding-mode law's settings by name (aanexo-core ``SmcParams``)."""
+
+    eta: F64
+    theta: F64
+    rho: float
+    disturbance_bound: F64
+
+# The paper's single adapted joint by name (aanexo-core ``AanConfig``); ``lambda`` is a Python
+# keyword, hence the functional form.
+AanSettings = TypedDict(
+    "AanSettings", {"lambda": F64, "joint": int, "output": int, "stale_s": float}
+)
+
+class UnitSettings(TypedDict):
+    """One adapted joint by name (aanexo-core ``AanUnit`` and its ``Combine``), 0-based."""
+
+    joint: int
+    output: int
+    fis: FuzzySystem
+    channels: list[int]
+    combine: str
+    weights: list[float]
+    agonist: list[int]
+    antagonist: list[int]
+    blend: float
+
+class DisturbanceSettings(TypedDict):
+    """A sinusoidal disturbance torque by name (aanexo-core ``Disturbance``), joint 0-based."""
+
+    joint: int
+    amplitude: float
+    period: float
+    phase: float
+
+class HumanSettings(TypedDict):
+    """The human's torque ``gain · α`` on a joint by name (aanexo-core ``HumanTorque``)."""
+
+    joint: int
+    gain: float
+
 class Controller:
     def __init__(
         self,
         model: Model,
         trajectory: Trajectory,
-        smc: tuple[list[float], list[float], float, list[float]],
-        lambda_: list[float],
-        aan_joint: int,
-        aan_output: int,
+        *,
+        smc: SmcSettings,
+        aan: AanSettings,
         fis: FuzzySystem | None = None,
         effort: EffortPipeline | None = None,
-        stale_s: float = 0.05,
     ) -> None: ...
     @staticmethod
     def multi(
         model: Model,
         trajectory: Trajectory,
-        smc: tuple[list[float], list[float], float, list[float]],
-        lambda_: list[float],
-        units: list[
-            tuple[int, int, FuzzySystem, list[int], str, list[float], list[int], list[int], float]
-        ],
+        *,
+        smc: SmcSettings,
+        units: list[UnitSettings],
         efforts: list[EffortPipeline],
+        lambda_: F64,
         stale_s: float,
     ) -> Controller: ...
     @property
@@ -161,12 +199,13 @@ class Simulation:
         self,
         controller: Controller,
         plant: Model,
-        disturbances: list[tuple[int, float, float, float]],
-        human: list[tuple[int, float]],
+        *,
+        disturbances: list[DisturbanceSettings],
+        human: list[HumanSettings],
         dt: float,
         substeps: int,
         duration: float,
-        emg: list[float],
+        emg: F64,
         emg_fs: float,
     ) -> None: ...
     @property

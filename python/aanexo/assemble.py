@@ -11,11 +11,15 @@ What is refused here needs the files the scenario names, or the engine: the mode
 joints (per-joint settings, the adapted joints, the waypoints, the limbs' links), the
 recording's channels and rate, and what the engine's constructors refuse. Each is a
 :class:`~aanexo.scenario.ScenarioError` of one line naming the scenario file.
+
+Settings cross into the engine by name: mappings keyed by the Rust fields' names, per-joint
+settings and samples as numpy arrays (see ``aanexo/_core.pyi``).
 """
 
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 
@@ -37,7 +41,7 @@ class Wiring:
     """Which recording channels feed the pipelines, and each adapted joint's channels in them."""
 
     columns: list[int]  # recording column of each pipeline
-    units: list[tuple]  # the controller's unit tuples (see _core.Controller.multi)
+    units: list[dict[str, Any]]  # the adapted joints by name (``_core.Controller.multi``)
     specs: list  # the channel (label or index) each pipeline was first named by
 
 
@@ -50,8 +54,8 @@ class Built:
     plant: Model
     #: ``(joint 0-based, amplitude, period, phase)`` each, as ``_core.SimMotors`` takes them.
     disturbances: list[tuple[int, float, float, float]]
-    #: The human's torque: ``(joint 0-based, gain N·m)`` each.
-    human: list[tuple[int, float]]
+    #: The human's torque by name: ``{"joint": 0-based, "gain": N·m}`` each.
+    human: list[dict[str, Any]]
     #: Channel 0's sEMG (``emg_all`` has every pipeline's channel).
     emg: np.ndarray
     emg_fs: float
@@ -75,7 +79,7 @@ def build(sc: Scenario, plant: Model | None = None) -> Built:
         plant = plant_model(sc, model)
     traj = trajectory(sc, n)
     smc = smc_settings(sc, n)
-    lam = sc.vector("controller", "lambda", n).tolist()
+    lam = sc.vector("controller", "lambda", n)
     units = sc.aan_units
     fises = [load_fis(sc.path(u["fis"])) for u in units]
     multi = multi_channel(sc)
@@ -107,22 +111,40 @@ def build(sc: Scenario, plant: Model | None = None) -> Built:
     dt = 1.0 / float(sc.raw["controller"]["rate_hz"])
     try:
         if multi:
-            ctrl = _core.Controller.multi(model, traj, smc, lam, wired.units, efforts, stale)
+            ctrl = _core.Controller.multi(
+                model,
+                traj,
+                smc=smc,
+                units=wired.units,
+                efforts=efforts,
+                lambda_=lam,
+                stale_s=stale,
+            )
         else:
-            fis = fises[0] if fises else None
-            output = units[0]["output"] - 1 if units else 0
-            effort = efforts[0] if efforts else None
-            ctrl = _core.Controller(model, traj, smc, lam, joint, output, fis, effort, stale)
+            aan = {
+                "lambda": lam,
+                "joint": joint,
+                "output": units[0]["output"] - 1 if units else 0,
+                "stale_s": stale,
+            }
+            ctrl = _core.Controller(
+                model,
+                traj,
+                smc=smc,
+                aan=aan,
+                fis=fises[0] if fises else None,
+                effort=efforts[0] if efforts else None,
+            )
         simulation = _core.Simulation(
             ctrl,
             plant,
-            dist,
-            human,
-            dt,
-            sc.raw["integrator"]["substeps"],
-            sc.duration,
-            emg.ravel().tolist(),
-            emg_fs,
+            disturbances=dist,
+            human=human,
+            dt=dt,
+            substeps=sc.raw["integrator"]["substeps"],
+            duration=sc.duration,
+            emg=emg,
+            emg_fs=emg_fs,
         )
     except ValueError as err:
         raise ScenarioError(f"{sc.source}: {err}") from None
@@ -130,7 +152,7 @@ def build(sc: Scenario, plant: Model | None = None) -> Built:
         controller=ctrl,
         simulation=simulation,
         plant=plant,
-        disturbances=dist,
+        disturbances=[(d["joint"], d["amplitude"], d["period"], d["phase"]) for d in dist],
         human=human,
         emg=emg[:, 0] if len(emg) else np.zeros(0),
         emg_fs=emg_fs,
@@ -205,34 +227,40 @@ def trajectory(sc: Scenario, n: int) -> Trajectory:
         raise ScenarioError(f"{sc.source}: trajectory: {err}") from None
 
 
-def smc_settings(sc: Scenario, n: int) -> tuple:
-    """The sliding-mode law's settings: ``(eta, theta, rho, disturbance_bound)``."""
-    return (
-        sc.vector("controller", "eta", n).tolist(),
-        sc.vector("controller", "theta", n).tolist(),
-        float(sc.raw["controller"]["rho"]),
-        sc.vector("controller", "disturbance_bound", n).tolist(),
-    )
+def smc_settings(sc: Scenario, n: int) -> dict[str, Any]:
+    """The sliding-mode law's settings by name (``_core.Controller``'s ``smc``)."""
+    return {
+        "eta": sc.vector("controller", "eta", n),
+        "theta": sc.vector("controller", "theta", n),
+        "rho": float(sc.raw["controller"]["rho"]),
+        "disturbance_bound": sc.vector("controller", "disturbance_bound", n),
+    }
 
 
-def disturbances(sc: Scenario) -> list[tuple[int, float, float, float]]:
-    """``[[disturbance]]`` as ``[(0-based joint, amplitude, period, phase)]``."""
+def disturbances(sc: Scenario) -> list[dict[str, Any]]:
+    """``[[disturbance]]`` by name (``_core.Simulation``'s ``disturbances``), joints 0-based."""
     return [
-        (d["joint"] - 1, float(d["amplitude"]), float(d["period"]), float(d["phase"]))
+        {
+            "joint": d["joint"] - 1,
+            "amplitude": float(d["amplitude"]),
+            "period": float(d["period"]),
+            "phase": float(d["phase"]),
+        }
         for d in sc.raw.get("disturbance", [])
     ]
 
 
-def human_torques(sc: Scenario) -> list[tuple[int, float]]:
-    """``[human]`` as ``[(0-based joint, gain)]``: ``joints``/``gains``, or ``joint``/``gain``."""
+def human_torques(sc: Scenario) -> list[dict[str, Any]]:
+    """``[human]`` by name (``_core.Simulation``'s ``human``), joints 0-based: ``joints`` and
+    ``gains``, or ``joint`` and ``gain``."""
     h = sc.raw.get("human")
     if not h:
         return []
     joints, gains = h.get("joints", []), h.get("gains", [])
     if joints or gains:
-        return [(int(j) - 1, float(g)) for j, g in zip(joints, gains, strict=True)]
+        return [{"joint": int(j) - 1, "gain": float(g)} for j, g in zip(joints, gains, strict=True)]
     gain = h.get("gain", 0.0)
-    return [(h.get("joint", 4) - 1, float(gain))] if gain != 0 else []
+    return [{"joint": h.get("joint", 4) - 1, "gain": float(gain)}] if gain != 0 else []
 
 
 def muscle_effort(sc: Scenario, fs: float, rails=None) -> MuscleEffort:
@@ -318,16 +346,16 @@ def wiring(sc: Scenario, rec, fises: list, n: int) -> Wiring:
                 f"{len(weights)}"
             )
         units.append(
-            (
-                j,
-                u["output"] - 1,
-                fis,
-                chans,
-                u["combine"],
-                weights,
-                [local[c] for c in ag],
-                [local[c] for c in an],
-                float(u["blend"]),
-            )
+            {
+                "joint": j,
+                "output": u["output"] - 1,
+                "fis": fis,
+                "channels": chans,
+                "combine": u["combine"],
+                "weights": weights,
+                "agonist": [local[c] for c in ag],
+                "antagonist": [local[c] for c in an],
+                "blend": float(u["blend"]),
+            }
         )
     return Wiring(columns, units, specs)

@@ -6,7 +6,7 @@ use aanexo_core::control::{
 };
 use aanexo_core::sim::{ClosedLoop, Disturbance, HumanTorque, Plant};
 use numpy::ndarray::Array2;
-use numpy::{IntoPyArray, PyArray1};
+use numpy::{IntoPyArray, PyArray1, PyReadonlyArray1, PyReadonlyArray2, PyUntypedArrayMethods};
 use pyo3::exceptions::PyValueError;
 use pyo3::prelude::*;
 use pyo3::types::PyAny;
@@ -68,6 +68,97 @@ impl PyTrajectory {
     }
 }
 
+/// The sliding-mode law's settings by name, the fields of [`SmcParams`]: `eta`, `theta` and
+/// `disturbance_bound` per joint (numpy arrays), `rho` one number.
+#[derive(FromPyObject)]
+#[pyo3(from_item_all)]
+struct SmcArgs<'py> {
+    eta: PyReadonlyArray1<'py, f64>,
+    theta: PyReadonlyArray1<'py, f64>,
+    rho: f64,
+    disturbance_bound: PyReadonlyArray1<'py, f64>,
+}
+
+impl From<SmcArgs<'_>> for SmcParams {
+    fn from(s: SmcArgs<'_>) -> SmcParams {
+        SmcParams {
+            eta: s.eta.as_array().to_vec(),
+            theta: s.theta.as_array().to_vec(),
+            rho: s.rho,
+            disturbance_bound: s.disturbance_bound.as_array().to_vec(),
+        }
+    }
+}
+
+/// The paper's single adapted joint by name, the fields of [`AanConfig`]: `lambda` per joint (a
+/// numpy array), `joint` and `output` 0-based, `stale_s`.
+#[derive(FromPyObject)]
+#[pyo3(from_item_all)]
+struct AanArgs<'py> {
+    lambda: PyReadonlyArray1<'py, f64>,
+    joint: usize,
+    output: usize,
+    stale_s: f64,
+}
+
+impl From<AanArgs<'_>> for AanConfig {
+    fn from(a: AanArgs<'_>) -> AanConfig {
+        AanConfig {
+            lambda: a.lambda.as_array().to_vec(),
+            joint: a.joint,
+            output: a.output,
+            stale_s: a.stale_s,
+        }
+    }
+}
+
+/// One adapted joint by name, the fields of [`AanUnit`] and of its [`Combine`]: `joint` and
+/// `output` 0-based, `channels` (indices of the controller's pipelines), `combine` one of `max`,
+/// `mean`, `weighted` (with `weights`, one per channel) or `direction` (with `agonist` and
+/// `antagonist`, positions in `channels`, and `blend`, rad/s).
+#[derive(FromPyObject)]
+#[pyo3(from_item_all)]
+struct UnitArgs<'py> {
+    joint: usize,
+    output: usize,
+    fis: PyRef<'py, PyFis>,
+    channels: Vec<usize>,
+    combine: String,
+    weights: Vec<f64>,
+    agonist: Vec<usize>,
+    antagonist: Vec<usize>,
+    blend: f64,
+}
+
+impl UnitArgs<'_> {
+    /// The unit; `k` is its 0-based position, for the error.
+    fn unit(self, k: usize) -> PyResult<AanUnit> {
+        let combine = match self.combine.as_str() {
+            "max" => Combine::Max,
+            "mean" => Combine::Mean,
+            "weighted" => Combine::Weighted(self.weights),
+            "direction" => Combine::Direction {
+                agonist: self.agonist,
+                antagonist: self.antagonist,
+                blend: self.blend,
+            },
+            other => {
+                return Err(PyValueError::new_err(format!(
+                    "aan[{}].combine: expected max, mean, weighted or direction, got '{other}'",
+                    k + 1
+                )))
+            }
+        };
+        Ok(AanUnit {
+            joint: self.joint,
+            output: self.output,
+            channels: self.channels,
+            combine,
+            fis: self.fis.fis.clone(),
+        })
+    }
+}
+
 /// The assist-as-needed controller of Figure 2 (aanexo-core `control::AanController`).
 #[pyclass(module = "aanexo._core", name = "Controller")]
 pub(crate) struct PyController {
@@ -76,100 +167,59 @@ pub(crate) struct PyController {
 
 #[pymethods]
 impl PyController {
-    /// `smc = (eta, theta, rho, disturbance_bound)`; `fis`/`effort` may be None; the sEMG counts
-    /// as lost after `stale_s` without a sample.
+    /// The paper's controller: `smc` a mapping of [`SmcParams`]' fields, `aan` of
+    /// [`AanConfig`]'s; `fis = None` is the plain sliding-mode controller, `effort = None` no
+    /// sEMG (full assistance).
     #[new]
-    #[allow(clippy::too_many_arguments)]
-    #[pyo3(signature = (model, trajectory, smc, lambda_, aan_joint, aan_output, fis = None, effort = None, stale_s = 0.05))]
+    #[pyo3(signature = (model, trajectory, *, smc, aan, fis = None, effort = None))]
     fn new(
         model: PyRef<'_, PyModel>,
         trajectory: PyRef<'_, PyTrajectory>,
-        smc: (Vec<f64>, Vec<f64>, f64, Vec<f64>),
-        lambda_: Vec<f64>,
-        aan_joint: usize,
-        aan_output: usize,
+        smc: SmcArgs<'_>,
+        aan: AanArgs<'_>,
         fis: Option<PyRef<'_, PyFis>>,
         effort: Option<PyRef<'_, PyEffort>>,
-        stale_s: f64,
     ) -> PyResult<Self> {
         let law = law(&model, smc)?;
-        let cfg = AanConfig {
-            lambda: lambda_,
-            joint: aan_joint,
-            output: aan_output,
-            stale_s,
-        };
         let inner = AanController::new(
             law,
             trajectory.inner.clone(),
             fis.map(|f| f.fis.clone()),
             effort.map(|e| e.inner.clone()),
-            cfg,
+            aan.into(),
         )
         .map_err(PyValueError::new_err)?;
         Ok(PyController { inner })
     }
 
-    /// Several adapted joints: `units = [(joint, output, fis, channels, combine, weights,
-    /// agonist, antagonist, blend)]` with `combine` one of `max`, `mean`, `weighted`,
-    /// `direction`; `efforts` one pipeline per sEMG channel (may be empty: full assistance).
+    /// Several adapted joints: `units` one mapping each (joint, output, fis, channels,
+    /// combine, weights, agonist, antagonist, blend); `efforts` one pipeline per sEMG channel
+    /// (may be empty: full assistance); `lambda_` per joint, also the full-assistance value; the
+    /// sEMG counts as lost after `stale_s` without a sample.
     #[staticmethod]
-    #[allow(clippy::too_many_arguments, clippy::type_complexity)]
+    #[pyo3(signature = (model, trajectory, *, smc, units, efforts, lambda_, stale_s))]
     fn multi(
         model: PyRef<'_, PyModel>,
         trajectory: PyRef<'_, PyTrajectory>,
-        smc: (Vec<f64>, Vec<f64>, f64, Vec<f64>),
-        lambda_: Vec<f64>,
-        units: Vec<(
-            usize,
-            usize,
-            PyRef<'_, PyFis>,
-            Vec<usize>,
-            String,
-            Vec<f64>,
-            Vec<usize>,
-            Vec<usize>,
-            f64,
-        )>,
+        smc: SmcArgs<'_>,
+        units: Vec<UnitArgs<'_>>,
         efforts: Vec<PyRef<'_, PyEffort>>,
+        lambda_: PyReadonlyArray1<'_, f64>,
         stale_s: f64,
     ) -> PyResult<Self> {
         let law = law(&model, smc)?;
-        let mut list = Vec::with_capacity(units.len());
-        for (k, (joint, output, fis, channels, combine, weights, agonist, antagonist, blend)) in
-            units.into_iter().enumerate()
-        {
-            let combine = match combine.as_str() {
-                "max" => Combine::Max,
-                "mean" => Combine::Mean,
-                "weighted" => Combine::Weighted(weights),
-                "direction" => Combine::Direction {
-                    agonist,
-                    antagonist,
-                    blend,
-                },
-                other => {
-                    return Err(PyValueError::new_err(format!(
-                        "aan[{}].combine: expected max, mean, weighted or direction, got '{other}'",
-                        k + 1
-                    )))
-                }
-            };
-            list.push(AanUnit {
-                joint,
-                output,
-                channels,
-                combine,
-                fis: fis.fis.clone(),
-            });
-        }
+        let list = units
+            .into_iter()
+            .enumerate()
+            .map(|(k, u)| u.unit(k))
+            .collect::<PyResult<Vec<_>>>()?;
         let efforts = efforts.iter().map(|e| e.inner.clone()).collect();
         let inner = AanController::with_units(
             law,
             trajectory.inner.clone(),
             list,
             efforts,
-            lambda_,
+            lambda_.as_array().to_vec(),
             stale_s,
         )
         .map_err(PyValueError::new_err)?;
@@ -211,19 +261,53 @@ impl PyController {
     }
 }
 
-/// The sliding-mode law on `model`, `smc = (eta, theta, rho, disturbance_bound)`.
-fn law(model: &PyModel, smc: (Vec<f64>, Vec<f64>, f64, Vec<f64>)) -> PyResult<SlidingMode> {
-    let (eta, theta, rho, disturbance_bound) = smc;
-    let params = SmcParams {
-        eta,
-        theta,
-        rho,
-        disturbance_bound,
-    };
-    SlidingMode::new(model.model.clone(), params).map_err(PyValueError::new_err)
+/// The sliding-mode law on `model`.
+fn law(model: &PyModel, smc: SmcArgs<'_>) -> PyResult<SlidingMode> {
+    SlidingMode::new(model.model.clone(), smc.into()).map_err(PyValueError::new_err)
 }
 
-/// `[(joint, amplitude, period, phase)]` as the plant's disturbances.
+/// A sinusoidal disturbance torque by name, the fields of [`Disturbance`]: `joint` 0-based,
+/// `amplitude` N·m, `period` s, `phase` rad.
+#[derive(FromPyObject)]
+#[pyo3(from_item_all)]
+struct DisturbanceArgs {
+    joint: usize,
+    amplitude: f64,
+    period: f64,
+    phase: f64,
+}
+
+impl From<DisturbanceArgs> for Disturbance {
+    fn from(d: DisturbanceArgs) -> Disturbance {
+        Disturbance {
+            joint: d.joint,
+            amplitude: d.amplitude,
+            period: d.period,
+            phase: d.phase,
+        }
+    }
+}
+
+/// The human's torque on a joint by name, the fields of [`HumanTorque`]: `joint` 0-based,
+/// `gain` N·m per unit of effort.
+#[derive(FromPyObject)]
+#[pyo3(from_item_all)]
+struct HumanArgs {
+    joint: usize,
+    gain: f64,
+}
+
+impl From<HumanArgs> for HumanTorque {
+    fn from(h: HumanArgs) -> HumanTorque {
+        HumanTorque {
+            joint: h.joint,
+            gain: h.gain,
+        }
+    }
+}
+
+/// `[(joint, amplitude, period, phase)]` as the plant's disturbances (how `SimMotors` takes
+/// them; `Simulation` takes them by name).
 pub(crate) fn disturbance_list(v: Vec<(usize, f64, f64, f64)>) -> Vec<Disturbance> {
     v.into_iter()
         .map(|(joint, amplitude, period, phase)| Disturbance {
@@ -244,28 +328,42 @@ pub(crate) struct PySimulation {
 
 #[pymethods]
 impl PySimulation {
-    /// `disturbances = [(joint, amplitude, period, phase)]`, `human = [(joint, gain)]`; `emg`
-    /// row-major, the controller's channels a sample.
+    /// `disturbances` and `human` one mapping each (the fields of [`Disturbance`] and
+    /// [`HumanTorque`]); `emg` the samples as a `(samples, channels)` array, the controller's
+    /// channels, at `emg_fs`; `dt` the control period, `substeps` RK4 steps of the plant each.
     #[new]
+    #[pyo3(signature = (controller, plant, *, disturbances, human, dt, substeps, duration, emg, emg_fs))]
     #[allow(clippy::too_many_arguments)]
-    #[pyo3(signature = (controller, plant, disturbances, human, dt, substeps, duration, emg, emg_fs))]
     fn new(
         controller: PyRef<'_, PyController>,
         plant: PyRef<'_, PyModel>,
-        disturbances: Vec<(usize, f64, f64, f64)>,
-        human: Vec<(usize, f64)>,
+        disturbances: Vec<DisturbanceArgs>,
+        human: Vec<HumanArgs>,
         dt: f64,
         substeps: usize,
         duration: f64,
-        emg: Vec<f64>,
+        emg: PyReadonlyArray2<'_, f64>,
         emg_fs: f64,
     ) -> PyResult<Self> {
-        let human = human
-            .into_iter()
-            .map(|(joint, gain)| HumanTorque { joint, gain })
-            .collect();
-        let plant = Plant::new(plant.model.clone(), disturbance_list(disturbances), human)
-            .map_err(PyValueError::new_err)?;
+        let (rows, cols) = (emg.shape()[0], emg.shape()[1]);
+        let width = controller.inner.channels();
+        if rows > 0 && cols != width {
+            return Err(PyValueError::new_err(format!(
+                "emg: expected shape (samples, {width}) for the controller's channels, got \
+                 ({rows}, {cols})"
+            )));
+        }
+        // Row-major whatever the array's layout (a column selection is often Fortran-ordered).
+        let samples = match emg.as_slice() {
+            Ok(s) if emg.is_c_contiguous() => s.to_vec(),
+            _ => emg.as_array().iter().copied().collect(),
+        };
+        let plant = Plant::new(
+            plant.model.clone(),
+            disturbances.into_iter().map(Disturbance::from).collect(),
+            human.into_iter().map(HumanTorque::from).collect(),
+        )
+        .map_err(PyValueError::new_err)?;
         let n = plant.model().dof();
         let inner = ClosedLoop::new(
             controller.inner.clone(),
@@ -273,7 +371,7 @@ impl PySimulation {
             dt,
             substeps,
             duration,
-            emg,
+            samples,
             emg_fs,
         )
         .map_err(PyValueError::new_err)?;
