@@ -4,6 +4,7 @@ the safety fallbacks, scenarios and their errors, saving and plotting."""
 from __future__ import annotations
 
 import json
+import re
 import subprocess
 import sys
 
@@ -11,7 +12,7 @@ import numpy as np
 import pytest
 from scipy.integrate import solve_ivp
 
-from aanexo import sim
+from aanexo import assemble, sim
 from aanexo.scenario import Scenario, ScenarioError
 from aanexo.trajectory import Trajectory
 
@@ -43,7 +44,7 @@ def test_rk4_loop_matches_solve_ivp():
     sc = Scenario.load("paper-smc")
     sc.raw["scenario"]["duration"] = 2.0
     ours = sim.simulate(sc)
-    built = sim.build(sc)
+    built = assemble.build(sc)
     ctrl, plant, dist = built.controller, built.plant, built.disturbances
     n = plant.dof
 
@@ -223,6 +224,115 @@ def test_bad_scenarios_are_clear_errors(tmp_path, text, message):
     assert (
         len(r.stderr.strip().splitlines()) == 1 and message.split(":")[0].split("[")[0] in r.stderr
     )
+
+
+@pytest.mark.parametrize(
+    ("text", "message"),
+    [
+        (
+            "[human]\njoints = [3, 4]\ngains = [1.0]\n",
+            "x.toml: human: joints and gains: one gain per joint, got 2 and 1",
+        ),
+        (
+            "[human]\nlimbs = [{ link = 4, weight = 1.0 }]\n",
+            "x.toml: human.limbs[0]: expected { link, mass, com }",
+        ),
+        ("[human]\nlimbs = [{ link = 4, com = [0.1, 0.0] }]\n", "x.toml: human.limbs[0]: 'mass'"),
+        (
+            '[aan]\n[emg]\nsource = "synthetic:x"\n',
+            "x.toml: emg.source: expected synthetic:N, got synthetic:x",
+        ),
+    ],
+)
+def test_what_the_file_alone_decides_is_refused_when_it_is_read(text, message):
+    """Checks that need nothing but the scenario file are its validation's, not the assembly's:
+    the file is refused when it is read (and with --set), before any model is loaded."""
+    with pytest.raises(ScenarioError, match=f"^{re.escape(message)}$"):
+        Scenario.from_text('[scenario]\nname = "x"\n' + text, "x.toml")
+
+
+def test_an_override_the_file_alone_refuses_is_refused_when_set():
+    base = Scenario.load("shoulder-elbow-s1")
+    with pytest.raises(ScenarioError, match=r"\(with --set\): human: joints and gains: one gain"):
+        base.with_overrides({"human.gains": [1.0]})
+
+
+def test_settings_cross_into_the_engine_by_name():
+    """The controller and the closed loop take their settings by keyword, as mappings keyed by
+    the Rust fields' names and numpy arrays: a tuple in their place, a missing key or a list
+    for an array is refused, never read in the wrong order; sEMG in either memory layout is
+    read sample by sample."""
+    from aanexo import _core
+
+    sc = Scenario.load("shoulder-elbow-s2").with_overrides({"scenario.duration": 12.0})
+    b = assemble.build(sc)
+    n = b.model.dof
+    smc = assemble.smc_settings(sc, n)
+    aan = {"lambda": np.full(n, 15.0), "joint": 3, "output": 0, "stale_s": 0.05}
+    with pytest.raises(TypeError):
+        _core.Controller(b.model, b.trajectory, smc, aan)  # positional
+    with pytest.raises(TypeError):
+        _core.Controller(b.model, b.trajectory, smc=tuple(smc.values()), aan=aan)
+    no_theta = {k: v for k, v in smc.items() if k != "theta"}
+    with pytest.raises(KeyError, match="theta"):
+        _core.Controller(b.model, b.trajectory, smc=no_theta, aan=aan)
+    with pytest.raises(TypeError, match="eta"):
+        _core.Controller(b.model, b.trajectory, smc={**smc, "eta": [4.0] * n}, aan=aan)
+    with pytest.raises(TypeError):
+        _core.Simulation(
+            b.controller,
+            b.plant,
+            disturbances=[(3, 0.5, 2.0, 0.0)],  # a tuple, not by name
+            human=[],
+            dt=b.dt,
+            substeps=1,
+            duration=1.0,
+            emg=np.zeros((0, 1)),
+            emg_fs=0.0,
+        )
+
+    def run(emg: np.ndarray) -> dict:
+        s = _core.Simulation(
+            b.controller,
+            b.plant,
+            disturbances=assemble.disturbances(sc),
+            human=assemble.human_torques(sc),
+            dt=b.dt,
+            substeps=1,
+            duration=sc.duration,
+            emg=emg,
+            emg_fs=b.emg_fs,
+        )
+        s.advance(s.ticks)
+        return s.log()
+
+    assert b.emg_all.shape[1] == 4
+    ref = sim.simulate(sc)
+    for layout in (np.ascontiguousarray, np.asfortranarray):
+        log = run(layout(b.emg_all))
+        assert np.array_equal(log["lambdas"], ref.lambdas) and np.array_equal(log["tau"], ref.tau)
+    with pytest.raises(ValueError, match=r"emg: expected shape \(samples, 4\)"):
+        run(b.emg_all[:, :2])
+
+
+def test_a_result_is_built_by_keyword_from_its_log():
+    sc = Scenario.load("paper-aan-s2").with_overrides({"scenario.duration": 12.0})
+    ref = sim.simulate(sc)
+    b = assemble.build(sc)
+    b.simulation.advance(b.simulation.ticks)
+    log = b.simulation.log()
+    r = sim.Result.from_log(
+        sc,
+        log,
+        emg_fs=b.emg_fs,
+        emg_raw=b.emg[: len(log["emg_filtered"])],
+        wall_time_s=ref.wall_time_s,
+        aan_joint=b.aan_joint,
+        adapted_joints=b.controller.adapted_joints,
+    )
+    assert r.metrics == ref.metrics and r.adapted_joints == [3]
+    with pytest.raises(TypeError):
+        sim.Result(sc, r.t, r.q)  # positional
 
 
 def test_cli_simulate_and_missing_file(tmp_path):

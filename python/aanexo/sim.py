@@ -1,9 +1,9 @@
 """Closed-loop simulation of the assist-as-needed system (Figure 2) and its results.
 
-:func:`simulate` builds the controller (trajectory, sliding-mode law, sEMG effort and fuzzy
-system) and the plant (the uncertain model, disturbances, optional human torque) from a
-:class:`~aanexo.scenario.Scenario`, runs the Rust closed loop, and returns a :class:`Result`
-with the time series, the metrics, and ways to save and plot them.
+:func:`simulate` runs a :class:`~aanexo.scenario.Scenario` — its controller (trajectory,
+sliding-mode law, sEMG effort and fuzzy system) and plant (the uncertain model, disturbances,
+optional human torque) assembled by :func:`aanexo.assemble.build` — in the Rust closed loop,
+and returns a :class:`Result` with the time series, the metrics, and ways to save and plot them.
 """
 
 from __future__ import annotations
@@ -11,19 +11,16 @@ from __future__ import annotations
 import json
 import sys
 import time
-from collections.abc import Callable
+from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
 
 from aanexo import _core
-from aanexo.emg import MuscleEffort, RecordingError, load, synthetic
+from aanexo.assemble import build, muscle_effort
 from aanexo.emg.pipeline import EffortTrace
-from aanexo.fuzzy import load_fis
-from aanexo.model import Model, load_model
-from aanexo.scenario import Scenario, ScenarioError
-from aanexo.trajectory import Trajectory
+from aanexo.scenario import Scenario
 
 ASSIST_NO_EMG = _core.ASSIST_NO_EMG
 ASSIST_CALIBRATING = _core.ASSIST_CALIBRATING
@@ -34,13 +31,14 @@ BAND_RAD = 0.05  # the paper's error bound, ±5e-2 rad
 CHATTER_HZ = 10.0  # torque content above this is counted as chattering
 
 
-@dataclass
+@dataclass(kw_only=True)
 class Result:
     """One run: arrays per control tick (``t``, ``q``, ``qd``, ``q_d``, ``qd_d``, ``e``, ``tau``
     of shape ``(ticks, dof)``; ``alpha``, ``lam``, ``flags``, ``emg_quality``, ``calibrating`` of
     shape ``(ticks,)``) and per sEMG sample (``emg_t``, ``emg_raw``, ``emg_filtered``).
 
     ``flags`` says why a tick used full assistance (``ASSIST_*`` bits; 0 = the fuzzy λ was used).
+    Built by keyword; a run's log becomes one with :meth:`from_log`.
     """
 
     scenario: Scenario
@@ -72,6 +70,52 @@ class Result:
     assists: np.ndarray | None = None
     #: The human's torque per tick and joint (zeros without ``[human]``).
     tau_human: np.ndarray | None = None
+
+    @classmethod
+    def from_log(
+        cls,
+        scenario: Scenario,
+        log: Mapping[str, np.ndarray],
+        *,
+        emg_fs: float,
+        emg_raw: np.ndarray,
+        wall_time_s: float,
+        aan_joint: int,
+        adapted_joints: Sequence[int] = (),
+        emg_rails: tuple[float, float] | None = None,
+    ) -> Result:
+        """A run from its log, with its metrics computed. ``log`` holds the arrays by the names
+        :meth:`aanexo._core.Simulation.log` gives them (``lam``, ``assist`` for ``flags``, …;
+        ``lambdas``, ``alphas``, ``assists`` and ``tau_human`` may be missing); ``emg_raw`` is
+        channel 0's sEMG at ``emg_fs``."""
+        r = cls(
+            scenario=scenario,
+            t=log["t"],
+            q=log["q"],
+            qd=log["qd"],
+            q_d=log["q_d"],
+            qd_d=log["qd_d"],
+            tau=log["tau"],
+            alpha=log["alpha"],
+            lam=log["lam"],
+            flags=log["assist"],
+            emg_quality=log["emg_quality"],
+            calibrating=log["calibrating"],
+            fis_flags=log["fis_flags"],
+            emg_fs=emg_fs,
+            emg_raw=emg_raw,
+            emg_filtered=log["emg_filtered"],
+            wall_time_s=wall_time_s,
+            aan_joint=aan_joint,
+            emg_rails=emg_rails,
+            adapted_joints=list(adapted_joints),
+            lambdas=log.get("lambdas"),
+            alphas=log.get("alphas"),
+            assists=log.get("assists"),
+            tau_human=log.get("tau_human"),
+        )
+        r.compute_metrics()
+        return r
 
     @property
     def e(self) -> np.ndarray:
@@ -240,314 +284,13 @@ def chattering_index(tau: np.ndarray, fs: float) -> np.ndarray:
     return np.sqrt(((tau - low) ** 2).mean(axis=0))
 
 
-def plant_model(sc: Scenario, controller: Model) -> Model:
-    """The simulated robot: SPEC §4's uncertainty applied to the plant model."""
-    m = sc.raw["model"]
-    base = load_model(sc.path(m["plant"])) if m["plant"] else controller
-    rho = float(m["rho"])
-    n = base.dof
-    if m["uncertainty"] == "none":
-        plant = base
-    elif m["uncertainty"] == "scaled":
-        # The estimate is 20 % high: the real masses and inertias are the model's over 1 + ρ.
-        plant = base.scaled_inertia(1.0 + rho)
-    elif m["uncertainty"] == "random":
-        rng = np.random.default_rng(m["seed"])
-        plant = base.scaled(rng.uniform(1 - rho, 1 + rho, n), rng.uniform(1 - rho, 1 + rho, n))
-    else:  # "parameters": every link's mass, COM and inertia on its own (Model.perturbed)
-        try:
-            plant = base.perturbed(rho, np.random.default_rng(m["seed"]))
-        except ValueError as err:
-            raise ScenarioError(f"{sc.source}: model: {err}") from None
-    return with_limbs(sc, plant)
-
-
-def with_limbs(sc: Scenario, plant: Model) -> Model:
-    """The plant carrying the human's limb segments (``[human] limbs``) as point masses; the
-    controller does not know them (an unmodelled load)."""
-    for k, limb in enumerate(sc.raw.get("human", {}).get("limbs", [])):
-        where = f"{sc.source}: human.limbs[{k}]"
-        if not isinstance(limb, dict) or set(limb) - {"link", "mass", "com"}:
-            raise ScenarioError(f"{where}: expected {{ link, mass, com }}")
-        try:
-            com = [float(c) for c in limb.get("com", [0.0, 0.0, 0.0])]
-            plant = plant.with_point_mass(int(limb["link"]) - 1, float(limb["mass"]), com)
-        except (KeyError, TypeError, ValueError) as err:
-            raise ScenarioError(f"{where}: {err}") from None
-    return plant
-
-
-def muscle_effort(sc: Scenario, fs: float, rails=None) -> MuscleEffort:
-    """The scenario's sEMG pipeline at ``fs``: its band, window, calibration, noise floor, and
-    the amplifier's rails (the scenario's, or ``rails`` the recording's format states)."""
-    e = sc.raw["emg"]
-    return MuscleEffort(
-        fs,
-        band=tuple(e["band"]),
-        window_s=e["window_s"],
-        calibration_s=e["calibration_s"],
-        rails=tuple(e["rails"]) if e["rails"] else rails,
-        noise_floor=float(e["noise_floor"]),
-    )
-
-
-def emg_recording(sc: Scenario, duration: float, trajectory: Trajectory, whole: bool = False):
-    """The scenario's sEMG: a synthetic subject (``emg.muscles``: one channel per muscle) or
-    a recording — its ``emg.channel`` alone, or every channel with ``whole``."""
-    e = sc.raw["emg"]
-    src = e["source"]
-    if src.startswith("synthetic:"):
-        try:
-            subject = int(src.split(":", 1)[1])
-        except ValueError:
-            raise ScenarioError(
-                f"{sc.source}: emg.source: expected synthetic:N, got {src}"
-            ) from None
-        try:
-            return synthetic(
-                subject,
-                duration,
-                fs=float(e["fs"]),
-                seed=e["seed"],
-                trajectory=trajectory,
-                muscles=list(e["muscles"]) or None,
-            )
-        except ValueError as err:
-            raise ScenarioError(f"{sc.source}: emg: {err}") from None
-    try:
-        return load(sc.path(src), channel=None if whole else e["channel"])
-    except RecordingError as err:
-        raise ScenarioError(f"{sc.source}: emg.source: {err}") from None
-
-
-def multi_channel(sc: Scenario) -> bool:
-    """Whether the scenario needs the multi-joint controller: several ``[[aan]]``, or a joint's
-    own channel list, or a synthetic subject with several muscles."""
-    units = sc.aan_units
-    named = any(u["channels"] or u["agonist"] or u["antagonist"] for u in units)
-    return len(units) > 1 or named or bool(sc.has_emg and sc.raw["emg"]["muscles"])
-
-
-@dataclass
-class Wiring:
-    """Which recording channels feed the pipelines, and each adapted joint's channels in them."""
-
-    columns: list[int]  # recording column of each pipeline
-    units: list[tuple]  # the controller's unit tuples (see _core.Controller.multi)
-    specs: list  # the channel (label or index) each pipeline was first named by
-
-
-def wiring(sc: Scenario, rec, fises: list, n: int) -> Wiring:
-    """The scenario's adapted joints wired to the recording's channels (labels or indices)."""
-    columns: list[int] = []
-    specs: list = []
-
-    def pipe(spec, where: str) -> int:
-        try:
-            col = rec.channel_index(spec)
-        except RecordingError as err:
-            raise ScenarioError(f"{sc.source}: {where}: {err}") from None
-        if col not in columns:
-            columns.append(col)
-            specs.append(spec)
-        return columns.index(col)
-
-    default = sc.raw["emg"]["channel"]
-    units = []
-    for k, (u, fis) in enumerate(zip(sc.aan_units, fises, strict=True)):
-        where = f"aan[{k}]"
-        j = u["joint"] - 1
-        if not 0 <= j < n:
-            raise ScenarioError(f"{sc.source}: {where}.joint: must be in 1..{n}, got {u['joint']}")
-        own = list(u["channels"])
-        ag = [pipe(c, f"{where}.agonist") for c in u["agonist"]]
-        an = [pipe(c, f"{where}.antagonist") for c in u["antagonist"]]
-        chans = [pipe(c, f"{where}.channels") for c in own]
-        for c in ag + an:
-            if c not in chans:
-                chans.append(c)
-        if not chans:
-            chans = [pipe(0 if default is None else default, f"{where} (emg.channel)")]
-        local = {c: i for i, c in enumerate(chans)}
-        weights = [float(w) for w in u["weights"]]
-        if u["combine"] == "weighted" and len(weights) != len(chans):
-            raise ScenarioError(
-                f"{sc.source}: {where}.weights: expected {len(chans)} (one per channel), got "
-                f"{len(weights)}"
-            )
-        units.append(
-            (
-                j,
-                u["output"] - 1,
-                fis,
-                chans,
-                u["combine"],
-                weights,
-                [local[c] for c in ag],
-                [local[c] for c in an],
-                float(u["blend"]),
-            )
-        )
-    return Wiring(columns, units, specs)
-
-
-@dataclass
-class Built:
-    """What a scenario turns into: the Rust controller and simulation, and their inputs."""
-
-    controller: _core.Controller
-    simulation: _core.Simulation
-    plant: Model
-    disturbances: list
-    human: list[tuple[int, float]]
-    emg: np.ndarray
-    emg_fs: float
-    aan_joint: int
-    dt: float
-    trajectory: Trajectory
-    model: Model
-    emg_rails: tuple[float, float] | None = None
-    #: Every channel's sEMG, ``(samples, channels)`` (``emg`` is channel 0's).
-    emg_all: np.ndarray | None = None
-    #: The multi-joint wiring (None for the paper's one channel).
-    wiring: Wiring | None = None
-
-
-def build(sc: Scenario) -> Built:
-    """The Rust controller and simulation for a scenario, and the sEMG replayed."""
-    return build_with_plant(sc, None)
-
-
-def build_with_plant(sc: Scenario, plant: Model | None) -> Built:
-    """As :func:`build`, with the simulated robot given instead of derived from ``[model]``."""
-    controller_model = load_model(sc.path(sc.raw["model"]["controller"]))
-    n = controller_model.dof
-    if plant is None:
-        plant = plant_model(sc, controller_model)
-    tr = sc.raw["trajectory"]
-    way = np.deg2rad(np.asarray(tr["waypoints_deg"], dtype=float))
-    if way.ndim != 2 or way.shape[1] != n:
-        raise ScenarioError(
-            f"{sc.source}: trajectory.waypoints_deg: expected rows of {n} angles, "
-            f"got {tr['waypoints_deg']}"
-        )
-    try:
-        traj = Trajectory(
-            way,
-            sc.vector("trajectory", "v_max", n),
-            sc.vector("trajectory", "a_max", n),
-            tr["dwell"],
-            tr["repeats"],
-        )
-    except ValueError as err:
-        raise ScenarioError(f"{sc.source}: trajectory: {err}") from None
-    c = sc.raw["controller"]
-    smc = (
-        sc.vector("controller", "eta", n).tolist(),
-        sc.vector("controller", "theta", n).tolist(),
-        float(c["rho"]),
-        sc.vector("controller", "disturbance_bound", n).tolist(),
-    )
-    lam = sc.vector("controller", "lambda", n).tolist()
-    emg = np.zeros((0, 1))
-    emg_fs = 0.0
-    efforts: list = []
-    file_rails: list = [None]
-    fises = [load_fis(sc.path(u["fis"])) for u in sc.aan_units]
-    multi = multi_channel(sc)
-    wired = None
-    if sc.has_emg:
-        rec = emg_recording(sc, sc.duration, traj, whole=multi)
-        emg_fs = rec.fs
-        if multi:
-            wired = wiring(sc, rec, fises, n)
-            columns = wired.columns or [0]
-        else:
-            columns = [0]
-        emg = rec.samples[:, columns].astype(float)
-        file_rails = [rec.rails_of(c) for c in columns]
-        try:
-            efforts = [muscle_effort(sc, emg_fs, r).pipeline() for r in file_rails]
-        except ValueError as err:
-            raise ScenarioError(f"{sc.source}: emg: {err}") from None
-    units = sc.aan_units
-    joint = units[0]["joint"] - 1 if units else 3
-    if not 0 <= joint < n:
-        raise ScenarioError(f"{sc.source}: aan.joint: must be in 1..{n}, got {joint + 1}")
-    try:
-        stale = float(sc.raw["emg"]["stale_s"]) if sc.has_emg else 0.05
-        if multi:
-            ctrl = _core.Controller.multi(
-                controller_model, traj, smc, lam, wired.units, efforts, stale
-            )
-        else:
-            fis = fises[0] if fises else None
-            output = units[0]["output"] - 1 if units else 0
-            effort = efforts[0] if efforts else None
-            ctrl = _core.Controller(
-                controller_model, traj, smc, lam, joint, output, fis, effort, stale
-            )
-        dist = [
-            (d["joint"] - 1, float(d["amplitude"]), float(d["period"]), float(d["phase"]))
-            for d in sc.raw.get("disturbance", [])
-        ]
-        human = human_torques(sc)
-        dt = 1.0 / float(c["rate_hz"])
-        simulation = _core.Simulation(
-            ctrl,
-            plant,
-            dist,
-            human,
-            dt,
-            sc.raw["integrator"]["substeps"],
-            sc.duration,
-            emg.ravel().tolist(),
-            emg_fs,
-        )
-    except ValueError as err:
-        raise ScenarioError(f"{sc.source}: {err}") from None
-    return Built(
-        ctrl,
-        simulation,
-        plant,
-        dist,
-        human,
-        emg[:, 0] if len(emg) else np.zeros(0),
-        emg_fs,
-        joint,
-        dt,
-        traj,
-        controller_model,
-        file_rails[0],
-        emg,
-        wired,
-    )
-
-
-def human_torques(sc: Scenario) -> list[tuple[int, float]]:
-    """``[human]`` as ``[(0-based joint, gain)]``: ``joints``/``gains``, or ``joint``/``gain``."""
-    h = sc.raw.get("human")
-    if not h:
-        return []
-    joints, gains = h.get("joints", []), h.get("gains", [])
-    if joints or gains:
-        if len(joints) != len(gains):
-            raise ScenarioError(
-                f"{sc.source}: human: joints and gains: one gain per joint, got "
-                f"{len(joints)} and {len(gains)}"
-            )
-        return [(int(j) - 1, float(g)) for j, g in zip(joints, gains, strict=True)]
-    gain = h.get("gain", 0.0)
-    return [(h.get("joint", 4) - 1, float(gain))] if gain != 0 else []
-
-
 def simulate(scenario: Scenario | str, progress: Callable[[float], None] | None = None) -> Result:
     """Run a scenario (a :class:`Scenario`, a bundled name or a path). ``progress`` is called
     with the fraction done as the run goes."""
     sc = scenario if isinstance(scenario, Scenario) else Scenario.load(scenario)
     t0 = time.perf_counter()
     b = build(sc)
-    sim, emg, emg_fs, joint = b.simulation, b.emg, b.emg_fs, b.aan_joint
+    sim = b.simulation
     chunk = max(1, sim.ticks // 50)
     while sim.done < sim.ticks:
         sim.advance(chunk)
@@ -555,34 +298,16 @@ def simulate(scenario: Scenario | str, progress: Callable[[float], None] | None 
             progress(sim.done / sim.ticks)
     wall = time.perf_counter() - t0
     log = sim.log()
-    r = Result(
+    return Result.from_log(
         sc,
-        log["t"],
-        log["q"],
-        log["qd"],
-        log["q_d"],
-        log["qd_d"],
-        log["tau"],
-        log["alpha"],
-        log["lam"],
-        log["assist"],
-        log["emg_quality"],
-        log["calibrating"],
-        log["fis_flags"],
-        emg_fs,
-        emg[: len(log["emg_filtered"])],
-        log["emg_filtered"],
-        wall,
-        joint,
+        log,
+        emg_fs=b.emg_fs,
+        emg_raw=b.emg[: len(log["emg_filtered"])],
+        wall_time_s=wall,
+        aan_joint=b.aan_joint,
+        adapted_joints=b.controller.adapted_joints,
         emg_rails=b.emg_rails,
-        adapted_joints=list(b.controller.adapted_joints),
-        lambdas=log["lambdas"],
-        alphas=log["alphas"],
-        assists=log["assists"],
-        tau_human=log["tau_human"],
     )
-    r.compute_metrics()
-    return r
 
 
 def progress_bar(label: str, stream=sys.stderr) -> Callable[[float], None]:
