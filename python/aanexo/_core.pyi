@@ -283,7 +283,7 @@ class SimMotors:
     def __init__(
         self,
         plant: Model,
-        disturbances: list[tuple[int, float, float, float]],
+        disturbances: list[DisturbanceSettings],
         motors: list[MotorConfig],
         q0: list[float],
     ) -> None: ...

@@ -52,8 +52,8 @@ class Built:
     controller: _core.Controller
     simulation: _core.Simulation
     plant: Model
-    #: ``(joint 0-based, amplitude, period, phase)`` each, as ``_core.SimMotors`` takes them.
-    disturbances: list[tuple[int, float, float, float]]
+    #: The plant's disturbances by name: ``{"joint": 0-based, "amplitude", "period", "phase"}``.
+    disturbances: list[dict[str, Any]]
     #: The human's torque by name: ``{"joint": 0-based, "gain": N·m}`` each.
     human: list[dict[str, Any]]
     #: Channel 0's sEMG (``emg_all`` has every pipeline's channel).
@@ -152,7 +152,7 @@ def build(sc: Scenario, plant: Model | None = None) -> Built:
         controller=ctrl,
         simulation=simulation,
         plant=plant,
-        disturbances=[(d["joint"], d["amplitude"], d["period"], d["phase"]) for d in dist],
+        disturbances=dist,
         human=human,
         emg=emg[:, 0] if len(emg) else np.zeros(0),
         emg_fs=emg_fs,

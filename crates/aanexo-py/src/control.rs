@@ -270,7 +270,7 @@ fn law(model: &PyModel, smc: SmcArgs<'_>) -> PyResult<SlidingMode> {
 /// `amplitude` N·m, `period` s, `phase` rad.
 #[derive(FromPyObject)]
 #[pyo3(from_item_all)]
-struct DisturbanceArgs {
+pub(crate) struct DisturbanceArgs {
     joint: usize,
     amplitude: f64,
     period: f64,
@@ -304,19 +304,6 @@ impl From<HumanArgs> for HumanTorque {
             gain: h.gain,
         }
     }
-}
-
-/// `[(joint, amplitude, period, phase)]` as the plant's disturbances (how `SimMotors` takes
-/// them; `Simulation` takes them by name).
-pub(crate) fn disturbance_list(v: Vec<(usize, f64, f64, f64)>) -> Vec<Disturbance> {
-    v.into_iter()
-        .map(|(joint, amplitude, period, phase)| Disturbance {
-            joint,
-            amplitude,
-            period,
-            phase,
-        })
-        .collect()
 }
 
 /// A closed-loop simulation (aanexo-core `sim::ClosedLoop`), run in chunks of ticks.

@@ -6,7 +6,7 @@
 //! settings and the schedule are each a mapping whose keys are the Rust fields' names (a key
 //! missing or of the wrong type is a `TypeError`/`KeyError` naming it).
 
-use super::{disturbance_list, PyController, PyModel};
+use super::{DisturbanceArgs, PyController, PyModel};
 use aanexo_core::hw::rmd::{self, Reply};
 use aanexo_core::hw::runtime::row_names;
 use aanexo_core::hw::supervisor::{start_problems, Probe};
@@ -426,12 +426,13 @@ impl PySimMotors {
     #[new]
     fn new(
         plant: PyRef<'_, PyModel>,
-        disturbances: Vec<(usize, f64, f64, f64)>,
+        disturbances: Vec<DisturbanceArgs>,
         motors_: Vec<MotorArgs>,
         q0: Vec<f64>,
     ) -> PyResult<Self> {
-        let plant = Plant::new(plant.model.clone(), disturbance_list(disturbances), vec![])
-            .map_err(PyValueError::new_err)?;
+        let disturbances = disturbances.into_iter().map(Into::into).collect();
+        let plant =
+            Plant::new(plant.model.clone(), disturbances, vec![]).map_err(PyValueError::new_err)?;
         let inner = SimMotors::new(plant, motors(motors_), &q0).map_err(PyValueError::new_err)?;
         Ok(PySimMotors { inner })
     }

@@ -14,7 +14,7 @@ mod fuzzy;
 mod hw;
 mod model;
 
-use control::{disturbance_list, PyController, PySimulation, PyTrajectory};
+use control::{DisturbanceArgs, PyController, PySimulation, PyTrajectory};
 use emg::PyEffort;
 use fuzzy::PyFis;
 use model::PyModel;
