@@ -50,8 +50,8 @@ def test_rk4_loop_matches_solve_ivp():
 
     def disturbance(t):
         d = np.zeros(n)
-        for joint, amp, period, phase in dist:
-            d[joint] += amp * np.sin(2 * np.pi * t / period + phase)
+        for x in dist:
+            d[x["joint"]] += x["amplitude"] * np.sin(2 * np.pi * t / x["period"] + x["phase"])
         return d
 
     x = np.concatenate([ours.q[0], ours.qd[0]])

@@ -854,12 +854,12 @@ class Session:
                 self.logw.event(summary.duration_s, "summary", " | ".join(summary.lines()))
                 self.logw.close()
                 summary.log_error = self.logw.error or ""
+            if self.writer is not None:
+                self.writer.close()  # what was said before the summary (or the error) is out
         summary.events = self.events
         if self.logw is not None:
             summary.log = str(self.log_path)
             summary.emg_samples = self.logw.counts["emg_samples"]
-        if self.writer is not None:
-            self.writer.close()
         return summary
 
     def _loop_setup(self) -> list[str]:

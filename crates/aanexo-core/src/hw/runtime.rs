@@ -633,9 +633,14 @@ impl Runtime {
         if let Some(m) = self.frozen.iter().position(|&k| k >= FROZEN_READINGS) {
             self.sup.fault(Cause::EncoderFrozen(m));
         }
-        // A motor that answers everything but the fine angle is lost all the same.
+        let mut late_replies = 0;
+        let watchdog = self.cfg.safety.watchdog_s;
         let fine_period = self.cfg.schedule.fine_every as f64 * dt;
         for m in 0..self.dof() {
+            let p = self.pending_since[m];
+            self.silent[m] = if p.is_nan() { 0.0 } else { now - p };
+            // Every reply to the last tick's requests should be in by now (one tick of delay).
+            late_replies += (self.outstanding[m] > 0) as u32;
             let j = self.cfg.motors[m].joint;
             if let (Some(q), Some(q0)) = (self.fresh[m], self.start_pose[j]) {
                 self.start_pose[j] = None;
@@ -643,18 +648,15 @@ impl Runtime {
                     self.sup.fault(Cause::PoseMoved(j));
                 }
             }
+            // A motor that answers everything but the fine angle is lost all the same (a
+            // motor that answers nothing is the watchdog's).
             if self.fresh[m].is_some() {
                 self.last_fine_now[m] = now;
-            } else if now - self.last_fine_now[m] > fine_period + self.cfg.safety.watchdog_s {
+            } else if now - self.last_fine_now[m] > fine_period + watchdog
+                && self.silent[m] <= watchdog
+            {
                 self.sup.fault(Cause::NoFineAngle(m));
             }
-        }
-        let mut late_replies = 0;
-        for m in 0..self.dof() {
-            let p = self.pending_since[m];
-            self.silent[m] = if p.is_nan() { 0.0 } else { now - p };
-            // Every reply to the last tick's requests should be in by now (one tick of delay).
-            late_replies += (self.outstanding[m] > 0) as u32;
             let (q, v) = self.est[m].step(self.fresh[m]);
             let j = self.cfg.motors[m].joint;
             self.q[j] = q;
