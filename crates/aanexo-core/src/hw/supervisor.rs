@@ -1172,12 +1172,6 @@ mod tests {
                 for j in 0..2 {
                     // Never faster than the lowering speed once the first deceleration is done
                     // (the arm starts at 0.2 rad/s, under it), with a margin for the law's lag.
-                    if std::env::var("DUMP").is_ok() && k % 25 == 0 {
-                        eprintln!(
-                            "{model_error} {t:.3} j{j} q {:.4} qd {:.4} tau {:.3} {phase:?}",
-                            q[j], qd[j], tau[j]
-                        );
-                    }
                     // Right after the switch the law takes up the chattering torque and, with
                     // the model's gravity 30 % off, the limb sags until the integral has it.
                     let bound = if *t < rows[first_stop].0 + 0.5 {
