@@ -2,7 +2,10 @@
 
 from __future__ import annotations
 
+import math
 import os
+import tomllib
+from importlib import resources
 from pathlib import Path
 
 
@@ -20,3 +23,40 @@ def read_text(path: str | os.PathLike, error: type[Exception], what: str) -> str
         raise error(f"{p}: not a text file") from None
     except OSError as e:
         raise error(f"{p}: cannot read ({e.strerror})") from None
+
+
+def read_toml(
+    path: str | os.PathLike,
+    bundled: tuple[str, ...],
+    folder: str,
+    error: type[Exception],
+    what: str,
+) -> tuple[str, str]:
+    """``(text, source)`` of a ``.toml`` file, or of a file bundled in ``aanexo/data/FOLDER``
+    by one of the ``bundled`` names; ``error`` in one line naming the file otherwise."""
+    if str(path) in bundled:
+        res = resources.files("aanexo.data").joinpath(folder, f"{path}.toml")
+        return res.read_text("utf-8"), str(path)
+    p = Path(path)
+    if p.suffix.lower() != ".toml":
+        raise error(f"{p}: expected a .toml {what}")
+    return read_text(p, error, f"a {what}"), str(p)
+
+
+def parse_toml(text: str, source: str, error: type[Exception]) -> dict:
+    """The TOML document, or ``error("SOURCE: invalid TOML: why")``."""
+    try:
+        return tomllib.loads(text)
+    except tomllib.TOMLDecodeError as e:
+        raise error(f"{source}: invalid TOML: {e}") from None
+
+
+def finite(v, where: str, error: type[Exception]) -> float:
+    """``v`` as a finite float (a TOML integer may be too large for one), or ``error``."""
+    try:
+        x = float(v)
+    except OverflowError:
+        x = math.inf
+    if not math.isfinite(x):
+        raise error(f"{where}: must be finite, got {v}")
+    return x

@@ -16,10 +16,9 @@ import re
 import tomllib
 from dataclasses import dataclass, field
 from importlib import resources
-from pathlib import Path
 from typing import Any
 
-from aanexo._files import read_text
+from aanexo._files import finite, parse_toml, read_toml
 from aanexo.runtime.errors import RigError
 
 
@@ -164,20 +163,12 @@ class Rig:
     @classmethod
     def load(cls, path: str | os.PathLike) -> Rig:
         """A rig file, or a bundled rig by name (``paper-x8``)."""
-        if str(path) in BUNDLED_RIGS:
-            res = resources.files("aanexo.data").joinpath("rigs", f"{path}.toml")
-            return cls.from_text(res.read_text("utf-8"), source=str(path))
-        p = Path(path)
-        if p.suffix.lower() != ".toml":
-            raise RigError(f"{p}: expected a .toml rig file")
-        return cls.from_text(read_text(p, RigError, "a rig file"), source=str(p))
+        text, source = read_toml(path, BUNDLED_RIGS, "rigs", RigError, "rig file")
+        return cls.from_text(text, source=source)
 
     @classmethod
     def from_text(cls, text: str, source: str = "<text>") -> Rig:
-        try:
-            data = tomllib.loads(text)
-        except tomllib.TOMLDecodeError as e:
-            raise RigError(f"{source}: invalid TOML: {e}") from None
+        data = parse_toml(text, source, RigError)
         rig = cls._parse(data, source)
         rig.text = text
         return rig
@@ -492,14 +483,7 @@ def _motor(m, where: str, table: dict, n_buses: int) -> Motor:
 
 
 def _finite(v, where: str) -> float:
-    """``v`` as a finite float (a TOML integer may be too large for one)."""
-    try:
-        x = float(v)
-    except OverflowError:
-        x = math.inf
-    if not math.isfinite(x):
-        raise RigError(f"{where}: must be finite, got {v}")
-    return x
+    return finite(v, where, RigError)
 
 
 def _range(lo: float, lo_in: bool, hi: float, hi_in: bool, unit: str) -> str:

@@ -22,15 +22,12 @@ from __future__ import annotations
 
 import math
 import os
-import tomllib
 from dataclasses import dataclass, field
-from importlib import resources
-from pathlib import Path
 from typing import Any
 
 import numpy as np
 
-from aanexo._files import read_text
+from aanexo._files import finite, parse_toml, read_toml
 from aanexo.runtime.errors import SubjectError
 
 BUNDLED_SUBJECTS = ("example",)
@@ -74,20 +71,12 @@ class Subject:
     @classmethod
     def load(cls, path: str | os.PathLike) -> Subject:
         """A subject file, or the bundled example by name (``example``)."""
-        if str(path) in BUNDLED_SUBJECTS:
-            res = resources.files("aanexo.data").joinpath("subjects", f"{path}.toml")
-            return cls.from_text(res.read_text("utf-8"), source=str(path))
-        p = Path(path)
-        if p.suffix.lower() != ".toml":
-            raise SubjectError(f"{p}: expected a .toml subject file")
-        return cls.from_text(read_text(p, SubjectError, "a subject file"), source=str(p))
+        text, source = read_toml(path, BUNDLED_SUBJECTS, "subjects", SubjectError, "subject file")
+        return cls.from_text(text, source=source)
 
     @classmethod
     def from_text(cls, text: str, source: str = "<text>") -> Subject:
-        try:
-            data = tomllib.loads(text)
-        except tomllib.TOMLDecodeError as e:
-            raise SubjectError(f"{source}: invalid TOML: {e}") from None
+        data = parse_toml(text, source, SubjectError)
         subject = _parse(data, source)
         subject.text = text
         return subject
@@ -241,13 +230,7 @@ def _parse(data: dict, src: str) -> Subject:
 def _number(v: Any, where: str) -> float:
     if isinstance(v, bool) or not isinstance(v, int | float):
         raise SubjectError(f"{where}: expected a number, got {type(v).__name__}")
-    try:
-        x = float(v)
-    except OverflowError:
-        x = math.inf
-    if not math.isfinite(x):
-        raise SubjectError(f"{where}: must be finite, got {v}")
-    return x
+    return finite(v, where, SubjectError)
 
 
 def _joint(entry: dict, where: str, k: int) -> SubjectJoint:
