@@ -80,6 +80,8 @@ pub struct SlidingMode {
     pub gain: Vec<f64>,
     /// The last sliding surface `Φ`.
     pub surface: Vec<f64>,
+    /// The model's gravity torque `g(q)` at the last command's pose.
+    pub gravity: Vec<f64>,
 }
 
 impl SlidingMode {
@@ -96,6 +98,7 @@ impl SlidingMode {
             tau: vec![0.0; n],
             gain: vec![0.0; n],
             surface: vec![0.0; n],
+            gravity: vec![0.0; n],
         })
     }
 
@@ -128,6 +131,7 @@ impl SlidingMode {
             self.qr_dd[i] = qdd_des[i] - lambda[i] * ed;
         }
         let (m, c, g) = controller_terms(&self.model, &mut self.data, q, qd);
+        self.gravity.copy_from_slice(g);
         let p = &self.params;
         for i in 0..n {
             let (mut a, mut b) = (0.0, 0.0);

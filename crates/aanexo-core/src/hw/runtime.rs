@@ -24,8 +24,7 @@ use super::schedule::Schedule;
 use super::supervisor::{Cause, Observation, SafetyConfig, State, Supervisor};
 use super::{Frame, MotorConfig};
 use crate::control::AanController;
-use crate::dynamics::{gravity, Data};
-use crate::model::{Limits, Model};
+use crate::model::Limits;
 
 /// The 0xA1 reply's 1° angle and the 0x92 angle may differ by this much (degrees) before the
 /// encoder is taken for frozen or slipping.
@@ -131,8 +130,6 @@ pub struct Runtime {
     motor_of_joint: Vec<usize>,
     est: Vec<JointEstimator>,
     sup: Supervisor,
-    model: Model,
-    data: Data,
     fresh: Vec<Option<f64>>,
     coarse_deg: Vec<f64>,
     iq_meas: Vec<i16>,
@@ -250,15 +247,12 @@ impl Runtime {
             dt,
         );
         let sup = Supervisor::new(cfg.safety.clone(), limits, tau_limit, slew, dt)?;
-        let data = Data::new(&model);
         Ok(Runtime {
             ctrl,
             lookup,
             motor_of_joint,
             est,
             sup,
-            model,
-            data,
             fresh: vec![None; n],
             coarse_deg: vec![f64::NAN; n],
             iq_meas: vec![0; n],
@@ -662,15 +656,17 @@ impl Runtime {
             self.q[j] = q;
             self.qd[j] = v;
         }
-        self.g
-            .copy_from_slice(gravity(&self.model, &mut self.data, &self.q, None));
         late_replies
     }
 
     /// The controller, then the supervisor: the torque the motors get, in `self.tau`.
     fn update(&mut self, t: f64, emg: &[f64], emg_t: &[f64], late: bool, stale: bool) -> State {
-        let out = self.ctrl.tick_timed(t, &self.q, &self.qd, emg, emg_t);
-        self.tau_ctrl.copy_from_slice(&out.tau);
+        let tau = &self.ctrl.tick_timed(t, &self.q, &self.qd, emg, emg_t).tau;
+        self.tau_ctrl.copy_from_slice(tau);
+        // g(q) at this pose, from the controller's own pass (the stop's law and, at the next
+        // tick, the frozen-angle check use it).
+        self.g.copy_from_slice(&self.ctrl.smc().gravity);
+        let out = &self.ctrl.out;
         if t >= self.nan_at {
             self.tau_ctrl[0] = f64::NAN;
         }
