@@ -13,19 +13,16 @@ from pathlib import Path
 import numpy as np
 
 from aanexo import __version__
-from aanexo.emg.recording import RecordingError
-from aanexo.fuzzy import FisError, flag_messages, load_fis
-from aanexo.model import BUNDLED, ModelError, load_model
-from aanexo.runtime.errors import RigError, SessionError
-from aanexo.scenario import ScenarioError
-from aanexo.study.spec import StudyError
-from aanexo.tables import TableError, read_csv_columns, write_csv
+from aanexo.errors import AanexoError
+from aanexo.fuzzy import flag_messages, load_fis
+from aanexo.model import BUNDLED, load_model
+from aanexo.tables import read_csv_columns, write_csv
 
 MODEL_HELP = f"a .toml or .urdf model file, or a bundled name ({', '.join(BUNDLED)})"
 FIS_HELP = "a MATLAB .fis file, or 'paper' (the paper's system, SPEC §6)"
 
 
-class UsageError(Exception):
+class UsageError(AanexoError):
     """A mistake in what the user asked for: reported in one line, exit status 2."""
 
 
@@ -474,17 +471,7 @@ def main(argv: list[str] | None = None) -> int:
     args = parser.parse_args(argv)  # argparse itself exits 2 on a bad command line
     try:
         return args.func(args)
-    except (
-        ModelError,
-        FisError,
-        TableError,
-        RecordingError,
-        ScenarioError,
-        UsageError,
-        RigError,
-        SessionError,
-        StudyError,
-    ) as e:
+    except AanexoError as e:
         print(f"aanexo: error: {e}", file=sys.stderr)
         return 2
     except KeyboardInterrupt:

@@ -18,6 +18,7 @@ from typing import Any
 import numpy as np
 
 from aanexo._files import read_text
+from aanexo.errors import AanexoError
 
 PAPER_SCENARIOS = ("paper-smc", "paper-aan-s1", "paper-aan-s2", "paper-aan-s3", "paper-aan-s4")
 #: The paper's future work: the shoulder and the elbow adapted, four muscles (docs/guide.md).
@@ -25,7 +26,7 @@ MULTI_JOINT_SCENARIOS = tuple(f"shoulder-elbow-s{k}" for k in range(1, 5))
 BUNDLED_SCENARIOS = PAPER_SCENARIOS + MULTI_JOINT_SCENARIOS
 
 
-class ScenarioError(ValueError):
+class ScenarioError(AanexoError):
     """A scenario that cannot be run: the message names the file and the key."""
 
 

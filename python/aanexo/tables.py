@@ -8,8 +8,10 @@ from pathlib import Path
 
 import numpy as np
 
+from aanexo.errors import AanexoError
 
-class TableError(ValueError):
+
+class TableError(AanexoError):
     """A CSV file that cannot be used: the message names the file, row and column."""
 
 

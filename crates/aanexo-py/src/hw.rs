@@ -20,7 +20,7 @@ use numpy::ndarray::Array2;
 use numpy::{IntoPyArray, PyArray1, PyArray2, PyArrayMethods, PyUntypedArrayMethods};
 use pyo3::exceptions::PyValueError;
 use pyo3::prelude::*;
-use pyo3::types::{PyByteArray, PyBytes};
+use pyo3::types::{PyByteArray, PyBytes, PyDict};
 
 const RECORD: usize = 12;
 const MAX_FRAMES: usize = 256;
@@ -691,6 +691,40 @@ fn schedule_load(
         .collect())
 }
 
+/// The rig file's defaults, in its units, from the one table in Rust ([`SafetyConfig::defaults`],
+/// [`RuntimeConfig::paper`]): `{"safety": {...}, "runtime": {...}}`. `rest_pose_deg` has no
+/// number for a default (the model's zero moved inside the soft limits) and is left out.
+#[pyfunction]
+fn rig_defaults(py: Python<'_>) -> PyResult<Bound<'_, PyDict>> {
+    let s = SafetyConfig::defaults();
+    let r = RuntimeConfig::paper();
+    // Unit conversions round-trip to the decimal the docs state (5° → rad → 5°, not 5.000…1).
+    let unit = |x: f64| (x * 1e9).round() / 1e9;
+    let safety = PyDict::new(py);
+    safety.set_item("watchdog_ms", unit(s.watchdog_s * 1e3))?;
+    safety.set_item("comm_loss_ms", s.comm_loss_ms)?;
+    safety.set_item("stop_ramp_s", unit(s.stop_ramp_s))?;
+    safety.set_item("soft_margin_deg", unit(s.soft_margin.to_degrees()))?;
+    safety.set_item(
+        "max_following_error_deg",
+        unit(s.max_following_error.to_degrees()),
+    )?;
+    safety.set_item("overrun_streak", s.overrun_streak)?;
+    safety.set_item("hold_kp", unit(s.hold_kp))?;
+    safety.set_item("hold_kd", unit(s.hold_kd))?;
+    safety.set_item("lower_speed_dps", unit(s.lower_speed.to_degrees()))?;
+    safety.set_item("torque_slew_ms", unit(s.torque_slew_s * 1e3))?;
+    let runtime = PyDict::new(py);
+    runtime.set_item("rate_hz", r.schedule.rate_hz)?;
+    runtime.set_item("fine_every", r.schedule.fine_every)?;
+    runtime.set_item("status_every", r.schedule.status_every)?;
+    runtime.set_item("velocity_bandwidth_hz", r.velocity_bandwidth_hz)?;
+    let out = PyDict::new(py);
+    out.set_item("safety", safety)?;
+    out.set_item("runtime", runtime)?;
+    Ok(out)
+}
+
 pub fn register(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_class::<PyRuntime>()?;
     m.add_class::<PySimMotors>()?;
@@ -700,6 +734,7 @@ pub fn register(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_function(wrap_pyfunction!(rmd_decode, m)?)?;
     m.add_function(wrap_pyfunction!(rmd_error_names, m)?)?;
     m.add_function(wrap_pyfunction!(schedule_load, m)?)?;
+    m.add_function(wrap_pyfunction!(rig_defaults, m)?)?;
     m.add("RUNTIME_FRAME_RECORD", RECORD)?;
     Ok(())
 }

@@ -21,15 +21,23 @@ use model::PyModel;
 
 create_exception!(
     _core,
-    FisError,
+    AanexoError,
     PyValueError,
+    "The base of every user-facing aanexo error: the command line prints its one-line message \
+     and exits with status 2."
+);
+
+create_exception!(
+    _core,
+    FisError,
+    AanexoError,
     "A fuzzy system or .fis file that cannot be used; the message names the line or part."
 );
 
 create_exception!(
     _core,
     ModelError,
-    PyValueError,
+    AanexoError,
     "A model file or description that cannot be used; the message names the field."
 );
 
@@ -176,6 +184,7 @@ fn _core(m: &Bound<'_, PyModule>) -> PyResult<()> {
     }
     m.add_class::<PyModel>()?;
     m.add_class::<PyFis>()?;
+    m.add("AanexoError", m.py().get_type::<AanexoError>())?;
     m.add("ModelError", m.py().get_type::<ModelError>())?;
     m.add("FisError", m.py().get_type::<FisError>())?;
     m.add("PAPER_FIS", aanexo_core::fuzzy::PAPER_FIS)?;

@@ -10,8 +10,10 @@ from pathlib import Path
 
 import numpy as np
 
+from aanexo.errors import AanexoError
 
-class RecordingError(ValueError):
+
+class RecordingError(AanexoError):
     """A recording that cannot be loaded: the message names the file and what is wrong."""
 
 

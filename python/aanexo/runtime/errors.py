@@ -1,11 +1,13 @@
 """The runtime's user-facing errors (one line each, exit status 2 from the command line)."""
 
+from aanexo.errors import AanexoError
 
-class RigError(ValueError):
+
+class RigError(AanexoError):
     """A rig file that cannot be used: the message names the file and the field."""
 
 
-class SessionError(ValueError):
+class SessionError(AanexoError):
     """A session that must not start: one line per problem; no torque was sent."""
 
 

@@ -18,6 +18,7 @@ from dataclasses import dataclass, field
 from importlib import resources
 from typing import Any
 
+from aanexo import _core
 from aanexo._files import finite, parse_toml, read_toml
 from aanexo.runtime.errors import RigError
 
@@ -47,27 +48,13 @@ KT_TOLERANCE = 0.10
 #: Without a model name: the largest rated torque (N*m) and the range of Kt (N*m/A) accepted.
 MAX_RATED_TORQUE = 100.0
 KT_RANGE = (0.05, 50.0)
-SAFETY_DEFAULTS: dict[str, float] = {
-    "watchdog_ms": 20,
-    "comm_loss_ms": 50,
-    "stop_ramp_s": 1.0,
-    "soft_margin_deg": 5.0,
-    "max_following_error_deg": 15.0,
-    "overrun_streak": 25,
-    "hold_kp": 20.0,
-    "hold_kd": 2.0,
-    "lower_speed_dps": 15.0,
-    "torque_slew_ms": 50.0,
-}
+#: The rig file's defaults, from the one table in Rust (``SafetyConfig::defaults``,
+#: ``RuntimeConfig::paper``); docs/runtime.md lists them.
+SAFETY_DEFAULTS: dict[str, float] = _core.rig_defaults()["safety"]
 #: ``[safety]`` keys without a number for a default: ``rest_pose_deg`` (one angle a joint; by
 #: default the model's zero, moved inside the soft limits: see :meth:`Rig.safety_config`).
 SAFETY_LISTS = ("rest_pose_deg",)
-RUNTIME_DEFAULTS: dict[str, float] = {
-    "rate_hz": 250.0,
-    "fine_every": 1,
-    "status_every": 4,
-    "velocity_bandwidth_hz": 25.0,
-}
+RUNTIME_DEFAULTS: dict[str, float] = _core.rig_defaults()["runtime"]
 INTEGER_KEYS = {"comm_loss_ms", "overrun_streak", "fine_every", "status_every"}
 #: Fixed bounds: key -> (low, low included, high, high included). Bounds in ticks are in
 #: :meth:`Rig.check_rate` (the rate may come from ``aanexo run --rate``).

@@ -20,10 +20,11 @@ from typing import Any
 import numpy as np
 
 from aanexo._files import read_text
+from aanexo.errors import AanexoError
 from aanexo.scenario import BUNDLED_SCENARIOS, Scenario, ScenarioError
 
 
-class StudyError(ValueError):
+class StudyError(AanexoError):
     """A study that cannot run: the message names the file and the axis or key."""
 
 
