@@ -58,6 +58,38 @@ pub struct Limits {
     pub effort: f64,
 }
 
+/// The joint's own dynamics besides the rigid bodies: viscous friction `fv·q̇` (N·m·s/rad),
+/// Coulomb friction `fc·tanh(q̇/ε)` (N·m, smoothed over [`COULOMB_EPSILON`]) and the armature
+/// `Ia·q̈` (kg·m², the rotor's inertia seen through the gear, added to `M`'s diagonal).
+/// All zero by default (the paper's model); all non-negative.
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
+pub struct JointDynamics {
+    pub viscous: f64,
+    pub coulomb: f64,
+    pub armature: f64,
+}
+
+/// The velocity (rad/s) over which Coulomb friction turns from `−fc` to `+fc` (`tanh(q̇/ε)`).
+pub const COULOMB_EPSILON: f64 = 0.01;
+
+impl JointDynamics {
+    /// The friction torque at joint velocity `qd`: `fv·q̇ + fc·tanh(q̇/ε)`.
+    #[inline]
+    pub fn friction(&self, qd: f64) -> f64 {
+        self.viscous * qd + self.coulomb * (qd / COULOMB_EPSILON).tanh()
+    }
+
+    /// `[q̇, tanh(q̇/ε), q̈]`: the regressor row of `[fv, fc, Ia]`.
+    #[inline]
+    pub fn regressor(qd: f64, qdd: f64) -> [f64; 3] {
+        [qd, (qd / COULOMB_EPSILON).tanh(), qdd]
+    }
+
+    pub fn is_zero(&self) -> bool {
+        self.viscous == 0.0 && self.coulomb == 0.0 && self.armature == 0.0
+    }
+}
+
 /// How a joint is placed relative to its parent, as the user stated it.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub enum Placement {
@@ -101,6 +133,8 @@ pub struct Link {
     /// Rotational inertia about the centre of mass; validated symmetric positive-definite.
     pub inertia: M3,
     pub limits: Limits,
+    /// Friction and armature of the joint that moves this link.
+    pub joint_dynamics: JointDynamics,
 }
 
 impl Link {
@@ -135,6 +169,10 @@ pub struct Model {
     pub(crate) body: Vec<BodyInertia>,
     /// Link inertia about the link frame's origin (RNEA's `G_i`).
     pub(crate) spatial_inertia: Vec<Inertia>,
+    /// Friction and armature per joint (copied from the links, for the algorithms).
+    pub(crate) joint_dynamics: Vec<JointDynamics>,
+    /// Link `i`'s canonical frame from its stated frame.
+    pub(crate) body_frame: Vec<Pose>,
     pub(crate) tool: Pose,
     warnings: Vec<String>,
 }
@@ -183,7 +221,8 @@ impl Model {
                 return err("model.tool: xyz and rpy must be finite");
             }
         }
-        let (joint_origin, joint_sign, body, tool) = compile(&links, tool_origin);
+        let (joint_origin, joint_sign, body, tool, body_frame) = compile(&links, tool_origin);
+        let joint_dynamics = links.iter().map(|l| l.joint_dynamics).collect();
         let spatial_inertia = body.iter().map(|b| b.about_origin()).collect();
         Ok(Model {
             name: name.into(),
@@ -195,6 +234,8 @@ impl Model {
             joint_sign,
             body,
             spatial_inertia,
+            joint_dynamics,
+            body_frame,
             tool,
             warnings,
         })
@@ -234,6 +275,86 @@ impl Model {
     /// Link `i`'s inertia in the canonical link frame.
     pub fn body_inertia(&self, i: usize) -> BodyInertia {
         self.body[i]
+    }
+
+    /// Friction and armature of joint `i`.
+    pub fn joint_dynamics(&self, i: usize) -> JointDynamics {
+        self.joint_dynamics[i]
+    }
+
+    /// Whether any joint has friction or armature.
+    pub fn has_joint_dynamics(&self) -> bool {
+        self.joint_dynamics.iter().any(|j| !j.is_zero())
+    }
+
+    /// The inertial parameters `π`, ten per body in joint order, `[m, m·cx, m·cy, m·cz, Ixx,
+    /// Ixy, Iyy, Ixz, Iyz, Izz]` with the inertia about the canonical link frame's origin, in
+    /// that frame (Pinocchio's `Inertia::toDynamicParameters`): `τ_rigid = Y(q, q̇, q̈) π`
+    /// ([`fn@crate::dynamics::regressor`]).
+    pub fn dynamic_parameters(&self) -> Vec<f64> {
+        self.spatial_inertia
+            .iter()
+            .flat_map(|g| g.to_parameters())
+            .collect()
+    }
+
+    /// The joint parameters, three per joint in joint order: `[fv, fc, Ia]`
+    /// ([`JointDynamics`]; their regressor row is [`JointDynamics::regressor`]).
+    pub fn joint_parameters(&self) -> Vec<f64> {
+        self.joint_dynamics
+            .iter()
+            .flat_map(|j| [j.viscous, j.coulomb, j.armature])
+            .collect()
+    }
+
+    /// The same model with other inertial parameters (`10n`, as [`Model::dynamic_parameters`])
+    /// and, if given, other joint parameters (`3n`, as [`Model::joint_parameters`]). Each body is
+    /// stated back in its link's own frame; the result is validated as any model is (mass > 0,
+    /// inertia positive-definite, friction ≥ 0).
+    pub fn with_parameters(&self, pi: &[f64], joint: Option<&[f64]>) -> Result<Model, ModelError> {
+        let n = self.dof();
+        if pi.len() != 10 * n {
+            return err(format!(
+                "dynamic parameters: expected {} (10 per body), got {}",
+                10 * n,
+                pi.len()
+            ));
+        }
+        if let Some(j) = joint {
+            if j.len() != 3 * n {
+                return err(format!(
+                    "joint parameters: expected {} (3 per joint), got {}",
+                    3 * n,
+                    j.len()
+                ));
+            }
+        }
+        if pi
+            .iter()
+            .chain(joint.unwrap_or(&[]))
+            .any(|v| !v.is_finite())
+        {
+            return err("parameters: must be finite numbers");
+        }
+        let mut links = self.links.clone();
+        for (i, l) in links.iter_mut().enumerate() {
+            let p: &[f64; 10] = pi[10 * i..10 * i + 10].try_into().expect("ten");
+            let at = format!("links[{i}] ({})", l.name);
+            let g = Inertia::from_parameters(p);
+            if g.m.is_nan() || g.m <= 0.0 {
+                return err(format!("{at}.mass: must be > 0 kg, got {}", g.m));
+            }
+            let body = BodyInertia::from_inertia(&g);
+            l.set_body(&body.transformed(&self.body_frame[i].inverse()));
+            if let Some(j) = joint {
+                l.joint_dynamics = JointDynamics {
+                    viscous: j[3 * i],
+                    coulomb: j[3 * i + 1],
+                    armature: j[3 * i + 2],
+                };
+            }
+        }
+        self.with_links(links)
     }
 
     /// A copy with link `i`'s mass multiplied by `mass[i]` and its rotational inertia by
@@ -331,7 +452,9 @@ fn rotation_z_to(k: V3) -> M3 {
     ]
 }
 
-type Compiled = (Vec<Pose>, Vec<f64>, Vec<BodyInertia>, Pose);
+/// Joint origins, signs, canonical bodies, the tool, and each link's canonical-from-stated
+/// transform (the frame change its COM and inertia went through).
+type Compiled = (Vec<Pose>, Vec<f64>, Vec<BodyInertia>, Pose, Vec<Pose>);
 
 /// Turn the stated chain into the canonical one (every joint about its frame's z).
 fn compile(links: &[Link], tool_origin: Option<(V3, V3)>) -> Compiled {
@@ -339,6 +462,7 @@ fn compile(links: &[Link], tool_origin: Option<(V3, V3)>) -> Compiled {
     let mut origins = Vec::with_capacity(n);
     let mut signs = Vec::with_capacity(n);
     let mut bodies = Vec::with_capacity(n);
+    let mut frames = Vec::with_capacity(n);
     // Transform from the previous canonical link frame to the frame the next placement is
     // stated in: DH's fixed part of the previous row, or the inverse of an axis-alignment.
     let mut carry = Pose::IDENTITY;
@@ -356,6 +480,7 @@ fn compile(links: &[Link], tool_origin: Option<(V3, V3)>) -> Compiled {
                 signs.push(sign);
                 let fixed = dh_fixed(a, alpha, d);
                 bodies.push(stated.transformed(&fixed));
+                frames.push(fixed);
                 carry = fixed;
             }
             Placement::Origin { xyz, rpy, axis } => {
@@ -372,6 +497,7 @@ fn compile(links: &[Link], tool_origin: Option<(V3, V3)>) -> Compiled {
                 signs.push(sign);
                 let back = align.inverse();
                 bodies.push(stated.transformed(&back));
+                frames.push(back);
                 carry = back;
             }
         }
@@ -380,7 +506,7 @@ fn compile(links: &[Link], tool_origin: Option<(V3, V3)>) -> Compiled {
         Some((xyz, rpy)) => carry.compose(&Pose::from_xyz_rpy(xyz, rpy)),
         None => carry,
     };
-    (origins, signs, bodies, tool)
+    (origins, signs, bodies, tool, frames)
 }
 
 fn normalized(v: V3) -> V3 {
@@ -474,6 +600,18 @@ fn validate_link(
     for (field, v) in [("velocity", lim.velocity), ("effort", lim.effort)] {
         if v.is_nan() || v <= 0.0 {
             return err(format!("{at}.limits.{field}: must be > 0, got {v}"));
+        }
+    }
+    let jd = &l.joint_dynamics;
+    for (field, v) in [
+        ("friction.viscous", jd.viscous),
+        ("friction.coulomb", jd.coulomb),
+        ("armature", jd.armature),
+    ] {
+        if !(v.is_finite() && v >= 0.0) {
+            return err(format!(
+                "{at}.{field}: must be a finite number >= 0, got {v}"
+            ));
         }
     }
     Ok(())

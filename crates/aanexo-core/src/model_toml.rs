@@ -1,7 +1,7 @@
 //! The TOML model format (see [`crate::model`] for the schema): reading with errors that name the
 //! field, and writing that reads back to the identical model.
 
-use crate::model::{err, Convention, Limits, Link, Model, ModelError, Placement};
+use crate::model::{err, Convention, JointDynamics, Limits, Link, Model, ModelError, Placement};
 use crate::spatial::{M3, V3};
 use std::fmt::Write;
 use toml::{Table, Value};
@@ -129,9 +129,11 @@ fn as_inertia(v: &Value, path: &str) -> Result<M3, ModelError> {
     }
 }
 
-const LINK_KEYS_DH: &[&str] = &["name", "joint", "dh", "mass", "com", "inertia", "limits"];
+const LINK_KEYS_DH: &[&str] = &[
+    "name", "joint", "dh", "mass", "com", "inertia", "limits", "friction", "armature",
+];
 const LINK_KEYS_URDF: &[&str] = &[
-    "name", "joint", "origin", "axis", "mass", "com", "inertia", "limits",
+    "name", "joint", "origin", "axis", "mass", "com", "inertia", "limits", "friction", "armature",
 ];
 
 impl Model {
@@ -266,6 +268,18 @@ impl Model {
                 num(lim.velocity),
                 num(lim.effort)
             );
+            let jd = &l.joint_dynamics;
+            if jd.viscous != 0.0 || jd.coulomb != 0.0 {
+                let _ = writeln!(
+                    s,
+                    "friction = {{ viscous = {}, coulomb = {} }}",
+                    num(jd.viscous),
+                    num(jd.coulomb)
+                );
+            }
+            if jd.armature != 0.0 {
+                let _ = writeln!(s, "armature = {}", num(jd.armature));
+            }
         }
         s
     }
@@ -293,6 +307,13 @@ fn parse_link(f: &Fields, convention: Convention) -> Result<Link, ModelError> {
         }
     };
     let lim = f.table("limits", &["lower", "upper", "velocity", "effort"])?;
+    let (viscous, coulomb) = match f.table.get("friction") {
+        None => (0.0, 0.0),
+        Some(_) => {
+            let fr = f.table("friction", &["viscous", "coulomb"])?;
+            (fr.number_or("viscous", 0.0)?, fr.number_or("coulomb", 0.0)?)
+        }
+    };
     Ok(Link {
         name: f.string("name")?,
         joint: f.string("joint")?,
@@ -305,6 +326,11 @@ fn parse_link(f: &Fields, convention: Convention) -> Result<Link, ModelError> {
             upper: lim.number_or("upper", f64::INFINITY)?,
             velocity: lim.number("velocity")?,
             effort: lim.number("effort")?,
+        },
+        joint_dynamics: JointDynamics {
+            viscous,
+            coulomb,
+            armature: f.number_or("armature", 0.0)?,
         },
     })
 }

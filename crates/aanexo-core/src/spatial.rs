@@ -285,6 +285,24 @@ impl BodyInertia {
         }
     }
 
+    /// The body of a spatial inertia about a frame's origin (mass > 0): `c = h/m`,
+    /// `I_c = Ī + m[c]²`. The inverse of [`BodyInertia::about_origin`].
+    pub fn from_inertia(g: &Inertia) -> BodyInertia {
+        let com = scale3(1.0 / g.m, g.h);
+        let pa = parallel_axis(g.m, com);
+        let mut inertia_com = g.i;
+        for k in 0..3 {
+            for l in 0..3 {
+                inertia_com[k][l] -= pa[k][l];
+            }
+        }
+        BodyInertia {
+            mass: g.m,
+            com,
+            inertia_com,
+        }
+    }
+
     /// The spatial inertia about the frame origin, `G = [[I_c − m[c]², m[c]], [m[c]ᵀ, m·1]]`, so
     /// that `(L, p) = G (ω, v)`. With `c = 0` it is the paper's `diag(I_b, m·1)`.
     #[inline(always)]
@@ -421,6 +439,25 @@ impl Inertia {
             self.m * v[1] - hw[1],
             self.m * v[2] - hw[2],
         ]
+    }
+
+    /// `[m, hx, hy, hz, Ixx, Ixy, Iyy, Ixz, Iyz, Izz]` (Pinocchio's dynamic parameters).
+    #[inline(always)]
+    pub fn to_parameters(&self) -> [f64; 10] {
+        let (h, i) = (self.h, &self.i);
+        [
+            self.m, h[0], h[1], h[2], i[0][0], i[0][1], i[1][1], i[0][2], i[1][2], i[2][2],
+        ]
+    }
+
+    /// The inverse of [`Inertia::to_parameters`].
+    #[inline(always)]
+    pub fn from_parameters(p: &[f64; 10]) -> Inertia {
+        Inertia {
+            m: p[0],
+            h: [p[1], p[2], p[3]],
+            i: [[p[4], p[5], p[7]], [p[5], p[6], p[8]], [p[7], p[8], p[9]]],
+        }
     }
 
     /// The dense 6×6 matrix (for tests and exports).

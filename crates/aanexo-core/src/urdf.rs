@@ -4,10 +4,12 @@
 //! Export writes the base link `base`, one revolute joint and link per model link, and a fixed
 //! joint to a massless end-effector link `tool`. Import accepts any serial chain of `revolute`
 //! and `continuous` joints; `fixed` joints are folded in (a fixed child's inertia is merged into
-//! its parent, the chain after the last moving joint becomes the tool frame), and the base link's
-//! inertia is ignored (the base is fixed). URDF has no gravity: imports use `(0, 0, −9.81)`.
+//! its parent, the chain after the last moving joint becomes the tool frame; a fixed subtree that
+//! branches off the chain — a sensor, a marker, a DH frame — is merged into the link it hangs
+//! from), and the base link's inertia is ignored (the base is fixed). `<dynamics damping
+//! friction>` are the joint's viscous and Coulomb friction; URDF has no armature. URDF has no gravity: imports use `(0, 0, −9.81)`.
 
-use crate::model::{err, Convention, Limits, Link, Model, ModelError, Placement};
+use crate::model::{err, Convention, JointDynamics, Limits, Link, Model, ModelError, Placement};
 use crate::model_toml::num;
 use crate::spatial::{matrix_to_rpy, rpy_to_matrix, BodyInertia, Pose, M3, V3};
 use std::fmt::Write;
@@ -63,6 +65,15 @@ impl Model {
                     num(lim.upper),
                     num(lim.effort),
                     num(lim.velocity)
+                );
+            }
+            let jd = &l.joint_dynamics;
+            if jd.viscous != 0.0 || jd.coulomb != 0.0 {
+                let _ = writeln!(
+                    s,
+                    "    <dynamics damping=\"{}\" friction=\"{}\"/>",
+                    num(jd.viscous),
+                    num(jd.coulomb)
                 );
             }
             let _ = writeln!(s, "  </joint>");
@@ -168,18 +179,43 @@ impl Model {
         let mut current = root;
         loop {
             let children: Vec<&UJoint> = joints.iter().filter(|j| j.parent == current).collect();
-            let j =
-                match children.as_slice() {
-                    [] => break,
-                    [j] => *j,
-                    many => {
-                        return err(format!(
-                        "link '{current}' has {} child joints ({}): aanexo handles serial chains",
-                        many.len(),
-                        many.iter().map(|j| j.name.as_str()).collect::<Vec<_>>().join(", ")
-                    ))
+            // A fixed subtree with no moving joint below (a sensor, a marker, a DH frame) is a
+            // part of this link: its inertia is folded in. The chain goes on through the one
+            // child that leads to a moving joint.
+            let (onward, side): (Vec<&UJoint>, Vec<&UJoint>) = children
+                .iter()
+                .partition(|j| j.kind != "fixed" || moves_below(&joints, &j.child));
+            if onward.len() > 1 {
+                return err(format!(
+                    "link '{current}' has {} child joints that lead to moving joints ({}): \
+                     aanexo handles serial chains",
+                    onward.len(),
+                    onward
+                        .iter()
+                        .map(|j| j.name.as_str())
+                        .collect::<Vec<_>>()
+                        .join(", ")
+                ));
+            }
+            let j = match (onward.first(), side.as_slice()) {
+                (Some(j), _) => {
+                    for b in &side {
+                        fold_fixed(&joints, &find_link, b, &pending, out.last_mut());
                     }
-                };
+                    *j
+                }
+                (None, []) => break,
+                // One fixed chain after the last moving joint: it leads to the tool frame.
+                (None, [j]) => *j,
+                // Several: all are part of the last link, whose frame is the tool's.
+                (None, many) => {
+                    for b in many {
+                        fold_fixed(&joints, &find_link, b, &pending, out.last_mut());
+                    }
+                    stated = None;
+                    break;
+                }
+            };
             let child_inertia = find_link(&j.child).and_then(|(_, b)| *b);
             match j.kind.as_str() {
                 "fixed" => {
@@ -237,6 +273,12 @@ impl Model {
                             velocity,
                             effort,
                         },
+                        // URDF has no armature: it stays zero.
+                        joint_dynamics: JointDynamics {
+                            viscous: j.damping,
+                            coulomb: j.friction,
+                            armature: 0.0,
+                        },
                     });
                 }
                 other => {
@@ -260,6 +302,40 @@ impl Model {
     }
 }
 
+/// A URDF link's name and inertia (none for a massless link).
+type NamedLink = (String, Option<BodyInertia>);
+
+/// Whether a moving (non-fixed) joint hangs anywhere below `link`.
+fn moves_below(joints: &[UJoint], link: &str) -> bool {
+    joints
+        .iter()
+        .filter(|j| j.parent == link)
+        .any(|j| j.kind != "fixed" || moves_below(joints, &j.child))
+}
+
+/// Merge the inertia of the fixed subtree under joint `j` (its child link and everything fixed
+/// below it) into `into`, the last moving link, whose frame is `pending` away from `j`'s parent.
+/// Before the first moving joint (`into` is `None`) the subtree is part of the fixed base.
+fn fold_fixed<'a>(
+    joints: &'a [UJoint],
+    find_link: &dyn Fn(&str) -> Option<&'a NamedLink>,
+    j: &UJoint,
+    pending: &Pose,
+    into: Option<&mut Link>,
+) {
+    let Some(last) = into else { return };
+    let mut stack = vec![(j, pending.compose(&Pose::from_xyz_rpy(j.xyz, j.rpy)))];
+    while let Some((j, at)) = stack.pop() {
+        if let Some((_, Some(b))) = find_link(&j.child) {
+            let merged = last.body().combine(&b.transformed(&at));
+            last.set_body(&merged);
+        }
+        for c in joints.iter().filter(|c| c.parent == j.child) {
+            stack.push((c, at.compose(&Pose::from_xyz_rpy(c.xyz, c.rpy))));
+        }
+    }
+}
+
 struct UJoint {
     name: String,
     kind: String,
@@ -272,6 +348,9 @@ struct UJoint {
     upper: f64,
     effort: Option<f64>,
     velocity: Option<f64>,
+    /// `<dynamics damping friction>`: viscous (N·m·s/rad) and Coulomb (N·m) friction.
+    damping: f64,
+    friction: f64,
 }
 
 fn xml_escape(s: &str) -> String {
@@ -387,7 +466,16 @@ fn read_joint(el: &roxmltree::Node) -> Result<UJoint, ModelError> {
             None => Ok(None),
         }
     };
+    let dynamics = child(el, "dynamics");
+    let dyn_attr = |k: &str| -> Result<f64, ModelError> {
+        match dynamics.and_then(|d| d.attribute(k)) {
+            Some(v) => parse_f64(v, &format!("{what} <dynamics {k}>")),
+            None => Ok(0.0),
+        }
+    };
     Ok(UJoint {
+        damping: dyn_attr("damping")?,
+        friction: dyn_attr("friction")?,
         lower: lim("lower")?.unwrap_or(0.0),
         upper: lim("upper")?.unwrap_or(0.0),
         effort: lim("effort")?,

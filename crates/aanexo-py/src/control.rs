@@ -226,6 +226,19 @@ impl PyController {
         Ok(PyController { inner })
     }
 
+    /// The momentum observer's gain `K_O`, per joint (1/s; 20 by default).
+    fn set_observer_gain(&mut self, gain: PyReadonlyArray1<'_, f64>) -> PyResult<()> {
+        self.inner
+            .set_observer_gain(gain.as_array().to_vec())
+            .map_err(PyValueError::new_err)
+    }
+
+    /// The momentum observer's external torque at the last tick, per joint (N·m).
+    #[getter]
+    fn tau_ext<'py>(&self, py: Python<'py>) -> Bound<'py, PyArray1<f64>> {
+        PyArray1::from_slice(py, &self.inner.out.tau_ext)
+    }
+
     /// sEMG values a sample (one per channel; at least 1).
     #[getter]
     fn channels(&self) -> usize {
@@ -405,6 +418,7 @@ impl PySimulation {
         d.set_item("fis_flags", PyArray1::from_slice(py, &l.fis_flags))?;
         d.set_item("emg_filtered", PyArray1::from_slice(py, &l.emg_filtered))?;
         d.set_item("tau_human", mat(&l.tau_human))?;
+        d.set_item("tau_ext", mat(&l.tau_ext))?;
         let units = l.lambdas.len().checked_div(m).unwrap_or(0);
         let per_unit_f = |v: &Vec<f64>| {
             Array2::from_shape_vec((m, units), v.clone())

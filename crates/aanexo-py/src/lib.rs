@@ -130,7 +130,7 @@ pub(crate) fn same_class<'py>(
     derived: Result<Model, aanexo_core::ModelError>,
 ) -> PyResult<Bound<'py, PyAny>> {
     let text = derived
-        .map_err(|e| PyValueError::new_err(e.0))?
+        .map_err(|e| ModelError::new_err(e.0))?
         .to_toml_string();
     slf.get_type().call1((text, "toml"))
 }
@@ -195,6 +195,7 @@ fn _core(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add("FLAG_NO_RULE_FIRED", aanexo_core::fuzzy::NO_RULE_FIRED)?;
     m.add("FLAG_INVALID_INPUT", aanexo_core::fuzzy::INVALID_INPUT)?;
     m.add("PAPER_MODEL_TOML", aanexo_core::PAPER_MODEL_TOML)?;
+    m.add("COULOMB_EPSILON", aanexo_core::model::COULOMB_EPSILON)?;
     m.add("__version__", env!("CARGO_PKG_VERSION"))?;
     Ok(())
 }

@@ -2,6 +2,7 @@
 
 use super::{same_class, square, vector, ModelError};
 use aanexo_core::dynamics as dyn_;
+use aanexo_core::model::JointDynamics;
 use aanexo_core::{Data, Model};
 use numpy::ndarray::Array2;
 use numpy::{IntoPyArray, PyArray1, PyArray2};
@@ -20,6 +21,47 @@ fn wrench(obj: Option<&Bound<'_, PyAny>>) -> PyResult<Option<[f64; 6]>> {
             Ok(Some(w))
         }
     }
+}
+
+/// A joint-space argument of one state (n,) or N states (N, n), flattened row-major, after its
+/// shape and values are checked.
+fn states(obj: &Bound<'_, PyAny>, name: &str, n: usize) -> PyResult<Vec<f64>> {
+    let np = obj.py().import("numpy")?;
+    let arr = np
+        .call_method1("ascontiguousarray", (obj, "float64"))
+        .map_err(|_| PyValueError::new_err(format!("{name}: expected an array of numbers")))?;
+    let shape: Vec<usize> = arr.getattr("shape")?.extract()?;
+    let ok = match shape.as_slice() {
+        [m] => *m == n,
+        [_, m] => *m == n,
+        _ => false,
+    };
+    if !ok {
+        return Err(PyValueError::new_err(format!(
+            "{name}: expected shape ({n},) or (N, {n}), got {}",
+            super::shape_str(&shape)
+        )));
+    }
+    let v: Vec<f64> = arr.call_method0("ravel")?.extract()?;
+    if v.iter().any(|x| !x.is_finite()) {
+        return Err(PyValueError::new_err(format!(
+            "{name}: contains NaN or infinity"
+        )));
+    }
+    Ok(v)
+}
+
+/// The number of states three [`states`] arguments of `n` joints share.
+fn same_rows(n: usize, a: &[f64], b: &[f64], c: &[f64]) -> PyResult<usize> {
+    if a.len() != b.len() || a.len() != c.len() {
+        return Err(PyValueError::new_err(format!(
+            "q, qd, qdd: need the same number of states, got {}, {} and {} values",
+            a.len(),
+            b.len(),
+            c.len()
+        )));
+    }
+    Ok(a.len() / n)
 }
 
 /// The rigid-body model of a serial revolute chain and its dynamics (aanexo-core).
@@ -138,6 +180,87 @@ impl PyModel {
     ) -> PyResult<Bound<'py, PyAny>> {
         let derived = slf.borrow().model.with_point_mass(link, mass, com);
         same_class(slf, derived)
+    }
+
+    /// The inertial parameters π, ten per body in joint order: [m, m·cx, m·cy, m·cz, Ixx, Ixy,
+    /// Iyy, Ixz, Iyz, Izz], the inertia about the link frame's origin, in the link frame
+    /// (Pinocchio's convention), shape (10n,).
+    fn dynamic_parameters<'py>(&self, py: Python<'py>) -> Bound<'py, PyArray1<f64>> {
+        PyArray1::from_vec(py, self.model.dynamic_parameters())
+    }
+
+    /// The joint parameters, three per joint in joint order: [viscous, Coulomb, armature],
+    /// shape (3n,).
+    fn joint_parameters<'py>(&self, py: Python<'py>) -> Bound<'py, PyArray1<f64>> {
+        PyArray1::from_vec(py, self.model.joint_parameters())
+    }
+
+    /// A copy (of the same Python class) with other inertial parameters (10n, as
+    /// `dynamic_parameters`) and, if given, joint parameters (3n, as `joint_parameters`).
+    #[pyo3(signature = (pi, joint = None))]
+    fn with_parameters<'py>(
+        slf: &Bound<'py, Self>,
+        pi: Vec<f64>,
+        joint: Option<Vec<f64>>,
+    ) -> PyResult<Bound<'py, PyAny>> {
+        let derived = slf.borrow().model.with_parameters(&pi, joint.as_deref());
+        same_class(slf, derived)
+    }
+
+    /// The regressor Y with τ_rigid = Y π (`dynamic_parameters`): for one state (arrays of n)
+    /// shape (n, 10n); for N states (arrays of shape (N, n)) the N blocks stacked, (N·n, 10n).
+    fn regressor<'py>(
+        &mut self,
+        py: Python<'py>,
+        q: &Bound<'py, PyAny>,
+        qd: &Bound<'py, PyAny>,
+        qdd: &Bound<'py, PyAny>,
+    ) -> PyResult<Bound<'py, PyArray2<f64>>> {
+        let n = self.model.dof();
+        let (q, qd, qdd) = (
+            states(q, "q", n)?,
+            states(qd, "qd", n)?,
+            states(qdd, "qdd", n)?,
+        );
+        let rows = same_rows(n, &q, &qd, &qdd)?;
+        let cols = 10 * n;
+        let mut out = Array2::<f64>::zeros((rows * n, cols));
+        let flat = out.as_slice_mut().expect("contiguous");
+        for k in 0..rows {
+            let at = k * n..(k + 1) * n;
+            let y = dyn_::regressor(
+                &self.model,
+                &mut self.data,
+                &q[at.clone()],
+                &qd[at.clone()],
+                &qdd[at],
+            );
+            flat[k * n * cols..(k + 1) * n * cols].copy_from_slice(y);
+        }
+        Ok(out.into_pyarray(py))
+    }
+
+    /// The joint parameters' regressor (`joint_parameters`): row j has q̇_j, tanh(q̇_j/ε) and
+    /// q̈_j in columns 3j, 3j+1, 3j+2; shapes as `regressor`, (n, 3n) or (N·n, 3n).
+    fn joint_regressor<'py>(
+        &self,
+        py: Python<'py>,
+        qd: &Bound<'py, PyAny>,
+        qdd: &Bound<'py, PyAny>,
+    ) -> PyResult<Bound<'py, PyArray2<f64>>> {
+        let n = self.model.dof();
+        let (qd, qdd) = (states(qd, "qd", n)?, states(qdd, "qdd", n)?);
+        let rows = same_rows(n, &qd, &qd, &qdd)?;
+        let mut out = Array2::<f64>::zeros((rows * n, 3 * n));
+        for k in 0..rows {
+            for j in 0..n {
+                let r = JointDynamics::regressor(qd[k * n + j], qdd[k * n + j]);
+                for (c, v) in r.iter().enumerate() {
+                    out[[k * n + j, 3 * j + c]] = *v;
+                }
+            }
+        }
+        Ok(out.into_pyarray(py))
     }
 
     /// Inverse dynamics τ = M q̈ + C q̇ + g + Jᵀ F_tip.

@@ -15,7 +15,11 @@
 //! fuzzy system. A fault never leads to less assistance, and a fault on one channel touches only
 //! the joints it feeds.
 
+use super::observer::MomentumObserver;
 use super::smc::SlidingMode;
+
+/// The momentum observer's default gain (1/s): `τ_ext` through a 3.2 Hz first-order low-pass.
+pub const OBSERVER_GAIN: f64 = 20.0;
 use super::trajectory::Trajectory;
 use crate::emg::{EffortSample, MuscleEffort};
 use crate::fuzzy::FuzzySystem;
@@ -131,6 +135,9 @@ pub struct TickOutput {
     pub alphas: Vec<f64>,
     /// Per channel, its latest effort sample.
     pub channel_effort: Vec<Option<EffortSample>>,
+    /// The momentum observer's external torque per joint (N·m): the person's, and whatever
+    /// the controller's model does not explain ([`MomentumObserver`]).
+    pub tau_ext: Vec<f64>,
 }
 
 /// The controller.
@@ -146,6 +153,10 @@ pub struct AanController {
     limits: Vec<f64>,
     lambda_now: Vec<f64>,
     last_emg_t: f64,
+    observer: MomentumObserver,
+    /// The torque applied since the last tick (the observer's input): the last tick's output,
+    /// unless the caller says otherwise ([`AanController::set_applied`]).
+    applied: Vec<f64>,
     /// Filtered sEMG of channel 0's samples pushed in the last tick.
     pub emg_filtered: Vec<f64>,
     pub out: TickOutput,
@@ -238,6 +249,8 @@ impl AanController {
         Ok(AanController {
             lambda_now: lambda.clone(),
             last_emg_t: f64::NEG_INFINITY,
+            observer: MomentumObserver::new(vec![OBSERVER_GAIN; n])?,
+            applied: vec![0.0; n],
             out: TickOutput {
                 tau: vec![0.0; n],
                 q_des: vec![0.0; n],
@@ -249,6 +262,7 @@ impl AanController {
                 unit_fis_flags: vec![0; m],
                 alphas: vec![f64::NAN; m],
                 channel_effort: vec![None; efforts.len()],
+                tau_ext: vec![0.0; n],
                 ..TickOutput::default()
             },
             smc,
@@ -265,6 +279,29 @@ impl AanController {
 
     pub fn dof(&self) -> usize {
         self.limits.len()
+    }
+
+    /// The momentum observer's gain, `K_O` per joint (1/s; [`OBSERVER_GAIN`] by default).
+    pub fn set_observer_gain(&mut self, gain: Vec<f64>) -> Result<(), String> {
+        if gain.len() != self.dof() {
+            return Err(format!(
+                "observer.gain: expected {} values, got {}",
+                self.dof(),
+                gain.len()
+            ));
+        }
+        self.observer = MomentumObserver::new(gain)?;
+        Ok(())
+    }
+
+    pub fn observer(&self) -> &MomentumObserver {
+        &self.observer
+    }
+
+    /// The torque the joints actually got since the last tick, when it is not the controller's
+    /// output (the runtime's: after the supervisor, the slew limit and the current's rounding).
+    pub fn set_applied(&mut self, tau: &[f64]) {
+        self.applied.copy_from_slice(tau);
     }
 
     pub fn has_fis(&self) -> bool {
@@ -380,6 +417,12 @@ impl AanController {
             let lim = self.limits[i];
             self.out.tau[i] = tau[i].clamp(-lim, lim);
         }
+        let (m, c, friction) = self.smc.terms();
+        let r = self
+            .observer
+            .update(t, qd, m, c, &self.smc.gravity, friction, &self.applied);
+        self.out.tau_ext.copy_from_slice(r);
+        self.applied.copy_from_slice(&self.out.tau);
         let first = !self.units.is_empty() && self.units[0].cfg.joint == self.primary;
         self.out.lambda = self.lambda_now[self.primary];
         self.out.fis_flags = if first { self.out.unit_fis_flags[0] } else { 0 };

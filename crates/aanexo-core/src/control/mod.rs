@@ -2,9 +2,11 @@
 //! ties them to the sEMG effort and the fuzzy system (Figure 2).
 
 pub mod aan;
+pub mod observer;
 pub mod smc;
 pub mod trajectory;
 
 pub use aan::{AanConfig, AanController, AanUnit, Combine, TickOutput};
+pub use observer::MomentumObserver;
 pub use smc::{SlidingMode, SmcParams};
 pub use trajectory::Trajectory;

@@ -5,7 +5,8 @@
 //! τ = M̂ q̈_r + Ĉ q̇_r + ĥ − K sat(Φ / θ)                       (Eq. 12)
 //! K_i = ρ (|M̂ q̈_r|_i + |Ĉ q̇_r|_i + |ĥ|_i) + d_i + η_i          (Eq. 11)
 //! ```
-//! where the hats are the controller's model, `ρ` the relative model uncertainty, `d` the
+//! where the hats are the controller's model (`ĥ = ĝ` plus the joints' friction at `q̇_r`, if the
+//! model has any; `M̂` includes the armature), `ρ` the relative model uncertainty, `d` the
 //! disturbance bound and `η` the reaching margin. `Λ` is diagonal and given at every call, so an
 //! outer layer (the assist-as-needed fuzzy system) can set its entries.
 
@@ -110,6 +111,12 @@ impl SlidingMode {
         &self.params
     }
 
+    /// `M̂`, `Ĉ` (row-major) and the friction torque at the measured `q̇`, from the last
+    /// [`SlidingMode::torque`] call: what the momentum observer needs, computed once a tick.
+    pub fn terms(&self) -> (&[f64], &[f64], &[f64]) {
+        (&self.data.m, &self.data.c, &self.data.friction)
+    }
+
     /// The command `τ` (Eq. 12) for the measured `q, q̇`, the desired `q_d, q̇_d, q̈_d` and the
     /// diagonal of `Λ`.
     #[allow(clippy::too_many_arguments)]
@@ -139,10 +146,12 @@ impl SlidingMode {
                 a += m[i * n + j] * self.qr_dd[j];
                 b += c[i * n + j] * self.qr_d[j];
             }
-            let k = p.rho * (a.abs() + b.abs() + g[i].abs()) + p.disturbance_bound[i] + p.eta[i];
+            // ĥ = g + the joint's friction at the reference velocity (zero without friction).
+            let h = g[i] + self.model.joint_dynamics(i).friction(self.qr_d[i]);
+            let k = p.rho * (a.abs() + b.abs() + h.abs()) + p.disturbance_bound[i] + p.eta[i];
             let sat = (self.surface[i] / p.theta[i]).clamp(-1.0, 1.0);
             self.gain[i] = k;
-            self.tau[i] = a + b + g[i] - k * sat;
+            self.tau[i] = a + b + h - k * sat;
         }
         &self.tau
     }

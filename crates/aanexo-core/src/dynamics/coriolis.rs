@@ -11,7 +11,7 @@
 //! linear in `h`, `B^C_j = ½[İ^C_j + (h^C_j)×̄*]` with `h^C_j = Σ_{k ⪰ j} I_k v_k`: only the
 //! composite inertia and its rate are accumulated, both in the compact form of
 //! [`crate::spatial::Inertia`]. The same backward pass yields `M` (CRBA:
-//! `M_ij = S_iᵀ I^C_j S_j`) and, optionally, `g_j = S_jᵀ I^C_j a_g` with `a_g = (0, −g)`.
+//! `M_ij = S_iᵀ I^C_j S_j`, plus each joint's armature on the diagonal) and, optionally, `g_j = S_jᵀ I^C_j a_g` with `a_g = (0, −g)`.
 
 use super::kinematics::world_pass;
 use super::{check_len, Data};
@@ -31,9 +31,9 @@ pub fn coriolis_matrix<'a>(model: &Model, data: &'a mut Data, q: &[f64], qd: &[f
 pub(crate) struct Outputs<'a> {
     /// `C(q, q̇)` into `data.c` (needs `q̇`).
     pub coriolis: bool,
-    /// `g(q)` into `data.g`.
+    /// `g(q)` into `data.g`, and each joint's friction torque into `data.friction`.
     pub gravity: bool,
-    /// The bias `C q̇ + g + Jᵀ F_tip` into `data.tau`, by a base-frame RNEA at `q̈ = 0`.
+    /// The bias `C q̇ + g + Jᵀ F_tip` plus friction into `data.tau`, by a base-frame RNEA at `q̈ = 0`.
     pub bias: bool,
     pub f_tip: Option<&'a V6>,
 }
@@ -106,7 +106,8 @@ pub(crate) fn composite_pass(
             for k in 0..6 {
                 force[k] += fa[k] - cor[k];
             }
-            data.tau[j] = dot6(&sj, &force);
+            let friction = qd.map_or(0.0, |qd| model.joint_dynamics[j].friction(qd[j]));
+            data.tau[j] = dot6(&sj, &force) + friction;
         }
         if out.coriolis && qd.is_some() {
             let vj = data.v[j];
@@ -133,13 +134,15 @@ pub(crate) fn composite_pass(
                 }
             }
         }
-        for i in 0..=j {
+        for i in 0..j {
             let mij = dot6(&data.s[i], &f2);
             data.m[i * n + j] = mij;
             data.m[j * n + i] = mij;
         }
+        data.m[j * n + j] = dot6(&sj, &f2) + model.joint_dynamics[j].armature;
         if out.gravity {
             data.g[j] = dot6(&sj, &ic.mul(&a_g));
+            data.friction[j] = qd.map_or(0.0, |qd| model.joint_dynamics[j].friction(qd[j]));
         }
     }
 }

@@ -3,7 +3,9 @@
 //!
 //! One algorithm a file, as in Pinocchio: [`mod@rnea`] (the paper's Algorithm 1), [`mass`] (CRBA),
 //! [`coriolis`] (Echeandia & Wensing 2021), [`forward`] (Cholesky solve of `M`), and [`terms`]
-//! (`M`, `C` and `g` in one pass, for a controller tick). Every call writes into a [`Data`]
+//! (`M`, `C` and `g` in one pass, for a controller tick), [`mod@regressor`] (`τ = Y π`, linear in
+//! the inertial parameters, for identification). Each joint's friction and armature
+//! ([`crate::model::JointDynamics`]) are part of `M` and of the inverse and forward dynamics. Every call writes into a [`Data`]
 //! workspace made once per model, and allocates nothing.
 //!
 //! Matrices in `Data` are row-major `n × n` slices: `m[i * n + j]` is `M_ij`.
@@ -12,6 +14,7 @@ pub mod coriolis;
 pub mod forward;
 mod kinematics;
 pub mod mass;
+pub mod regressor;
 pub mod rnea;
 pub mod terms;
 #[cfg(test)]
@@ -21,6 +24,7 @@ pub use coriolis::coriolis_matrix;
 pub use forward::forward_dynamics;
 pub use kinematics::tool_pose;
 pub use mass::mass_matrix;
+pub use regressor::regressor;
 pub use rnea::{gravity, rnea};
 pub use terms::controller_terms;
 
@@ -48,6 +52,10 @@ pub struct Data {
     pub c: Vec<f64>,
     /// Gravity torques from [`controller_terms`].
     pub g: Vec<f64>,
+    /// Each joint's friction torque at `q̇`, from [`controller_terms`].
+    pub friction: Vec<f64>,
+    /// The regressor `Y`, row-major `n × 10n`, from [`fn@regressor`].
+    pub y: Vec<f64>,
     /// Joint accelerations from [`forward_dynamics`].
     pub qdd: Vec<f64>,
     pub(crate) chol: Vec<f64>,
@@ -69,6 +77,8 @@ impl Data {
             m: vec![0.0; n * n],
             c: vec![0.0; n * n],
             g: vec![0.0; n],
+            friction: vec![0.0; n],
+            y: vec![0.0; n * 10 * n],
             qdd: vec![0.0; n],
             chol: vec![0.0; n * n],
         }

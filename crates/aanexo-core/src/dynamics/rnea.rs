@@ -9,18 +9,9 @@ use super::{check_len, Data};
 use crate::model::Model;
 use crate::spatial::{ad, ad_t, V6};
 
-/// Inverse dynamics `τ = M q̈ + C q̇ + g + Jᵀ F_tip`, written to and returned from `data.tau`.
-pub fn rnea<'a>(
-    model: &Model,
-    data: &'a mut Data,
-    q: &[f64],
-    qd: &[f64],
-    qdd: &[f64],
-    f_tip: Option<&V6>,
-) -> &'a [f64] {
-    check_len(model, data, "q", q);
-    check_len(model, data, "qd", qd);
-    check_len(model, data, "qdd", qdd);
+/// RNEA's forward pass: each link's pose in its parent's (`data.rel`), twist and acceleration in
+/// its own frame (`data.twist`, `data.accel`), gravity entering as the base's acceleration.
+pub(crate) fn forward_pass(model: &Model, data: &mut Data, q: &[f64], qd: &[f64], qdd: &[f64]) {
     let n = model.dof();
     let g = model.gravity;
     // V̇_0 = (0, −g): gravity enters as an upward acceleration of the base.
@@ -45,6 +36,24 @@ pub fn rnea<'a>(
         v_prev = v;
         a_prev = a;
     }
+}
+
+/// Inverse dynamics `τ = M q̈ + C q̇ + g + Jᵀ F_tip`, written to and returned from `data.tau`;
+/// `M` includes each joint's armature and `τ` each joint's friction
+/// ([`crate::model::JointDynamics`]).
+pub fn rnea<'a>(
+    model: &Model,
+    data: &'a mut Data,
+    q: &[f64],
+    qd: &[f64],
+    qdd: &[f64],
+    f_tip: Option<&V6>,
+) -> &'a [f64] {
+    check_len(model, data, "q", q);
+    check_len(model, data, "qd", qd);
+    check_len(model, data, "qdd", qdd);
+    let n = model.dof();
+    forward_pass(model, data, q, qd, qdd);
     let mut f_child: V6 = match f_tip {
         Some(f) => model.tool.wrench_to_parent(f),
         None => [0.0; 6],
@@ -59,7 +68,8 @@ pub fn rnea<'a>(
         for k in 0..6 {
             f[k] = ga[k] - cor[k] + f_child[k];
         }
-        data.tau[i] = model.joint_sign[i] * f[2];
+        let jd = &model.joint_dynamics[i];
+        data.tau[i] = model.joint_sign[i] * f[2] + jd.armature * qdd[i] + jd.friction(qd[i]);
         f_child = data.rel[i].wrench_to_parent(&f);
     }
     &data.tau

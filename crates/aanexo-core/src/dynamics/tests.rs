@@ -45,10 +45,11 @@ fn check_model(model: &Model, seed: u64) {
             let (m, c, g) = controller_terms(model, &mut data, &q, &qd);
             (m.to_vec(), c.to_vec(), g.to_vec())
         };
-        // RNEA = M q̈ + C q̇ + g.
+        let friction = data.friction.clone();
+        // RNEA = M q̈ + C q̇ + g + friction (M with the armature).
         let tau = rnea(model, &mut data, &q, &qd, &qdd, None).to_vec();
         for i in 0..n {
-            let mut s = g[i];
+            let mut s = g[i] + friction[i];
             for j in 0..n {
                 s += m[i * n + j] * qdd[j] + c[i * n + j] * qd[j];
             }
@@ -116,6 +117,49 @@ fn paper_model_is_consistent() {
 #[test]
 fn seven_dof_chain_is_consistent() {
     check_model(&seven_dof(), 0xD1B54A32D192ED03);
+}
+
+/// The seven-joint chain with friction and armature on every joint.
+pub(crate) fn seven_dof_with_friction() -> Model {
+    let text = include_str!("../../../../tests/data/seven_dof.toml").replace(
+        "limits = { lower = -3.0, upper = 3.0, velocity = 5.0, effort = 50.0 }",
+        "limits = { lower = -3.0, upper = 3.0, velocity = 5.0, effort = 50.0 }\n\
+         friction = { viscous = 0.4, coulomb = 0.3 }\narmature = 0.02",
+    );
+    let m = Model::from_toml_str(&text).unwrap();
+    assert!(m.has_joint_dynamics());
+    m
+}
+
+#[test]
+fn friction_and_armature_are_consistent() {
+    check_model(&seven_dof_with_friction(), 0x94D049BB133111EB);
+}
+
+#[test]
+fn armature_is_on_the_mass_diagonal_and_friction_in_rnea() {
+    let (bare, fr) = (seven_dof(), seven_dof_with_friction());
+    let n = bare.dof();
+    let q = [0.1, -0.4, 0.3, 0.9, -1.2, 0.5, 0.2];
+    let qd = [0.5, -0.02, 0.0, 1.0, -0.3, 0.005, 2.0];
+    let qdd = [0.3, 0.1, -0.2, 0.0, 0.5, -1.0, 0.7];
+    let (mb, mf) = (mass(&bare, &q), mass(&fr, &q));
+    for i in 0..n {
+        for j in 0..n {
+            let extra = if i == j { 0.02 } else { 0.0 };
+            assert!((mf[i * n + j] - mb[i * n + j] - extra).abs() < 1e-14);
+        }
+    }
+    let (mut db, mut df) = (Data::new(&bare), Data::new(&fr));
+    let tb = rnea(&bare, &mut db, &q, &qd, &qdd, None).to_vec();
+    let tf = rnea(&fr, &mut df, &q, &qd, &qdd, None).to_vec();
+    for i in 0..n {
+        let f = 0.4 * qd[i] + 0.3 * (qd[i] / crate::model::COULOMB_EPSILON).tanh();
+        assert!(
+            (tf[i] - tb[i] - 0.02 * qdd[i] - f).abs() < 1e-12,
+            "joint {i}"
+        );
+    }
 }
 
 #[test]

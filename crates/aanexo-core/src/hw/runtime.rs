@@ -98,8 +98,18 @@ pub const ROW_SCALARS: [&str; 18] = [
     "late_replies",
     "rx_frames",
 ];
-/// Per joint: estimated angle and velocity, reference, torque sent, current sent and measured.
-pub const ROW_JOINT: [&str; 7] = ["q", "qd", "q_d", "qd_d", "tau", "current", "current_meas"];
+/// Per joint: estimated angle and velocity, reference, torque sent, current sent and measured,
+/// and the momentum observer's external torque (the person's, estimated).
+pub const ROW_JOINT: [&str; 8] = [
+    "q",
+    "qd",
+    "q_d",
+    "qd_d",
+    "tau",
+    "current",
+    "current_meas",
+    "tau_ext",
+];
 /// Then, per adapted joint `J` (1-based, in the controller's order): its `λ`, its combined
 /// effort and why it used full assistance — `lambda_jJ`, `alpha_jJ`, `assist_jJ`.
 pub const ROW_UNIT: [&str; 3] = ["lambda_j", "alpha_j", "assist_j"];
@@ -730,6 +740,15 @@ impl Runtime {
                 self.last_tx_now = now;
             }
         }
+        // The observer's input at the next tick: the torque the currents just sent make.
+        let mut applied = [0.0; crate::model::MAX_DOF];
+        if state != State::Off {
+            for mc in &self.cfg.motors {
+                let iq = self.iq_cmd[mc.joint];
+                applied[mc.joint] = mc.direction * rmd::torque_for_current(iq, mc.kt);
+            }
+        }
+        self.ctrl.set_applied(&applied[..self.dof()]);
         if state == State::Off {
             self.iq_cmd.fill(0);
             self.tau.fill(0.0);
@@ -799,6 +818,7 @@ impl Runtime {
                 self.tau[j],
                 dir * self.iq_cmd[j] as f64 * rmd::CURRENT_LSB_A,
                 dir * self.iq_meas[m] as f64 * rmd::CURRENT_LSB_A,
+                out.tau_ext[j],
             ];
             for (k, v) in cols.iter().enumerate() {
                 r[base + k * n + j] = *v;

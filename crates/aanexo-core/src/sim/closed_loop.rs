@@ -29,6 +29,9 @@ pub struct Log {
     pub alphas: Vec<f64>,
     /// Row-major `ticks × n`: the human's torque (held over the tick, as its effort is).
     pub tau_human: Vec<f64>,
+    /// Row-major `ticks × n`: the momentum observer's external torque, from the state at the
+    /// tick and the torque applied up to it (so it trails `tau_human` by its filter and a tick).
+    pub tau_ext: Vec<f64>,
 }
 
 #[derive(Clone, Debug)]
@@ -120,6 +123,7 @@ impl ClosedLoop {
             assists: Vec::with_capacity(n_ticks * m),
             alphas: Vec::with_capacity(n_ticks * m),
             tau_human: Vec::with_capacity(n_ticks * n),
+            tau_ext: Vec::with_capacity(n_ticks * n),
         };
         let humans = plant.human.len();
         Ok(ClosedLoop {
@@ -180,6 +184,7 @@ impl ClosedLoop {
             log.q_des.extend_from_slice(&out.q_des);
             log.qd_des.extend_from_slice(&out.qd_des);
             log.tau.extend_from_slice(&out.tau);
+            log.tau_ext.extend_from_slice(&out.tau_ext);
             log.lambda.push(out.lambda);
             let (alpha, quality, cal) = match out.effort {
                 Some(s) => (s.alpha, s.quality, s.calibrating),
