@@ -70,6 +70,9 @@ class Result:
     assists: np.ndarray | None = None
     #: The human's torque per tick and joint (zeros without ``[human]``).
     tau_human: np.ndarray | None = None
+    #: The momentum observer's external torque per tick and joint (the person's, estimated:
+    #: everything the controller's model does not explain).
+    tau_ext: np.ndarray | None = None
 
     @classmethod
     def from_log(
@@ -86,8 +89,8 @@ class Result:
     ) -> Result:
         """A run from its log, with its metrics computed. ``log`` holds the arrays by the names
         :meth:`aanexo._core.Simulation.log` gives them (``lam``, ``assist`` for ``flags``, …;
-        ``lambdas``, ``alphas``, ``assists`` and ``tau_human`` may be missing); ``emg_raw`` is
-        channel 0's sEMG at ``emg_fs``."""
+        ``lambdas``, ``alphas``, ``assists``, ``tau_human`` and ``tau_ext`` may be missing);
+        ``emg_raw`` is channel 0's sEMG at ``emg_fs``."""
         r = cls(
             scenario=scenario,
             t=log["t"],
@@ -113,6 +116,7 @@ class Result:
             alphas=log.get("alphas"),
             assists=log.get("assists"),
             tau_human=log.get("tau_human"),
+            tau_ext=log.get("tau_ext"),
         )
         r.compute_metrics()
         return r
@@ -162,13 +166,20 @@ class Result:
     def sharing_metrics(self) -> dict:
         """Who did the work, per joint: the exoskeleton's share of the positive work and of the
         torque impulse (exoskeleton + human; 1.0 on a joint the human does not drive, None where
-        neither did anything, and None throughout for a session on the robot, where the human's
-        torque is not measured), and the mean assistance level over the adapted joints (λ over
-        its full-assistance value; 1.0 without adaptation)."""
+        neither did anything), and the mean assistance level over the adapted joints (λ over its
+        full-assistance value; 1.0 without adaptation). In simulation the human's torque is
+        known; on the robot it is not measured, and the shares come from the momentum
+        observer's estimate (``work_share_source`` says which; "unknown" without either)."""
         n = self.q.shape[1]
         dt = float(self.t[1] - self.t[0]) if len(self.t) > 1 else 0.0
-        known = self.tau_human is not None  # a session on the robot does not measure it
-        th = self.tau_human if known else np.zeros_like(self.tau)
+        if self.tau_human is not None:
+            source, th = "simulated", self.tau_human
+        elif self.tau_ext is not None and len(self.tau_ext) > 1:
+            # τ_ext at tick k estimates the torque applied over the tick before: shift it back.
+            source, th = "estimated", np.vstack([self.tau_ext[1:], self.tau_ext[-1:]])
+        else:
+            source, th = "unknown", np.zeros_like(self.tau)
+        known = source != "unknown"
         dq = np.diff(self.q, axis=0)  # the torques are held over a tick: work = τ_k Δq_k exactly
         w_exo = np.clip(self.tau[:-1] * dq, 0, None).sum(axis=0)
         i_exo = np.abs(self.tau).sum(axis=0) * dt
@@ -189,7 +200,8 @@ class Result:
                     out.append(None)
             return out
 
-        on = np.any(th != 0, axis=0)
+        # An estimate is never exactly zero: every joint counts as driven.
+        on = np.any(th != 0, axis=0) if source == "simulated" else np.ones(n, dtype=bool)
         full = self.scenario.vector("controller", "lambda", n)
         if self.lambdas is not None and self.lambdas.shape[1]:
             level = float((self.lambdas / full[self.adapted_joints]).mean())
@@ -201,8 +213,26 @@ class Result:
             "human_positive_work": w_hum.tolist() if known else unknown,
             "exo_work_share": share(w_exo, w_hum, on) if known else unknown,
             "exo_impulse_share": share(i_exo, i_hum, on) if known else unknown,
+            "work_share_source": source,
             "assistance_mean": level,
+            "observer_error": self.observer_error(),
         }
+
+    def observer_error(self) -> list | None:
+        """Per joint, the RMS of the observer's estimate against the simulated human torque
+        over that torque's RMS (None where the human does not drive the joint, or without both
+        torques). ``tau_ext`` at tick k is compared with ``tau_human`` at tick k − 1."""
+        if self.tau_human is None or self.tau_ext is None or len(self.t) < 2:
+            return None
+        est, true = self.tau_ext[1:], self.tau_human[:-1]
+        out = []
+        for j in range(true.shape[1]):
+            rms = float(np.sqrt(np.mean(true[:, j] ** 2)))
+            if rms == 0:
+                out.append(None)
+            else:
+                out.append(float(np.sqrt(np.mean((est[:, j] - true[:, j]) ** 2)) / rms))
+        return out
 
     def arrays(self) -> dict[str, np.ndarray]:
         return {
@@ -230,6 +260,7 @@ class Result:
                     ("alphas", self.alphas),
                     ("assists", self.assists),
                     ("tau_human", self.tau_human),
+                    ("tau_ext", self.tau_ext),
                 )
                 if v is not None
             },

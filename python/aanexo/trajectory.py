@@ -1,4 +1,5 @@
-"""Desired joint trajectories: trapezoidal velocity profiles through waypoints (Rust core)."""
+"""Desired joint trajectories: trapezoidal velocity profiles through waypoints, and Fourier
+excitations for identification (Rust core)."""
 
 from __future__ import annotations
 
@@ -27,7 +28,11 @@ class Trajectory(_core.Trajectory):
 
     __slots__ = ()
 
-    def __new__(cls, waypoints, v_max, a_max, dwell: float = 0.0, repeats: int = 1):
+    def __new__(
+        cls, waypoints, v_max, a_max, dwell: float = 0.0, repeats: int = 1, *, _fourier=None
+    ):
+        if _fourier is not None:
+            return super().__new__(cls, fourier=_fourier)
         w = np.atleast_2d(np.asarray(waypoints, dtype=float))
         n = w.shape[1]
         v = np.broadcast_to(np.asarray(v_max, dtype=float), (n,))
@@ -41,6 +46,41 @@ class Trajectory(_core.Trajectory):
         up = down.copy()
         up[-1] = PAPER_FLEXION
         return cls([down, up, down], PAPER_V_MAX, PAPER_A_MAX, repeats=cycles)
+
+    @classmethod
+    def fourier(
+        cls,
+        offset,
+        a,
+        b,
+        period_s: float,
+        periods: int,
+        ramp_periods: int = 1,
+    ) -> Trajectory:
+        """An excitation for identification (Swevers et al. 1997): per joint ``j``,
+        ``q_j = offset_j + s(t) Σ_l [a_jl/(ωl) sin(ωlt) − b_jl/(ωl) cos(ωlt)]`` with
+        ``ω = 2π/period_s``, over ``periods`` periods; the envelope ``s`` rises from 0 to 1 over
+        the first ``ramp_periods`` and falls back over the last, so the arm starts and ends at
+        rest at ``offset``. ``a`` and ``b``: one row of harmonics (rad/s) per joint.
+
+        >>> tr = Trajectory.fourier([0.0, 0.5], [[0.2, 0.1], [0.1, 0.0]], [[0.0, 0.1], [0.2, 0.0]],
+        ...                         period_s=4.0, periods=3)
+        >>> tr.duration, tr.is_excitation
+        (12.0, True)
+        >>> q, qd, _ = tr.sample([0.0, 12.0])
+        >>> q[1].tolist(), qd[1].tolist()
+        ([0.0, 0.5], [0.0, 0.0])
+        """
+        rows = lambda m: np.atleast_2d(np.asarray(m, dtype=float)).tolist()  # noqa: E731
+        spec = {
+            "offset": np.asarray(offset, dtype=float).ravel().tolist(),
+            "a": rows(a),
+            "b": rows(b),
+            "period_s": float(period_s),
+            "periods": int(periods),
+            "ramp_periods": int(ramp_periods),
+        }
+        return cls(None, None, None, _fourier=spec)
 
     def sample(self, t):
         """``(q, qd, qdd)`` at times ``t``, each of shape ``(len(t), dof)``."""

@@ -1,8 +1,9 @@
 //! Per-call cost of the dynamics algorithms on the paper's 4-DOF model.
 //! Run: `cargo bench -p aanexo-core --bench dynamics`.
 
+use aanexo_core::control::MomentumObserver;
 use aanexo_core::dynamics::{
-    controller_terms, coriolis_matrix, forward_dynamics, gravity, mass_matrix, rnea,
+    controller_terms, coriolis_matrix, forward_dynamics, gravity, mass_matrix, regressor, rnea,
 };
 use aanexo_core::{Data, Model, PAPER_MODEL_TOML};
 use criterion::{criterion_group, criterion_main, Criterion};
@@ -28,6 +29,33 @@ fn bench(c: &mut Criterion) {
             )[0]
         })
     });
+    g.bench_function("regressor", |b| {
+        b.iter(|| {
+            regressor(
+                &model,
+                &mut data,
+                black_box(&q),
+                black_box(&qd),
+                black_box(&qdd),
+            )[0]
+        })
+    });
+    {
+        // One observer step on top of the controller's terms (which the tick computes anyway).
+        let (m, c, g0) = {
+            let (m, c, g0) = controller_terms(&model, &mut data, &q, &qd);
+            (m.to_vec(), c.to_vec(), g0.to_vec())
+        };
+        let fr = data.friction.clone();
+        let mut obs = MomentumObserver::new(vec![20.0; 4]).unwrap();
+        let mut t = 0.0;
+        g.bench_function("observer_update", |b| {
+            b.iter(|| {
+                t += 0.004;
+                obs.update(t, black_box(&qd), &m, &c, &g0, &fr, black_box(&tau))[0]
+            })
+        });
+    }
     g.bench_function("mass_matrix", |b| {
         b.iter(|| mass_matrix(&model, &mut data, black_box(&q))[0])
     });

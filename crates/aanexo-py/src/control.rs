@@ -1,6 +1,7 @@
 //! Bindings of the controller and the closed-loop simulation (aanexo-core `control`, `sim`).
 
 use super::{f64_slice, vector, PyEffort, PyFis, PyModel, Triple};
+use aanexo_core::control::trajectory::Fourier;
 use aanexo_core::control::{
     AanConfig, AanController, AanUnit, Combine, SlidingMode, SmcParams, Trajectory,
 };
@@ -11,26 +12,60 @@ use pyo3::exceptions::PyValueError;
 use pyo3::prelude::*;
 use pyo3::types::PyAny;
 
-/// A trapezoidal-velocity trajectory through joint-space waypoints (aanexo-core).
+/// A trapezoidal-velocity trajectory through joint-space waypoints, or a Fourier excitation
+/// (aanexo-core).
 #[pyclass(module = "aanexo._core", name = "Trajectory", subclass)]
 pub(crate) struct PyTrajectory {
     pub(crate) inner: Trajectory,
 }
 
+/// A Fourier excitation by name, the fields of [`Fourier`]: `offset` per joint (rad), `a` and
+/// `b` one row of harmonics per joint (rad/s), `period_s`, `periods`, `ramp_periods`.
+#[derive(FromPyObject)]
+#[pyo3(from_item_all)]
+struct FourierArgs {
+    offset: Vec<f64>,
+    a: Vec<Vec<f64>>,
+    b: Vec<Vec<f64>>,
+    period_s: f64,
+    periods: usize,
+    ramp_periods: usize,
+}
+
 #[pymethods]
 impl PyTrajectory {
+    /// Through `waypoints` (trapezoidal moves), or, with `fourier` (a mapping of
+    /// [`FourierArgs`]' fields) and no waypoints, a Fourier excitation.
     #[new]
-    #[pyo3(signature = (waypoints, v_max, a_max, dwell = 0.0, repeats = 1))]
+    #[pyo3(signature = (waypoints = None, v_max = None, a_max = None, dwell = 0.0, repeats = 1, *, fourier = None))]
     fn new(
-        waypoints: Vec<Vec<f64>>,
-        v_max: Vec<f64>,
-        a_max: Vec<f64>,
+        waypoints: Option<Vec<Vec<f64>>>,
+        v_max: Option<Vec<f64>>,
+        a_max: Option<Vec<f64>>,
         dwell: f64,
         repeats: usize,
+        fourier: Option<FourierArgs>,
     ) -> PyResult<Self> {
-        let inner = Trajectory::new(&waypoints, &v_max, &a_max, dwell, repeats)
-            .map_err(PyValueError::new_err)?;
+        let inner = match (waypoints, v_max, a_max, fourier) {
+            (Some(w), Some(v), Some(a), None) => Trajectory::new(&w, &v, &a, dwell, repeats),
+            (None, None, None, Some(f)) => Trajectory::fourier(Fourier {
+                offset: f.offset,
+                a: f.a,
+                b: f.b,
+                period: f.period_s,
+                periods: f.periods,
+                ramp: f.ramp_periods,
+            }),
+            _ => Err("trajectory: give waypoints, v_max and a_max, or fourier alone".into()),
+        }
+        .map_err(PyValueError::new_err)?;
         Ok(PyTrajectory { inner })
+    }
+
+    /// Whether this is a Fourier excitation.
+    #[getter]
+    fn is_excitation(&self) -> bool {
+        self.inner.excitation().is_some()
     }
 
     #[getter]

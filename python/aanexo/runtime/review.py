@@ -130,7 +130,9 @@ def to_result(rec: Recorded):
         "lambdas": per_unit("lambda"),
         "alphas": per_unit("alpha"),
         "assists": per_unit("assist").astype(np.uint32),
-    }  # no tau_human: a session does not measure the human's torque
+    }  # no tau_human: a session does not measure the human's torque; the observer estimates it
+    if "tau_ext1" in rec.ticks:
+        log["tau_ext"] = col("tau_ext")[run]
     return Result.from_log(
         rec.scenario,
         log,

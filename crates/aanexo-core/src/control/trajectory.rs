@@ -1,5 +1,5 @@
 //! Trapezoidal-velocity trajectories through joint-space waypoints (the paper's Section 5.1,
-//! refs. [31, 45]).
+//! refs. [31, 45]), and Fourier excitations for identification ([`Fourier`]).
 //!
 //! Each move from one waypoint to the next accelerates at `a_max`, cruises at up to `v_max` and
 //! decelerates, joint by joint; the joints of one move are synchronised to the slowest, the others
@@ -82,7 +82,107 @@ impl Profile {
     }
 }
 
-/// A joint-space trajectory through waypoints.
+/// An excitation for identification: per joint a finite Fourier series (Swevers, Ganseman,
+/// Tükel, De Schutter & Van Brussel 1997) under an envelope `s(t)`,
+/// ```text
+/// q_j(t) = offset_j + s(t) Σ_{l=1..L} [ a_jl/(ωl) sin(ωlt) − b_jl/(ωl) cos(ωlt) ],  ω = 2π/T_f
+/// ```
+/// over `periods` periods `T_f`. `s` rises from 0 to 1 over the first `ramp` periods and falls
+/// back over the last `ramp` (smootherstep, `C²`), so the amplitude grows while the model is
+/// still unproven, and velocity and acceleration are zero at both ends.
+#[derive(Clone, Debug, PartialEq)]
+pub struct Fourier {
+    pub offset: Vec<f64>,
+    /// `n × L` coefficients, rad/s.
+    pub a: Vec<Vec<f64>>,
+    pub b: Vec<Vec<f64>>,
+    pub period: f64,
+    pub periods: usize,
+    pub ramp: usize,
+}
+
+impl Fourier {
+    pub fn validate(&self) -> Result<(), String> {
+        let n = self.offset.len();
+        if n == 0 {
+            return Err("fourier.offset: need at least one joint".into());
+        }
+        let l = self.a.first().map_or(0, |r| r.len());
+        for (name, m) in [("a", &self.a), ("b", &self.b)] {
+            if m.len() != n || m.iter().any(|r| r.len() != l) || l == 0 {
+                return Err(format!(
+                    "fourier.{name}: expected {n} rows of the same number (≥ 1) of harmonics"
+                ));
+            }
+            if m.iter().flatten().any(|v| !v.is_finite()) {
+                return Err(format!("fourier.{name}: must be finite"));
+            }
+        }
+        if self.offset.iter().any(|v| !v.is_finite()) {
+            return Err("fourier.offset: must be finite".into());
+        }
+        if !(self.period.is_finite() && self.period > 0.0) {
+            return Err(format!(
+                "fourier.period_s: must be > 0, got {}",
+                self.period
+            ));
+        }
+        if self.ramp == 0 || 2 * self.ramp > self.periods {
+            return Err(format!(
+                "fourier.ramp_periods: must be at least 1 and at most half of periods ({}), got {}",
+                self.periods, self.ramp
+            ));
+        }
+        Ok(())
+    }
+
+    pub fn duration(&self) -> f64 {
+        self.period * self.periods as f64
+    }
+
+    /// The envelope and its first two derivatives at `t ∈ [0, duration]`.
+    fn envelope(&self, t: f64) -> (f64, f64, f64) {
+        let r = self.period * self.ramp as f64;
+        let end = self.duration();
+        let (x, sign) = if t < r {
+            (t / r, 1.0)
+        } else if t > end - r {
+            ((end - t) / r, -1.0)
+        } else {
+            return (1.0, 0.0, 0.0);
+        };
+        let x = x.clamp(0.0, 1.0);
+        let s = x * x * x * (x * (6.0 * x - 15.0) + 10.0);
+        let ds = 30.0 * x * x * (1.0 - x) * (1.0 - x) / r;
+        let dds = 60.0 * x * (1.0 - x) * (1.0 - 2.0 * x) / (r * r);
+        (s, sign * ds, dds)
+    }
+
+    /// Joint `j`'s position, velocity, acceleration at `t` (the offset outside `[0, duration]`).
+    fn at(&self, j: usize, t: f64) -> (f64, f64, f64) {
+        if t <= 0.0 || t >= self.duration() {
+            return (self.offset[j], 0.0, 0.0);
+        }
+        let w = std::f64::consts::TAU / self.period;
+        let (mut f, mut df, mut ddf) = (0.0, 0.0, 0.0);
+        for (k, (a, b)) in self.a[j].iter().zip(&self.b[j]).enumerate() {
+            let wl = w * (k + 1) as f64;
+            let (sn, cs) = (wl * t).sin_cos();
+            f += (a * sn - b * cs) / wl;
+            df += a * cs + b * sn;
+            ddf += wl * (b * cs - a * sn);
+        }
+        let (s, ds, dds) = self.envelope(t);
+        (
+            self.offset[j] + s * f,
+            s * df + ds * f,
+            s * ddf + 2.0 * ds * df + dds * f,
+        )
+    }
+}
+
+/// A joint-space trajectory through waypoints, or a Fourier excitation (after an optional
+/// lead-in move).
 #[derive(Clone, Debug)]
 pub struct Trajectory {
     n: usize,
@@ -90,6 +190,8 @@ pub struct Trajectory {
     moves: Vec<(f64, Vec<Profile>)>,
     end: f64,
     first: Vec<f64>,
+    /// An excitation and the time it starts.
+    fourier: Option<(f64, Fourier)>,
 }
 
 impl Trajectory {
@@ -159,7 +261,25 @@ impl Trajectory {
             moves,
             end: t,
             first: first.clone(),
+            fourier: None,
         })
+    }
+
+    /// A Fourier excitation from `t = 0` ([`Fourier`]).
+    pub fn fourier(f: Fourier) -> Result<Trajectory, String> {
+        f.validate()?;
+        Ok(Trajectory {
+            n: f.offset.len(),
+            moves: Vec::new(),
+            end: f.duration(),
+            first: f.offset.clone(),
+            fourier: Some((0.0, f)),
+        })
+    }
+
+    /// The excitation, if this trajectory is one.
+    pub fn excitation(&self) -> Option<&Fourier> {
+        self.fourier.as_ref().map(|(_, f)| f)
     }
 
     pub fn dof(&self) -> usize {
@@ -205,6 +325,7 @@ impl Trajectory {
                 moves,
                 end: self.end + dur,
                 first: q0.to_vec(),
+                fourier: self.fourier.as_ref().map(|(t, f)| (t + dur, f.clone())),
             },
             dur,
         ))
@@ -217,6 +338,14 @@ impl Trajectory {
 
     /// Desired position, velocity and acceleration at time `t`, written into the slices.
     pub fn sample(&self, t: f64, q: &mut [f64], qd: &mut [f64], qdd: &mut [f64]) {
+        if let Some((t0, f)) = &self.fourier {
+            if t >= *t0 {
+                for j in 0..self.n {
+                    (q[j], qd[j], qdd[j]) = f.at(j, t - t0);
+                }
+                return;
+            }
+        }
         // The move in effect: the last one started at or before t.
         let k = self.moves.partition_point(|(t0, _)| *t0 <= t);
         if k == 0 {
@@ -239,6 +368,76 @@ impl Trajectory {
 mod tests {
     use super::*;
     use std::f64::consts::PI;
+
+    fn excitation() -> Fourier {
+        Fourier {
+            offset: vec![0.1, -0.2],
+            a: vec![vec![0.3, -0.1, 0.05], vec![0.2, 0.0, -0.1]],
+            b: vec![vec![0.1, 0.2, -0.05], vec![-0.3, 0.1, 0.0]],
+            period: 5.0,
+            periods: 4,
+            ramp: 1,
+        }
+    }
+
+    #[test]
+    fn fourier_is_smooth_rests_at_its_ends_and_differentiates_right() {
+        let tr = Trajectory::fourier(excitation()).unwrap();
+        assert_eq!(tr.duration(), 20.0);
+        let (mut q, mut qd, mut qdd) = ([0.0; 2], [0.0; 2], [0.0; 2]);
+        for t in [0.0, 1e-9, 20.0 - 1e-9, 20.0, 25.0] {
+            tr.sample(t, &mut q, &mut qd, &mut qdd);
+            for j in 0..2 {
+                assert!((q[j] - [0.1, -0.2][j]).abs() < 1e-9, "t = {t}: {q:?}");
+                assert!(qd[j].abs() < 1e-9 && qdd[j].abs() < 1e-6, "t = {t}");
+            }
+        }
+        // Central differences of q and q̇ everywhere, across the envelope's joins.
+        let h = 1e-5;
+        let (mut qp, mut qdp, mut qm, mut qdm) = ([0.0; 2], [0.0; 2], [0.0; 2], [0.0; 2]);
+        let mut t = 0.01;
+        while t < 20.0 {
+            tr.sample(t, &mut q, &mut qd, &mut qdd);
+            tr.sample(t + h, &mut qp, &mut qdp, &mut [0.0; 2]);
+            tr.sample(t - h, &mut qm, &mut qdm, &mut [0.0; 2]);
+            for j in 0..2 {
+                assert!(((qp[j] - qm[j]) / (2.0 * h) - qd[j]).abs() < 1e-6, "qd at {t}");
+                assert!(((qdp[j] - qdm[j]) / (2.0 * h) - qdd[j]).abs() < 1e-5, "qdd at {t}");
+            }
+            t += 0.0371;
+        }
+        // Between the ramps the full series: q̇(t) = Σ a cos + b sin.
+        tr.sample(7.5, &mut q, &mut qd, &mut qdd);
+        let w = 2.0 * PI / 5.0;
+        let f = excitation();
+        let want: f64 = (0..3)
+            .map(|l| {
+                let wl = w * (l + 1) as f64;
+                f.a[0][l] * (wl * 7.5).cos() + f.b[0][l] * (wl * 7.5).sin()
+            })
+            .sum();
+        assert!((qd[0] - want).abs() < 1e-12);
+    }
+
+    #[test]
+    fn fourier_errors_and_lead_in() {
+        let mut f = excitation();
+        f.ramp = 3;
+        assert!(Trajectory::fourier(f).unwrap_err().contains("ramp_periods"));
+        let mut f = excitation();
+        f.b[1].pop();
+        assert!(Trajectory::fourier(f).unwrap_err().contains("fourier.b"));
+        let tr = Trajectory::fourier(excitation()).unwrap();
+        let (led, dur) = tr.lead_in(&[0.5, 0.5], &[0.2; 2], &[1.0; 2]).unwrap();
+        assert!(dur > 0.0 && (led.duration() - 20.0 - dur).abs() < 1e-12);
+        let (mut q, mut qd, mut qdd) = ([0.0; 2], [0.0; 2], [0.0; 2]);
+        led.sample(0.0, &mut q, &mut qd, &mut qdd);
+        assert_eq!(q, [0.5, 0.5]);
+        led.sample(dur + 7.5, &mut q, &mut qd, &mut qdd);
+        let mut q2 = [0.0; 2];
+        tr.sample(7.5, &mut q2, &mut qd, &mut qdd);
+        assert_eq!(q, q2);
+    }
 
     fn paper() -> Trajectory {
         let z = |q4: f64| vec![0.0, 0.0, 0.0, q4];
