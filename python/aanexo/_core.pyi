@@ -1,9 +1,58 @@
-"""Type stubs of the compiled module aanexo._core (PyO3 bindings of aanexo-core)."""
+"""Type stubs of the compiled module aanexo._core (PyO3 bindings of aanexo-core).
 
-from typing import Any, TypedDict
+Checked against the built module by mypy's stubtest in ``make lint`` (allowlist:
+``python/aanexo/_core.stubtest-allowlist``). PyO3 classes are built by ``__new__`` (there is no
+``__init__``). Those without ``#[pyclass(subclass)]`` are ``@final``; those with it are
+``@disjoint_base`` (their instance layout is their own: no class can derive from two of them).
+Names starting with ``_`` that are not methods (``_F64``, ``_SmcSettings``, ...) exist only here,
+to type the mappings and arrays that cross the boundary; they cannot be imported at runtime.
+"""
+
+from collections.abc import Sequence
+from typing import Any, Literal, Self, TypeAlias, TypedDict, final
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
+from typing_extensions import disjoint_base
+
+__all__ = [
+    "ASSIST_CALIBRATING",
+    "ASSIST_EMG_FAULT",
+    "ASSIST_FIS_FLAG",
+    "ASSIST_NO_EMG",
+    "COULOMB_EPSILON",
+    "EMG_CLIPPED",
+    "EMG_FLAT",
+    "EMG_GAP",
+    "EMG_NONFINITE",
+    "EMG_NO_REFERENCE",
+    "EMG_SETTLING",
+    "FLAG_INPUT_OUT_OF_RANGE",
+    "FLAG_INVALID_INPUT",
+    "FLAG_NO_RULE_FIRED",
+    "PAPER_FIS",
+    "PAPER_MODEL_TOML",
+    "RUNTIME_FRAME_RECORD",
+    "AanexoError",
+    "Controller",
+    "EffortPipeline",
+    "FisError",
+    "FuzzySystem",
+    "Model",
+    "ModelError",
+    "Runtime",
+    "SimMotors",
+    "Simulation",
+    "Trajectory",
+    "__version__",
+    "lockstep_run",
+    "rig_defaults",
+    "rmd_decode",
+    "rmd_error_names",
+    "rmd_request",
+    "runtime_row_names",
+    "schedule_load",
+]
 
 __version__: str
 PAPER_MODEL_TOML: str
@@ -22,8 +71,16 @@ ASSIST_NO_EMG: int
 ASSIST_CALIBRATING: int
 ASSIST_EMG_FAULT: int
 ASSIST_FIS_FLAG: int
+#: Bytes of one packed CAN frame record (``<HBB8s``: id, bus index, DLC, 8 data bytes).
+RUNTIME_FRAME_RECORD: int
 
-F64 = NDArray[np.float64]
+# --- stub-only helper types (not in the compiled module) ---------------------------------------
+
+_F64: TypeAlias = NDArray[np.float64]
+#: A Rust ``Vec<f64>`` argument: any sequence of numbers, numpy arrays included.
+_Floats: TypeAlias = Sequence[float] | NDArray[np.float64]
+#: A Rust ``Vec<usize>``/``Vec<u32>`` argument.
+_Ints: TypeAlias = Sequence[int] | NDArray[np.integer[Any]]
 
 class AanexoError(ValueError): ...
 class ModelError(AanexoError): ...
@@ -31,8 +88,11 @@ class FisError(AanexoError): ...
 
 def rig_defaults() -> dict[str, dict[str, float]]: ...
 
+# --- model and dynamics (crates/aanexo-py/src/model.rs) --------------------------------------
+
+@disjoint_base
 class Model:
-    def __init__(self, text: str, format: str = "toml") -> None: ...
+    def __new__(cls, text: str, format: str = "toml") -> Self: ...
     @property
     def dof(self) -> int: ...
     @property
@@ -40,39 +100,48 @@ class Model:
     @property
     def convention(self) -> str: ...
     @property
-    def gravity_vector(self) -> F64: ...
+    def gravity_vector(self) -> _F64: ...
     @property
     def link_names(self) -> list[str]: ...
     @property
     def joint_names(self) -> list[str]: ...
     @property
-    def masses(self) -> F64: ...
+    def masses(self) -> _F64: ...
     @property
-    def limits(self) -> F64: ...
+    def limits(self) -> _F64: ...
     def validate(self) -> list[str]: ...
     def to_toml_string(self) -> str: ...
     def to_urdf_string(self) -> str: ...
-    def scaled(self, mass: list[float], inertia: list[float]) -> Model: ...
-    def with_point_mass(self, link: int, mass: float, com: list[float]) -> Model: ...
-    def dynamic_parameters(self) -> F64: ...
-    def joint_parameters(self) -> F64: ...
-    def with_parameters(self, pi: ArrayLike, joint: ArrayLike | None = None) -> Model: ...
-    def regressor(self, q: ArrayLike, qd: ArrayLike, qdd: ArrayLike) -> F64: ...
-    def joint_regressor(self, qd: ArrayLike, qdd: ArrayLike) -> F64: ...
+    # The derived models are of the caller's class (an ``aanexo.Model`` gives ``aanexo.Model``s).
+    def scaled(self, mass: _Floats, inertia: _Floats) -> Self: ...
+    def with_point_mass(self, link: int, mass: float, com: _Floats) -> Self: ...
+    def dynamic_parameters(self) -> _F64: ...
+    def joint_parameters(self) -> _F64: ...
+    def with_parameters(self, pi: _Floats, joint: _Floats | None = None) -> Self: ...
+    def regressor(self, q: ArrayLike, qd: ArrayLike, qdd: ArrayLike) -> _F64: ...
+    def joint_regressor(self, qd: ArrayLike, qdd: ArrayLike) -> _F64: ...
     def rnea(
         self, q: ArrayLike, qd: ArrayLike, qdd: ArrayLike, f_tip: ArrayLike | None = None
-    ) -> F64: ...
-    def gravity(self, q: ArrayLike, f_tip: ArrayLike | None = None) -> F64: ...
-    def mass_matrix(self, q: ArrayLike) -> F64: ...
-    def coriolis_matrix(self, q: ArrayLike, qd: ArrayLike) -> F64: ...
+    ) -> _F64: ...
+    def gravity(self, q: ArrayLike, f_tip: ArrayLike | None = None) -> _F64: ...
+    def mass_matrix(self, q: ArrayLike) -> _F64: ...
+    def coriolis_matrix(self, q: ArrayLike, qd: ArrayLike) -> _F64: ...
     def forward_dynamics(
         self, q: ArrayLike, qd: ArrayLike, tau: ArrayLike, f_tip: ArrayLike | None = None
-    ) -> F64: ...
-    def controller_terms(self, q: ArrayLike, qd: ArrayLike) -> tuple[F64, F64, F64]: ...
-    def tool_pose(self, q: ArrayLike) -> F64: ...
+    ) -> _F64: ...
+    def controller_terms(self, q: ArrayLike, qd: ArrayLike) -> tuple[_F64, _F64, _F64]: ...
+    def tool_pose(self, q: ArrayLike) -> _F64: ...
 
+# --- fuzzy inference (crates/aanexo-py/src/fuzzy.rs) -----------------------------------------
+
+#: ``(name, (low, high), [(mf name, mf kind, params), ...])`` of an input or output variable.
+_Variable: TypeAlias = tuple[str, tuple[float, float], list[tuple[str, str, list[float]]]]
+#: ``(antecedent, consequent, weight, and)`` of a rule (MF indices 1-based, 0 any, negative NOT).
+_Rule: TypeAlias = tuple[list[int], list[int], float, bool]
+
+@disjoint_base
 class FuzzySystem:
-    def __init__(self, text: str) -> None: ...
+    def __new__(cls, text: str) -> Self: ...
     def to_fis_string(self) -> str: ...
     @property
     def name(self) -> str: ...
@@ -86,19 +155,25 @@ class FuzzySystem:
     def n_inputs(self) -> int: ...
     @property
     def n_outputs(self) -> int: ...
-    def _inputs(self) -> list: ...
-    def _outputs(self) -> list: ...
-    def _rules(self) -> list: ...
-    def _evaluate_rows(self, x: F64) -> tuple[F64, NDArray[np.uint32]]: ...
-    def _mf_values(self, variable: int, mf: int, x: list[float], output: bool = False) -> F64: ...
-    def _aggregate(self, x: list[float], output: int = 0) -> tuple[F64, F64]: ...
+    def _inputs(self) -> list[_Variable]: ...
+    def _outputs(self) -> list[_Variable]: ...
+    def _rules(self) -> list[_Rule]: ...
+    def _evaluate_rows(self, x: _F64) -> tuple[_F64, NDArray[np.uint32]]: ...
+    def _mf_values(self, variable: int, mf: int, x: _Floats, output: bool = False) -> _F64: ...
+    def _aggregate(self, x: _Floats, output: int = 0) -> tuple[_F64, _F64]: ...
 
+# --- sEMG effort (crates/aanexo-py/src/emg.rs) -----------------------------------------------
+
+#: ``(filtered, rms, beta, alpha, calibrating, quality)``, one value per sample each.
+_EffortArrays: TypeAlias = tuple[_F64, _F64, _F64, _F64, NDArray[np.bool_], NDArray[np.uint32]]
+
+@final
 class EffortPipeline:
-    def __init__(
-        self,
+    def __new__(
+        cls,
         fs: float,
         *,
-        sos: F64,
+        sos: _F64,
         window: int,
         calibration: int,
         rails: tuple[float, float] | None,
@@ -107,59 +182,60 @@ class EffortPipeline:
         gap_factor: float,
         holdoff: int,
         noise_floor: float = 0.0,
-    ) -> None: ...
+    ) -> Self: ...
     def reset(self) -> None: ...
-    def push(
-        self, x: F64, t: F64 | None = None
-    ) -> tuple[F64, F64, F64, F64, NDArray[np.bool_], NDArray[np.uint32]]: ...
-    def check(self, x: F64, t: F64 | None = None) -> tuple[F64, NDArray[np.uint32]]: ...
-    def estimate(
-        self, filtered: F64, quality: list[int]
-    ) -> tuple[F64, F64, F64, F64, NDArray[np.bool_], NDArray[np.uint32]]: ...
+    @property
+    def beta_freeze(self) -> int: ...
+    def push(self, x: _F64, t: _F64 | None = None) -> _EffortArrays: ...
+    def check(self, x: _F64, t: _F64 | None = None) -> tuple[_F64, NDArray[np.uint32]]: ...
+    def estimate(self, filtered: _F64, quality: _Ints) -> _EffortArrays: ...
 
+# --- trajectory, controller, simulation (crates/aanexo-py/src/control.rs) --------------------
+
+@disjoint_base
 class Trajectory:
-    def __init__(
-        self,
-        waypoints: list[list[float]],
-        v_max: list[float],
-        a_max: list[float],
+    def __new__(
+        cls,
+        waypoints: Sequence[Sequence[float]] | _F64,
+        v_max: _Floats,
+        a_max: _Floats,
         dwell: float = 0.0,
         repeats: int = 1,
-    ) -> None: ...
+    ) -> Self: ...
     @property
     def dof(self) -> int: ...
     @property
     def duration(self) -> float: ...
-    def _sample(self, t: F64) -> tuple[F64, F64, F64]: ...
+    def _sample(self, t: _F64) -> tuple[_F64, _F64, _F64]: ...
 
-class SmcSettings(TypedDict):
+class _SmcSettings(TypedDict):
     """The sliding-mode law's settings by name (aanexo-core ``SmcParams``)."""
 
-    eta: F64
-    theta: F64
+    eta: _F64
+    theta: _F64
     rho: float
-    disturbance_bound: F64
+    disturbance_bound: _F64
 
 # The paper's single adapted joint by name (aanexo-core ``AanConfig``); ``lambda`` is a Python
 # keyword, hence the functional form.
-AanSettings = TypedDict(
-    "AanSettings", {"lambda": F64, "joint": int, "output": int, "stale_s": float}
+_AanSettings = TypedDict(
+    "_AanSettings", {"lambda": _F64, "joint": int, "output": int, "stale_s": float}
 )
 
-class UnitSettings(TypedDict):
+class _UnitSettings(TypedDict):
     """One adapted joint by name (aanexo-core ``AanUnit`` and its ``Combine``), 0-based."""
 
     joint: int
     output: int
     fis: FuzzySystem
-    channels: list[int]
-    combine: str
-    weights: list[float]
-    agonist: list[int]
-    antagonist: list[int]
+    channels: _Ints
+    combine: Literal["max", "mean", "weighted", "direction"]
+    weights: _Floats
+    agonist: _Ints
+    antagonist: _Ints
     blend: float
 
-class DisturbanceSettings(TypedDict):
+class _DisturbanceSettings(TypedDict):
     """A sinusoidal disturbance torque by name (aanexo-core ``Disturbance``), joint 0-based."""
 
     joint: int
@@ -167,119 +243,153 @@ class DisturbanceSettings(TypedDict):
     period: float
     phase: float
 
-class HumanSettings(TypedDict):
+class _HumanSettings(TypedDict):
     """The human's torque ``gain · α`` on a joint by name (aanexo-core ``HumanTorque``)."""
 
     joint: int
     gain: float
 
+@final
 class Controller:
-    def __init__(
-        self,
+    def __new__(
+        cls,
         model: Model,
         trajectory: Trajectory,
         *,
-        smc: SmcSettings,
-        aan: AanSettings,
+        smc: _SmcSettings,
+        aan: _AanSettings,
         fis: FuzzySystem | None = None,
         effort: EffortPipeline | None = None,
-    ) -> None: ...
+    ) -> Self: ...
     @staticmethod
     def multi(
         model: Model,
         trajectory: Trajectory,
         *,
-        smc: SmcSettings,
-        units: list[UnitSettings],
-        efforts: list[EffortPipeline],
-        lambda_: F64,
+        smc: _SmcSettings,
+        units: Sequence[_UnitSettings],
+        efforts: Sequence[EffortPipeline],
+        lambda_: _F64,
         stale_s: float,
     ) -> Controller: ...
     @property
     def channels(self) -> int: ...
-    def set_observer_gain(self, gain: ArrayLike) -> None: ...
+    def set_observer_gain(self, gain: _F64) -> None: ...
     @property
-    def tau_ext(self) -> F64: ...
+    def tau_ext(self) -> _F64: ...
     @property
     def adapted_joints(self) -> list[int]: ...
     def tick(
-        self, t: float, q: ArrayLike, qd: ArrayLike, emg: list[float]
-    ) -> tuple[F64, float, int]: ...
+        self, t: float, q: ArrayLike, qd: ArrayLike, emg: _Floats
+    ) -> tuple[_F64, float, int]: ...
 
+@final
 class Simulation:
-    def __init__(
-        self,
+    def __new__(
+        cls,
         controller: Controller,
         plant: Model,
         *,
-        disturbances: list[DisturbanceSettings],
-        human: list[HumanSettings],
+        disturbances: Sequence[_DisturbanceSettings],
+        human: Sequence[_HumanSettings],
         dt: float,
         substeps: int,
         duration: float,
-        emg: F64,
+        emg: _F64,
         emg_fs: float,
-    ) -> None: ...
+    ) -> Self: ...
     @property
     def ticks(self) -> int: ...
     @property
     def done(self) -> int: ...
     def advance(self, ticks: int) -> int: ...
-    def log(self) -> dict[str, np.ndarray]: ...
+    def log(self) -> dict[str, NDArray[Any]]: ...
 
-# --- the real-time runtime (crates/aanexo-py/src/hw.rs) -----------------------------------
+# --- the real-time runtime (crates/aanexo-py/src/hw.rs) --------------------------------------
 
-RUNTIME_FRAME_RECORD: int
-# (joint 0-based, can_id, bus 0-based, kt, rated_torque, direction, zero_deg, brake)
-#: A motor by name: joint, can_id, bus (0-based joint and bus), kt, rated_torque, direction,
-#: zero_deg, brake (``Motor.as_config()``).
-MotorConfig = dict[str, Any]
-#: The safety settings in SI units by name (``Rig.safety_config()``).
-SafetyConfig = dict[str, Any]
-#: rate_hz, fine_every, status_every.
-ScheduleConfig = dict[str, Any]
-#: ``(lower, upper, velocity, effort)`` of a joint.
-LimitTuple = tuple[float, float, float, float]
+class _MotorConfig(TypedDict):
+    """A motor by name (``Motor.as_config()``): joint and bus 0-based."""
 
+    joint: int
+    can_id: int
+    bus: int
+    kt: float
+    rated_torque: float
+    direction: float
+    zero_deg: float
+    brake: bool
+
+class _SafetyConfig(TypedDict):
+    """The safety settings in SI units by name (``Rig.safety_config()``)."""
+
+    watchdog_s: float
+    comm_loss_ms: int
+    stop_ramp_s: float
+    soft_margin: float
+    max_following_error: float
+    overrun_streak: int
+    hold_kp: float
+    hold_kd: float
+    lower_speed: float
+    rest_pose: _Floats
+    torque_slew_s: float
+
+class _ScheduleConfig(TypedDict):
+    """The bus schedule by name."""
+
+    rate_hz: float
+    fine_every: int
+    status_every: int
+
+#: ``(lower, upper, velocity, effort)`` of a joint: rad, rad/s, N·m.
+_LimitTuple: TypeAlias = tuple[float, float, float, float]
+#: ``(old_protocol, (temperature, brake_released, voltage 0.1 V, errors) or None, angle or None)``.
+_ProbeTuple: TypeAlias = tuple[bool, tuple[int, bool, int, int] | None, int | None]
+
+@final
 class Runtime:
-    def __init__(
-        self,
+    def __new__(
+        cls,
         controller: Controller,
         *,
-        motors: list[MotorConfig],
+        motors: Sequence[_MotorConfig],
         n_buses: int,
-        safety: SafetyConfig,
-        schedule: ScheduleConfig,
+        safety: _SafetyConfig,
+        schedule: _ScheduleConfig,
         velocity_bandwidth_hz: float,
-        limits: list[LimitTuple] | None = None,
-    ) -> None: ...
-    def start(
-        self, q0: list[float], v_max: list[float], a_max: list[float], duration: float
-    ) -> float: ...
+        limits: Sequence[_LimitTuple] | None = None,
+    ) -> Self: ...
+    def start(self, q0: _Floats, v_max: _Floats, a_max: _Floats, duration: float) -> float: ...
     def tick(
         self,
         t: float,
         now: float,
         rx: bytearray,
         n_rx: int,
-        emg: F64,
-        emg_t: F64,
+        emg: _F64,
+        emg_t: _F64,
         late: bool,
-        row: F64,
+        row: _F64,
     ) -> bytes: ...
-    def joint_pose(self, motor_deg: list[float]) -> list[float]: ...
+    def joint_pose(self, motor_deg: _Floats) -> list[float]: ...
     def inject_nan_torque_at(self, t: float) -> None: ...
-    def request_stop(self, code: int, index: int = -1) -> None: ...
+    # ``index`` defaults to -1 (no index); PyO3 shows a negative default as ``...``.
+    def request_stop(self, code: int, index: int = ...) -> None: ...
     def arm(self, now: float) -> bytes: ...
     def confirm_comm_loss(self, rx: bytearray, n_rx: int) -> list[str]: ...
     @property
+    def send_by(self) -> float: ...
+    def host_stalled(self, now: float) -> bytes: ...
+    @property
+    def torque_sent(self) -> bool: ...
+    @property
     def rest_pose(self) -> list[float]: ...
     @property
-    def limits(self) -> list[LimitTuple]: ...
+    def limits(self) -> list[_LimitTuple]: ...
     @property
     def torque_limits(self) -> list[float]: ...
     @property
-    def state(self) -> str: ...
+    def state(self) -> Literal["enable", "run", "stopping", "off"]: ...
     @property
     def cause(self) -> tuple[int, int, int, str]: ...
     @property
@@ -287,20 +397,21 @@ class Runtime:
     @property
     def width(self) -> int: ...
     def shutdown_frames(self) -> bytes: ...
-    def start_problems(
-        self, probes: list[tuple[bool, tuple[int, bool, int, int] | None, int | None]]
-    ) -> list[str]: ...
+    def start_problems(self, probes: Sequence[_ProbeTuple]) -> list[str]: ...
 
+@final
 class SimMotors:
-    def __init__(
-        self,
+    # The third parameter's name is ``motors_`` at runtime (the Rust argument's name).
+    def __new__(
+        cls,
         plant: Model,
-        disturbances: list[DisturbanceSettings],
-        motors: list[MotorConfig],
-        q0: list[float],
-    ) -> None: ...
+        disturbances: Sequence[_DisturbanceSettings],
+        motors_: Sequence[_MotorConfig],
+        q0: _Floats,
+    ) -> Self: ...
     def handle(self, t: float, id: int, bus: int, data: bytes) -> tuple[int, int, bytes] | None: ...
     def advance(self, t: float) -> None: ...
+    # The times default to infinity (never); PyO3 shows them as ``...``.
     def set_fault(
         self,
         m: int,
@@ -310,20 +421,26 @@ class SimMotors:
         stuck_at: float = ...,
         frozen_at: float = ...,
     ) -> None: ...
-    def set_state(self, q: list[float], qd: list[float]) -> None: ...
+    def set_state(self, q: _Floats, qd: _Floats) -> None: ...
     @property
     def time(self) -> float: ...
-    def state(self) -> tuple[F64, F64]: ...
-    def torque(self) -> F64: ...
+    def state(self) -> tuple[_F64, _F64]: ...
+    def torque(self) -> _F64: ...
     def motor_on(self, m: int) -> tuple[bool, bool]: ...
 
 def lockstep_run(
-    rt: Runtime, sim: SimMotors, emg: list[float], emg_fs: float, latency: float, max_ticks: int
-) -> NDArray[np.float64]: ...
-def runtime_row_names(n: int) -> list[str]: ...
+    rt: Runtime, sim: SimMotors, emg: _Floats, emg_fs: float, latency: float, max_ticks: int
+) -> _F64: ...
+
+# ``adapted`` defaults to no adapted joints (``[]``).
+def runtime_row_names(n: int, adapted: _Ints = ...) -> list[str]: ...
 def rmd_request(can_id: int, cmd: int, value: int = 0) -> tuple[int, bytes]: ...
-def rmd_decode(can_id: int, data: bytes) -> tuple | None: ...
+
+#: ``("v3", id, kind, fields)``, the fields' shape set by ``kind``, or ``("old", id, cmd, None)``.
+_Decoded: TypeAlias = tuple[Literal["v3"], int, str, Any] | tuple[Literal["old"], int, int, None]
+
+def rmd_decode(can_id: int, data: bytes) -> _Decoded | None: ...
 def rmd_error_names(bits: int) -> list[str]: ...
 def schedule_load(
-    rate_hz: float, fine_every: int, status_every: int, bus_of: list[int], bitrates: list[float]
+    rate_hz: float, fine_every: int, status_every: int, bus_of: _Ints, bitrates: _Floats
 ) -> list[tuple[int, int, float, float, float]]: ...
