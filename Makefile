@@ -39,6 +39,8 @@ lint: build
 	RUSTDOCFLAGS="-D warnings" cargo doc -p aanexo-core --no-deps --quiet
 	$(BIN)/ruff check .
 	$(BIN)/ruff format --check .
+	MYPYPATH=python $(BIN)/python -m mypy.stubtest aanexo._core \
+		--allowlist python/aanexo/_core.stubtest-allowlist
 
 py-test: build
 	$(BIN)/pytest -q
@@ -62,4 +64,4 @@ fmt: $(STAMP)
 	$(BIN)/ruff check --fix .
 
 clean:
-	rm -rf target $(VENV) $(OUT) python/aanexo/*.so
+	rm -rf target $(VENV) $(OUT) python/aanexo/*.so .mypy_cache
