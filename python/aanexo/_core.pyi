@@ -192,16 +192,30 @@ class EffortPipeline:
 
 # --- trajectory, controller, simulation (crates/aanexo-py/src/control.rs) --------------------
 
+class _FourierSettings(TypedDict):
+    """A Fourier excitation by name (aanexo-core ``Fourier``): rad, rad/s, s."""
+
+    offset: Sequence[float]
+    a: Sequence[Sequence[float]]
+    b: Sequence[Sequence[float]]
+    period_s: float
+    periods: int
+    ramp_periods: int
+
 @disjoint_base
 class Trajectory:
     def __new__(
         cls,
-        waypoints: Sequence[Sequence[float]] | _F64,
-        v_max: _Floats,
-        a_max: _Floats,
+        waypoints: Sequence[Sequence[float]] | _F64 | None = None,
+        v_max: _Floats | None = None,
+        a_max: _Floats | None = None,
         dwell: float = 0.0,
         repeats: int = 1,
+        *,
+        fourier: _FourierSettings | None = None,
     ) -> Self: ...
+    @property
+    def is_excitation(self) -> bool: ...
     @property
     def dof(self) -> int: ...
     @property
