@@ -53,6 +53,11 @@ def main() -> None:
             lambda: pin.aba(pm, pd, q, qd, tau),
         ),
         ("controller_terms", lambda: model.controller_terms(q, qd), pin_terms),
+        (
+            "regressor",
+            lambda: model.regressor(q, qd, qdd),
+            lambda: pin.computeJointTorqueRegressor(pm, pd, q, qd, qdd),
+        ),
     ]
     print(f"aanexo {aanexo.__version__} vs pinocchio {pin.__version__}, paper model (4 DOF)")
     print(f"python {platform.python_version()}, {platform.machine()}, {platform.processor()}")
@@ -62,6 +67,30 @@ def main() -> None:
         t_pin = min(timeit.repeat(theirs, number=args.number, repeat=args.repeat)) / args.number
         print(f"{name:<18} {t_ours * 1e6:10.3f} {t_pin * 1e6:13.3f} {t_pin / t_ours:17.2f}")
     print("pinocchio's controller_terms = crba + computeCoriolisMatrix + computeGeneralizedGravity")
+    # Identification stacks the regressor of many samples: ours in one call, Pinocchio's a loop.
+    rng = np.random.default_rng(0)
+    big_q, big_qd, big_qdd = rng.uniform(-2, 2, (3, 1000, 4))
+
+    def pin_stack():
+        return np.vstack(
+            [
+                pin.computeJointTorqueRegressor(pm, pd, *s)
+                for s in zip(big_q, big_qd, big_qdd, strict=True)
+            ]
+        )
+
+    rounds = max(1, args.number // 2000)
+    t_ours = (
+        min(
+            timeit.repeat(
+                lambda: model.regressor(big_q, big_qd, big_qdd), number=rounds, repeat=args.repeat
+            )
+        )
+        / rounds
+    )
+    t_pin = min(timeit.repeat(pin_stack, number=rounds, repeat=args.repeat)) / rounds
+    ms = f"{t_ours * 1e3:9.3f}ms {t_pin * 1e3:12.3f}ms"
+    print(f"{'regressor × 1000':<18} {ms} {t_pin / t_ours:17.2f}")
 
 
 if __name__ == "__main__":

@@ -1,8 +1,9 @@
 //! The dynamics calls allocate nothing: a counting global allocator, armed per thread around the
 //! calls under test.
 
+use aanexo_core::control::MomentumObserver;
 use aanexo_core::dynamics::{
-    controller_terms, coriolis_matrix, forward_dynamics, gravity, mass_matrix, rnea,
+    controller_terms, coriolis_matrix, forward_dynamics, gravity, mass_matrix, regressor, rnea,
 };
 use aanexo_core::fuzzy::{FuzzySystem, PAPER_FIS};
 use aanexo_core::{Data, Model, PAPER_MODEL_TOML};
@@ -65,9 +66,21 @@ fn dynamics_calls_allocate_nothing() {
             coriolis_matrix(&model, &mut data, &q, &qd);
             forward_dynamics(&model, &mut data, &q, &qd, &qdd, None);
             controller_terms(&model, &mut data, &q, &qd);
+            regressor(&model, &mut data, &q, &qd, &qdd);
         }
     });
     assert_eq!(n, 0, "the dynamics calls allocated {n} times");
+    let (m, c, g) = {
+        let (m, c, g) = controller_terms(&model, &mut data, &q, &qd);
+        (m.to_vec(), c.to_vec(), g.to_vec())
+    };
+    let mut obs = MomentumObserver::new(vec![20.0; 4]).unwrap();
+    let n = count(|| {
+        for k in 0..100 {
+            obs.update(k as f64 * 0.004, &qd, &m, &c, &g, &data.friction, &qdd);
+        }
+    });
+    assert_eq!(n, 0, "the observer allocated {n} times");
 }
 
 #[test]

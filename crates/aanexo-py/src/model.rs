@@ -5,7 +5,7 @@ use aanexo_core::dynamics as dyn_;
 use aanexo_core::model::JointDynamics;
 use aanexo_core::{Data, Model};
 use numpy::ndarray::Array2;
-use numpy::{IntoPyArray, PyArray1, PyArray2};
+use numpy::{IntoPyArray, PyArray1, PyArray2, PyArrayMethods};
 use pyo3::exceptions::PyValueError;
 use pyo3::prelude::*;
 use pyo3::types::PyAny;
@@ -24,31 +24,51 @@ fn wrench(obj: Option<&Bound<'_, PyAny>>) -> PyResult<Option<[f64; 6]>> {
 }
 
 /// A joint-space argument of one state (n,) or N states (N, n), flattened row-major, after its
-/// shape and values are checked.
-fn states(obj: &Bound<'_, PyAny>, name: &str, n: usize) -> PyResult<Vec<f64>> {
+/// shape and values are checked: one state on the stack ([`vector`]), many copied once.
+enum States {
+    One(super::Arg),
+    Many(Vec<f64>),
+}
+
+impl States {
+    fn slice(&self) -> &[f64] {
+        match self {
+            States::One(a) => a.slice(),
+            States::Many(v) => v,
+        }
+    }
+}
+
+fn states(obj: &Bound<'_, PyAny>, name: &str, n: usize) -> PyResult<States> {
+    if obj.cast::<PyArray1<f64>>().is_ok() {
+        return Ok(States::One(vector(obj, name, n)?));
+    }
     let np = obj.py().import("numpy")?;
     let arr = np
         .call_method1("ascontiguousarray", (obj, "float64"))
         .map_err(|_| PyValueError::new_err(format!("{name}: expected an array of numbers")))?;
     let shape: Vec<usize> = arr.getattr("shape")?.extract()?;
-    let ok = match shape.as_slice() {
-        [m] => *m == n,
-        [_, m] => *m == n,
-        _ => false,
-    };
-    if !ok {
-        return Err(PyValueError::new_err(format!(
-            "{name}: expected shape ({n},) or (N, {n}), got {}",
-            super::shape_str(&shape)
-        )));
+    match shape.as_slice() {
+        [m] if *m == n => return Ok(States::One(vector(&arr, name, n)?)),
+        [_, m] if *m == n => {}
+        _ => {
+            return Err(PyValueError::new_err(format!(
+                "{name}: expected shape ({n},) or (N, {n}), got {}",
+                super::shape_str(&shape)
+            )))
+        }
     }
-    let v: Vec<f64> = arr.call_method0("ravel")?.extract()?;
+    let arr = arr.cast_into::<PyArray2<f64>>()?;
+    // SAFETY: a contiguous array made just above, read while the GIL is held.
+    let v = unsafe { arr.as_slice() }
+        .map_err(|_| PyValueError::new_err(format!("{name}: must be contiguous")))?
+        .to_vec();
     if v.iter().any(|x| !x.is_finite()) {
         return Err(PyValueError::new_err(format!(
             "{name}: contains NaN or infinity"
         )));
     }
-    Ok(v)
+    Ok(States::Many(v))
 }
 
 /// The number of states three [`states`] arguments of `n` joints share.
@@ -222,10 +242,12 @@ impl PyModel {
             states(qd, "qd", n)?,
             states(qdd, "qdd", n)?,
         );
-        let rows = same_rows(n, &q, &qd, &qdd)?;
+        let (q, qd, qdd) = (q.slice(), qd.slice(), qdd.slice());
+        let rows = same_rows(n, q, qd, qdd)?;
         let cols = 10 * n;
-        let mut out = Array2::<f64>::zeros((rows * n, cols));
-        let flat = out.as_slice_mut().expect("contiguous");
+        // SAFETY: a new C-contiguous array, filled completely before it is handed to Python.
+        let out = unsafe { PyArray2::<f64>::new(py, [rows * n, cols], false) };
+        let flat = unsafe { out.as_slice_mut() }.expect("contiguous");
         for k in 0..rows {
             let at = k * n..(k + 1) * n;
             let y = dyn_::regressor(
@@ -237,7 +259,7 @@ impl PyModel {
             );
             flat[k * n * cols..(k + 1) * n * cols].copy_from_slice(y);
         }
-        Ok(out.into_pyarray(py))
+        Ok(out)
     }
 
     /// The joint parameters' regressor (`joint_parameters`): row j has q̇_j, tanh(q̇_j/ε) and
@@ -250,7 +272,8 @@ impl PyModel {
     ) -> PyResult<Bound<'py, PyArray2<f64>>> {
         let n = self.model.dof();
         let (qd, qdd) = (states(qd, "qd", n)?, states(qdd, "qdd", n)?);
-        let rows = same_rows(n, &qd, &qd, &qdd)?;
+        let (qd, qdd) = (qd.slice(), qdd.slice());
+        let rows = same_rows(n, qd, qd, qdd)?;
         let mut out = Array2::<f64>::zeros((rows * n, 3 * n));
         for k in 0..rows {
             for j in 0..n {

@@ -401,8 +401,14 @@ mod tests {
             tr.sample(t + h, &mut qp, &mut qdp, &mut [0.0; 2]);
             tr.sample(t - h, &mut qm, &mut qdm, &mut [0.0; 2]);
             for j in 0..2 {
-                assert!(((qp[j] - qm[j]) / (2.0 * h) - qd[j]).abs() < 1e-6, "qd at {t}");
-                assert!(((qdp[j] - qdm[j]) / (2.0 * h) - qdd[j]).abs() < 1e-5, "qdd at {t}");
+                assert!(
+                    ((qp[j] - qm[j]) / (2.0 * h) - qd[j]).abs() < 1e-6,
+                    "qd at {t}"
+                );
+                assert!(
+                    ((qdp[j] - qdm[j]) / (2.0 * h) - qdd[j]).abs() < 1e-5,
+                    "qdd at {t}"
+                );
             }
             t += 0.0371;
         }
