@@ -13,6 +13,7 @@ from pathlib import Path
 import numpy as np
 
 from aanexo import __version__
+from aanexo.commands._common import UsageError, output_path, save_run
 from aanexo.errors import AanexoError
 from aanexo.fuzzy import flag_messages, load_fis
 from aanexo.model import BUNDLED, load_model
@@ -20,10 +21,6 @@ from aanexo.tables import read_csv_columns, write_csv
 
 MODEL_HELP = f"a .toml or .urdf model file, or a bundled name ({', '.join(BUNDLED)})"
 FIS_HELP = "a MATLAB .fis file, or 'paper' (the paper's system, SPEC §6)"
-
-
-class UsageError(AanexoError):
-    """A mistake in what the user asked for: reported in one line, exit status 2."""
 
 
 def _model_show(args: argparse.Namespace) -> int:
@@ -41,21 +38,13 @@ def _model_check(args: argparse.Namespace) -> int:
 
 def _model_export_urdf(args: argparse.Namespace) -> int:
     model = load_model(args.model)
-    out = _output_path(args.output)
+    out = output_path(args.output)
     try:
         model.to_urdf(out)
     except OSError as e:
         raise UsageError(f"{out}: cannot write ({e.strerror})") from None
     print(f"wrote {out}")
     return 0
-
-
-def _output_path(path: str) -> Path:
-    out = Path(path)
-    out.parent.mkdir(parents=True, exist_ok=True)
-    if out.is_dir():
-        raise UsageError(f"{out}: is a directory, expected a file name")
-    return out
 
 
 def _fis_show(args: argparse.Namespace) -> int:
@@ -89,7 +78,7 @@ def _fis_eval(args: argparse.Namespace) -> int:
     out = {n: cols[n] for n in names}
     out.update({v.name: y[:, k] for k, v in enumerate(fis.outputs)})
     out["flags"] = words
-    write_csv(_output_path(args.output), out)
+    write_csv(output_path(args.output), out)
     flagged = int(np.count_nonzero(words))
     if flagged:
         print(
@@ -114,7 +103,7 @@ def _fis_surface(args: argparse.Namespace) -> int:
         raise UsageError("--inputs: need two different inputs")
     if not 0 <= args.output_index < fis.n_outputs:
         raise UsageError(f"--output-index: must be in 0..{fis.n_outputs - 1}")
-    out = _output_path(args.output)
+    out = output_path(args.output)
     plot_surface(
         fis, out, i=i, j=j, output=args.output_index, n=args.points, xlim=args.xlim, ylim=args.ylim
     )
@@ -192,7 +181,7 @@ def _emg_effort(args: argparse.Namespace) -> int:
     except ValueError as e:
         raise UsageError(str(e)) from None
     trace = est.process(rec.samples[:, 0], rec.timestamps, zero_phase=args.zero_phase)
-    out = _output_path(args.output)
+    out = output_path(args.output)
     write_csv(
         out,
         {
@@ -228,7 +217,7 @@ def _emg_effort(args: argparse.Namespace) -> int:
         from aanexo.plots import plot_effort
 
         plot_effort(
-            trace, _output_path(args.plot), title=f"{name}: adaptive muscle effort", unit=unit
+            trace, output_path(args.plot), title=f"{name}: adaptive muscle effort", unit=unit
         )
         print(f"wrote {args.plot}")
     return 0
@@ -239,25 +228,6 @@ def _simulate(args: argparse.Namespace) -> int:
 
     save_run(Scenario.load(args.scenario), Path(args.out), args.quiet, args.no_plots)
     return 0
-
-
-def save_run(sc, out: Path, quiet: bool = False, no_plots: bool = False):
-    """Simulate a scenario, write its results (and figures) into ``out``, say what came out."""
-    from aanexo.sim import progress_bar, simulate
-
-    r = simulate(sc, progress=None if quiet else progress_bar(sc.name))
-    r.save(out)
-    if not no_plots:
-        r.plot(out)
-    m = r.metrics
-    j = r.aan_joint
-    print(
-        f"{sc.name}: {m['sim_time_s']:.1f} s simulated in {m['wall_time_s']:.2f} s; "
-        f"e{j + 1} in [{m['error_min'][j]:.3g}, {m['error_max'][j]:.3g}] rad, "
-        f"tau{j + 1} in [{m['torque_min'][j]:.3g}, {m['torque_max'][j]:.3g}] N·m, "
-        f"lambda mean {m['lambda_mean']:.2f}; wrote {out}/"
-    )
-    return r
 
 
 def _reproduce(args: argparse.Namespace) -> int:

@@ -16,7 +16,7 @@ simulate` would."""
 
 
 def study(args: argparse.Namespace) -> int:
-    from aanexo.cli import save_run
+    from aanexo.commands._common import save_run
     from aanexo.study import load, report, run_study
     from aanexo.study.execute import progress_line
     from aanexo.study.spec import StudyError
