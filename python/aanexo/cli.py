@@ -428,8 +428,8 @@ def build_parser() -> argparse.ArgumentParser:
         help="random plants for the robustness section (default: 1000; 0 leaves it out)",
     )
     rep.set_defaults(func=_reproduce)
-    from aanexo.runtime.commands import register
-    from aanexo.study.commands import register as register_study
+    from aanexo.commands.runtime import register
+    from aanexo.commands.study import register as register_study
 
     register(sub)
     register_study(sub)

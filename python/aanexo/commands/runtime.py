@@ -1,5 +1,5 @@
-"""The runtime's commands: ``aanexo run``, ``aanexo motors scan`` and ``aanexo motors
-simulate`` (registered by :mod:`aanexo.cli`)."""
+"""The runtime's commands: ``aanexo run``, ``aanexo motors scan`` and ``simulate``, and
+``aanexo session report``, ``export`` and ``replay``."""
 
 from __future__ import annotations
 
