@@ -1,0 +1,34 @@
+"""``aanexo reproduce``: every experiment of the paper, its figures and the report."""
+
+from __future__ import annotations
+
+import argparse
+
+from aanexo.commands._common import UsageError
+
+
+def reproduce(args: argparse.Namespace) -> int:
+    from aanexo import report
+
+    if args.robustness_runs < 0:
+        raise UsageError(f"--robustness-runs: expected 0 or more, got {args.robustness_runs}")
+    path = report.reproduce(args.out, progress=not args.quiet, robustness_runs=args.robustness_runs)
+    print(f"wrote {path} (metrics.json, figures/ and runs/ beside it)")
+    return 0
+
+
+def register(sub) -> None:
+    p = sub.add_parser(
+        "reproduce",
+        help="run every paper scenario; write report.md, metrics.json, figures/",
+    )
+    p.add_argument("--out", default="results", metavar="DIR", help="folder (default: results)")
+    p.add_argument("-q", "--quiet", action="store_true", help="no progress bars")
+    p.add_argument(
+        "--robustness-runs",
+        type=int,
+        default=1000,
+        metavar="N",
+        help="random plants for the robustness section (default: 1000; 0 leaves it out)",
+    )
+    p.set_defaults(func=reproduce)
