@@ -8,12 +8,11 @@ import sys
 import numpy as np
 
 from aanexo.commands._common import UsageError, output_path
+from aanexo.emg import NO_REFERENCE, MuscleEffort, describe_quality, load, synthetic
 from aanexo.tables import write_csv
 
 
 def _source(spec: str, channel, fs, duration: float, seed: int):
-    from aanexo.emg import load, synthetic
-
     if spec.startswith("synthetic:"):
         try:
             subject = int(spec.split(":", 1)[1])
@@ -27,6 +26,7 @@ def _source(spec: str, channel, fs, duration: float, seed: int):
 
 
 def stream(args: argparse.Namespace) -> int:
+    # The LSL outlet and its thread load only for emg stream: aanexo --help stays fast.
     import signal
     import threading
 
@@ -64,8 +64,6 @@ def stream(args: argparse.Namespace) -> int:
 
 
 def effort(args: argparse.Namespace) -> int:
-    from aanexo.emg import NO_REFERENCE, MuscleEffort, describe_quality
-
     rec = _source(args.source, args.channel, args.fs, args.duration, args.seed)
     if rec.samples.shape[1] > 1:
         print(f"{len(rec.channels)} channels; using '{rec.channels[0]}' (choose with --channel)")
@@ -114,7 +112,7 @@ def effort(args: argparse.Namespace) -> int:
             file=sys.stderr,
         )
     if args.plot:
-        from aanexo.plots import plot_effort
+        from aanexo.plots import plot_effort  # matplotlib loads only for a figure
 
         plot_effort(
             trace, output_path(args.plot), title=f"{name}: adaptive muscle effort", unit=unit

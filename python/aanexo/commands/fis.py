@@ -57,7 +57,7 @@ def evaluate(args: argparse.Namespace) -> int:
 
 
 def surface(args: argparse.Namespace) -> int:
-    from aanexo.plots import plot_surface
+    from aanexo.plots import plot_surface  # matplotlib loads only for a figure
 
     fis = load_fis(args.fis)
     if fis.n_inputs < 2:

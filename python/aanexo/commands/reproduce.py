@@ -8,7 +8,7 @@ from aanexo.commands._common import UsageError
 
 
 def reproduce(args: argparse.Namespace) -> int:
-    from aanexo import report
+    from aanexo import report  # the paper's report loads only for reproduce
 
     if args.robustness_runs < 0:
         raise UsageError(f"--robustness-runs: expected 0 or more, got {args.robustness_runs}")

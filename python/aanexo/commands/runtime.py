@@ -4,9 +4,20 @@
 from __future__ import annotations
 
 import argparse
+import json
+import os
+import select
 import sys
 import time
+import tomllib
 from pathlib import Path
+
+import numpy as np
+
+from aanexo import _core
+from aanexo.assemble import build
+from aanexo.runtime.errors import RigError, SessionError
+from aanexo.scenario import Scenario, ScenarioError
 
 RUN_DESCRIPTION = """\
 Run a scenario on the rig's motors in real time: refuse a controller that is unstable at the
@@ -24,10 +35,6 @@ PROMPT_TIMEOUT_S = 60.0
 
 
 def _overrides(items: list[str]) -> dict:
-    import tomllib
-
-    from aanexo.scenario import ScenarioError
-
     out = {}
     for item in items:
         key, eq, value = item.partition("=")
@@ -42,8 +49,6 @@ def _overrides(items: list[str]) -> dict:
 
 def _confirm(prep):
     def ask(q0) -> bool:
-        import numpy as np
-
         print(
             f"{len(prep.rig.motors)} motors found at "
             f"{np.round(np.rad2deg(q0), 1).tolist()} deg (joint angles).",
@@ -63,8 +68,6 @@ def _confirm(prep):
 
 def _timed_input(prompt: str, seconds: float) -> str | None:
     """A line from the terminal, or None after ``seconds``."""
-    import select
-
     sys.stderr.write(prompt)
     sys.stderr.flush()
     ready, _, _ = select.select([sys.stdin], [], [], seconds)
@@ -73,8 +76,6 @@ def _timed_input(prompt: str, seconds: float) -> str | None:
 
 def _print_safely(lines: list[str]) -> None:
     """The summary on stdout; a closed stdout (``| tee`` gone with Ctrl-C) loses only it."""
-    import os
-
     try:
         for line in lines:
             print(line)
@@ -89,12 +90,11 @@ def _print_safely(lines: list[str]) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    from aanexo.runtime.errors import SessionError
+    # The runtime (python-can, mcap, rig files) loads only for a runtime command: fast --help.
     from aanexo.runtime.log import default_log_path
     from aanexo.runtime.rig import Rig
     from aanexo.runtime.session import Fault, Session, prepare
     from aanexo.runtime.subject import Subject
-    from aanexo.scenario import Scenario, ScenarioError
 
     sc = Scenario.load(args.scenario)
     if args.set:
@@ -136,9 +136,8 @@ def run(args: argparse.Namespace) -> int:
 
 
 def scan(args: argparse.Namespace) -> int:
-    import can
+    import can  # python-can and the runtime load only for a runtime command
 
-    from aanexo import _core
     from aanexo.runtime.bus import Frames, open_bus
     from aanexo.runtime.rig import Rig
 
@@ -191,14 +190,10 @@ def scan(args: argparse.Namespace) -> int:
 
 
 def simulate_motors(args: argparse.Namespace) -> int:
-    import numpy as np
-
-    from aanexo import _core
+    # The runtime (python-can, rig files) loads only for a runtime command: fast --help.
     from aanexo.runtime.bus import MotorServer, open_bus
-    from aanexo.runtime.rig import Bus, Rig, RigError
+    from aanexo.runtime.rig import Bus, Rig
     from aanexo.runtime.session import Fault
-    from aanexo.scenario import Scenario
-    from aanexo.sim import build
 
     rig = Rig.load(args.rig)
     sc = Scenario.load(args.scenario)
@@ -248,14 +243,14 @@ def simulate_motors(args: argparse.Namespace) -> int:
 
 
 def session_report(args: argparse.Namespace) -> int:
-    from aanexo.runtime.review import report
+    from aanexo.runtime.review import report  # mcap loads only for a session command
 
     print(f"wrote {report(args.log, args.out)} (metrics.json and figures/ beside it)")
     return 0
 
 
 def session_export(args: argparse.Namespace) -> int:
-    from aanexo.runtime.review import export
+    from aanexo.runtime.review import export  # mcap loads only for a session command
 
     fmt, out = ("csv", args.csv) if args.csv else ("parquet", args.parquet)
     for p in export(args.log, out, fmt):
@@ -264,9 +259,7 @@ def session_export(args: argparse.Namespace) -> int:
 
 
 def session_replay(args: argparse.Namespace) -> int:
-    import json
-
-    from aanexo.runtime.review import replay
+    from aanexo.runtime.review import replay  # mcap loads only for a session command
 
     r = replay(args.log)
     print(f"replayed {r['ticks']} ticks in simulation (lock-step, simulated motors):")

@@ -6,11 +6,10 @@ import argparse
 from pathlib import Path
 
 from aanexo.commands._common import save_run
+from aanexo.scenario import Scenario
 
 
 def simulate(args: argparse.Namespace) -> int:
-    from aanexo.scenario import Scenario
-
     save_run(Scenario.load(args.scenario), Path(args.out), args.quiet, args.no_plots)
     return 0
 

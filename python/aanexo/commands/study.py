@@ -6,6 +6,11 @@ import argparse
 import sys
 from pathlib import Path
 
+from aanexo.commands._common import save_run
+from aanexo.study import load, report, run_study
+from aanexo.study.execute import progress_line
+from aanexo.study.spec import StudyError
+
 HELP = """Run every run of a study file or bundled study (docs/study.md) and write
 DIR/runs/*.parquet (one row per run: parameters, metrics, pass/fail, wall time),
 DIR/envelope/, DIR/series/, and the report (DIR/report.md, DIR/summary.json, DIR/figures/).
@@ -16,11 +21,6 @@ simulate` would."""
 
 
 def study(args: argparse.Namespace) -> int:
-    from aanexo.commands._common import save_run
-    from aanexo.study import load, report, run_study
-    from aanexo.study.execute import progress_line
-    from aanexo.study.spec import StudyError
-
     s = load(args.study)
     out = Path(args.out)
     if args.run is not None:
