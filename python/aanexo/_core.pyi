@@ -415,14 +415,19 @@ class Runtime:
 
 @final
 class SimMotors:
-    # The third parameter's name is ``motors_`` at runtime (the Rust argument's name).
+    # ``human`` defaults to no human torque (``[]``).
     def __new__(
         cls,
         plant: Model,
         disturbances: Sequence[_DisturbanceSettings],
-        motors_: Sequence[_MotorConfig],
+        motors: Sequence[_MotorConfig],
         q0: _Floats,
+        *,
+        human: Sequence[_HumanSettings] = ...,
     ) -> Self: ...
+    def set_human_effort(self, alpha: Sequence[float]) -> None: ...
+    def drive_human(self, rt: Runtime) -> None: ...
+    def human_torque(self) -> _F64: ...
     def handle(self, t: float, id: int, bus: int, data: bytes) -> tuple[int, int, bytes] | None: ...
     def advance(self, t: float) -> None: ...
     # The times default to infinity (never); PyO3 shows them as ``...``.

@@ -31,6 +31,12 @@ BAND_RAD = 0.05  # the paper's error bound, ±5e-2 rad
 CHATTER_HZ = 10.0  # torque content above this is counted as chattering
 
 
+#: N·m: a joint whose estimated external torque has a smaller RMS counts as not driven by the
+#: person (on simulated RMD-X8 motors the observer reads about 0.03 N·m on joints at rest: the
+#: currents' rounding and the motors' own friction).
+OBSERVER_FLOOR = 0.1
+
+
 @dataclass(kw_only=True)
 class Result:
     """One run: arrays per control tick (``t``, ``q``, ``qd``, ``q_d``, ``qd_d``, ``e``, ``tau``
@@ -169,7 +175,8 @@ class Result:
         neither did anything), and the mean assistance level over the adapted joints (λ over its
         full-assistance value; 1.0 without adaptation). In simulation the human's torque is
         known; on the robot it is not measured, and the shares come from the momentum
-        observer's estimate (``work_share_source`` says which; "unknown" without either)."""
+        observer's estimate (``work_share_source`` says which; "unknown" without either), on the
+        joints where it exceeds :data:`OBSERVER_FLOOR`."""
         n = self.q.shape[1]
         dt = float(self.t[1] - self.t[0]) if len(self.t) > 1 else 0.0
         if self.tau_human is not None:
@@ -200,8 +207,10 @@ class Result:
                     out.append(None)
             return out
 
-        # An estimate is never exactly zero: every joint counts as driven.
-        on = np.any(th != 0, axis=0) if source == "simulated" else np.ones(n, dtype=bool)
+        if source == "simulated":
+            on = np.any(th != 0, axis=0)
+        else:  # an estimate is never exactly zero: a joint is driven above the observer's noise
+            on = np.sqrt(np.mean(th**2, axis=0)) > OBSERVER_FLOOR
         full = self.scenario.vector("controller", "lambda", n)
         if self.lambdas is not None and self.lambdas.shape[1]:
             level = float((self.lambdas / full[self.adapted_joints]).mean())

@@ -340,7 +340,7 @@ impl From<DisturbanceArgs> for Disturbance {
 /// `gain` N·m per unit of effort.
 #[derive(FromPyObject)]
 #[pyo3(from_item_all)]
-struct HumanArgs {
+pub(crate) struct HumanArgs {
     joint: usize,
     gain: f64,
 }

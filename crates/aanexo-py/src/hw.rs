@@ -6,6 +6,7 @@
 //! settings and the schedule are each a mapping whose keys are the Rust fields' names (a key
 //! missing or of the wrong type is a `TypeError`/`KeyError` naming it).
 
+use super::control::HumanArgs;
 use super::{DisturbanceArgs, PyController, PyModel};
 use aanexo_core::hw::rmd::{self, Reply};
 use aanexo_core::hw::runtime::row_names;
@@ -140,7 +141,7 @@ type LoadTuple = (usize, usize, f64, f64, f64);
 /// `(lower, upper, velocity, effort)` of a joint: rad, rad/s, N·m.
 type LimitTuple = (f64, f64, f64, f64);
 
-fn motors(v: Vec<MotorArgs>) -> Vec<MotorConfig> {
+fn motor_configs(v: Vec<MotorArgs>) -> Vec<MotorConfig> {
     v.into_iter().map(MotorConfig::from).collect()
 }
 
@@ -174,7 +175,7 @@ impl PyRuntime {
         limits: Option<Vec<LimitTuple>>,
     ) -> PyResult<Self> {
         let cfg = RuntimeConfig {
-            motors: self::motors(motors),
+            motors: motor_configs(motors),
             n_buses,
             safety: safety.into(),
             schedule: Schedule {
@@ -423,18 +424,50 @@ pub struct PySimMotors {
 
 #[pymethods]
 impl PySimMotors {
+    /// Motors on `plant` at rest at `q0`; `disturbances` and `human` by name, as
+    /// `Simulation`'s (the human torques follow [`PySimMotors::set_human_effort`]).
     #[new]
+    #[pyo3(signature = (plant, disturbances, motors, q0, *, human = Vec::new()))]
     fn new(
         plant: PyRef<'_, PyModel>,
         disturbances: Vec<DisturbanceArgs>,
-        motors_: Vec<MotorArgs>,
+        motors: Vec<MotorArgs>,
         q0: Vec<f64>,
+        human: Vec<HumanArgs>,
     ) -> PyResult<Self> {
         let disturbances = disturbances.into_iter().map(Into::into).collect();
+        let human = human.into_iter().map(Into::into).collect();
         let plant =
-            Plant::new(plant.model.clone(), disturbances, vec![]).map_err(PyValueError::new_err)?;
-        let inner = SimMotors::new(plant, motors(motors_), &q0).map_err(PyValueError::new_err)?;
+            Plant::new(plant.model.clone(), disturbances, human).map_err(PyValueError::new_err)?;
+        let inner =
+            SimMotors::new(plant, motor_configs(motors), &q0).map_err(PyValueError::new_err)?;
         Ok(PySimMotors { inner })
+    }
+
+    /// The person's effort from now on, one value per human torque (`gain · α` on its joint).
+    fn set_human_effort(&mut self, alpha: Vec<f64>) -> PyResult<()> {
+        if alpha.len() != self.inner.human_count() {
+            return Err(PyValueError::new_err(format!(
+                "alpha: expected {} values (one per human torque), got {}",
+                self.inner.human_count(),
+                alpha.len()
+            )));
+        }
+        self.inner.set_human_effort(&alpha);
+        Ok(())
+    }
+
+    /// The person pushes on these motors as the offline loop's does: each human torque follows
+    /// the effort `rt`'s controller estimated at its last tick.
+    fn drive_human(&mut self, rt: &PyRuntime) {
+        lockstep::drive_human(&rt.inner, &mut self.inner);
+    }
+
+    /// The human torque now, per joint (N·m).
+    fn human_torque<'py>(&self, py: Python<'py>) -> Bound<'py, PyArray1<f64>> {
+        let mut out = vec![0.0; self.inner.state().0.len()];
+        self.inner.human_torque(&mut out);
+        PyArray1::from_vec(py, out)
     }
 
     /// A request arrives at time `t`: the reply `(id, bus, data)`, or None.

@@ -25,6 +25,8 @@ fn wrench(obj: Option<&Bound<'_, PyAny>>) -> PyResult<Option<[f64; 6]>> {
 
 /// A joint-space argument of one state (n,) or N states (N, n), flattened row-major, after its
 /// shape and values are checked: one state on the stack ([`vector`]), many copied once.
+// The one-state variant is the hot path and lives on the stack on purpose.
+#[allow(clippy::large_enum_variant)]
 enum States {
     One(super::Arg),
     Many(Vec<f64>),

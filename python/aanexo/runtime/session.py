@@ -538,6 +538,7 @@ class Session:
         self.stop_requests: list[tuple[int, int]] = []
         self.events: list[tuple[float, str, str]] = []
         self.server: MotorServer | None = None
+        self.sim: _core.SimMotors | None = None
         self.t0 = 0.0
         self.loop_start = math.inf
         self.logw: SessionLog | None = None
@@ -594,7 +595,9 @@ class Session:
         motors = self._motors()
         b = self.p.built
         q0 = np.zeros(b.model.dof)
-        sim = _core.SimMotors(b.plant, b.disturbances, [m.as_config() for m in motors], q0.tolist())
+        sim = _core.SimMotors(
+            b.plant, b.disturbances, [m.as_config() for m in motors], q0.tolist(), human=b.human
+        )
         for f in self.faults:
             f.apply(sim, len(motors))
         self.server = MotorServer(
@@ -887,6 +890,7 @@ class Session:
         ie = [col[f"q{j + 1}"] for j in range(n)], [col[f"q_d{j + 1}"] for j in range(n)]
         it = [col[f"tau{j + 1}"] for j in range(n)]
         max_err, max_tau = np.zeros(n), np.zeros(n)
+        humans = bool(p.built.human)
         exception_at = min((f.at for f in self.faults if f.kind == "exception"), default=math.inf)
         miss = 0
         last_status = -1.0
@@ -919,6 +923,9 @@ class Session:
                 tx = rt.tick(
                     t, begin - t_start, frames.buf, n_rx, np.ravel(samples), timed, miss > 0, row
                 )
+                if self.sim is not None and humans:  # simulated motors: the person pushes too
+                    with self.server.lock:
+                        self.sim.drive_human(rt)
                 # A stall after the tick began (draining, computing, sending): what is not out
                 # by then must not go; the shutdown goes instead.
                 if not frames.send(tx, not_after=self.t0 + t_start + rt.send_by):
@@ -1118,7 +1125,9 @@ def lockstep(prep: Prepared, latency: float = 3e-4, q0=None, faults=()) -> dict[
     rt = prep.runtime
     motors = sorted(prep.rig.motors, key=lambda m: m.joint)
     start = np.zeros(b.model.dof) if q0 is None else np.asarray(q0, dtype=float)
-    sim = _core.SimMotors(b.plant, b.disturbances, [m.as_config() for m in motors], start.tolist())
+    sim = _core.SimMotors(
+        b.plant, b.disturbances, [m.as_config() for m in motors], start.tolist(), human=b.human
+    )
     for f in faults:
         f.apply(sim, len(motors))
     sc = prep.scenario

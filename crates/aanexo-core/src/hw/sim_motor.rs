@@ -65,6 +65,8 @@ pub struct SimMotors {
     /// Viscous joint friction, N·m·s/rad.
     pub friction: f64,
     motors: Vec<Motor>,
+    /// The effort driving each of the plant's human torques ([`SimMotors::set_human_effort`]).
+    human_alpha: Vec<f64>,
 }
 
 const H_MAX: f64 = 5e-4;
@@ -85,6 +87,7 @@ impl SimMotors {
             }
         }
         Ok(SimMotors {
+            human_alpha: vec![0.0; plant.human.len()],
             plant,
             rk: Rk4::new(n),
             q: q0.to_vec(),
@@ -108,6 +111,28 @@ impl SimMotors {
                 })
                 .collect(),
         })
+    }
+
+    /// The person's effort from now on, one value per human torque of the plant
+    /// ([`crate::sim::HumanTorque`]: `gain · α` on its joint), so a session on these motors has a
+    /// known human torque, as the offline simulation does.
+    pub fn set_human_effort(&mut self, alpha: &[f64]) {
+        self.human_alpha.copy_from_slice(alpha);
+    }
+
+    pub fn plant(&self) -> &Plant {
+        &self.plant
+    }
+
+    /// How many human torques the plant has.
+    pub fn human_count(&self) -> usize {
+        self.human_alpha.len()
+    }
+
+    /// The human torque now, per joint.
+    pub fn human_torque(&self, out: &mut [f64]) {
+        out.fill(0.0);
+        self.plant.add_human(&self.human_alpha, out);
     }
 
     pub fn set_fault(&mut self, motor: usize, fault: MotorFault) {
@@ -174,7 +199,7 @@ impl SimMotors {
                 &mut self.q,
                 &mut self.qd,
                 &tau,
-                &[],
+                &self.human_alpha,
             );
             self.tau = tau;
             self.t += h;

@@ -94,11 +94,7 @@ impl ClosedLoop {
             ));
         }
         let joints = controller.adapted_joints();
-        let human_unit = plant
-            .human
-            .iter()
-            .map(|h| joints.iter().position(|&j| j == h.joint))
-            .collect();
+        let human_unit = plant.human_units(&joints);
         let m = joints.len();
         let n_ticks = (duration / dt).round() as usize;
         let (mut q, mut qd, mut qdd) = (vec![0.0; n], vec![0.0; n], vec![0.0; n]);
@@ -198,10 +194,7 @@ impl ClosedLoop {
             log.lambdas.extend_from_slice(&out.lambdas);
             log.assists.extend_from_slice(&out.assists);
             log.alphas.extend_from_slice(&out.alphas);
-            for (a, unit) in self.human_alpha.iter_mut().zip(&self.human_unit) {
-                let v = unit.map_or(alpha, |k| out.alphas[k]);
-                *a = if v.is_finite() { v } else { 0.0 };
-            }
+            Plant::human_efforts(&self.human_unit, out, &mut self.human_alpha);
             log.emg_filtered
                 .extend_from_slice(&self.controller.emg_filtered);
             self.tau_human.fill(0.0);

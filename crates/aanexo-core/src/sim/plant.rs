@@ -1,6 +1,7 @@
 //! The simulated robot: its own model (the uncertain plant), disturbance torques and an optional
 //! EMG-driven human torque, turned into joint accelerations by forward dynamics.
 
+use crate::control::TickOutput;
 use crate::dynamics::{forward_dynamics, Data};
 use crate::model::Model;
 
@@ -81,6 +82,26 @@ impl Plant {
     }
 
     /// Adds the human's torque on each of its joints to `out`.
+    /// Per human torque, the adapted joint (its position in `adapted`) whose effort drives it,
+    /// or `None` for channel 0's effort.
+    pub fn human_units(&self, adapted: &[usize]) -> Vec<Option<usize>> {
+        self.human
+            .iter()
+            .map(|h| adapted.iter().position(|&j| j == h.joint))
+            .collect()
+    }
+
+    /// The effort driving each human torque after a controller tick (`units` from
+    /// [`Plant::human_units`]): its adapted joint's combined effort, else channel 0's; 0 until
+    /// there is one.
+    pub fn human_efforts(units: &[Option<usize>], out: &TickOutput, alpha: &mut [f64]) {
+        let first = out.effort.map_or(f64::NAN, |s| s.alpha);
+        for (a, unit) in alpha.iter_mut().zip(units) {
+            let v = unit.map_or(first, |k| out.alphas[k]);
+            *a = if v.is_finite() { v } else { 0.0 };
+        }
+    }
+
     pub fn add_human(&self, alpha: &[f64], out: &mut [f64]) {
         for (h, a) in self.human.iter().zip(alpha) {
             out[h.joint] += h.gain * a;
