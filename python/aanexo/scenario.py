@@ -9,15 +9,25 @@ future work: shoulder and elbow adapted from four muscles). Paths inside a scena
 from __future__ import annotations
 
 import os
-import tomllib
 from dataclasses import dataclass, field
 from importlib import resources
 from pathlib import Path
-from typing import Any
+from typing import Any, Literal, get_args
 
+import msgspec
 import numpy as np
 
-from aanexo._files import read_text
+from aanexo._files import (
+    Table,
+    as_dict,
+    decode,
+    described,
+    dump_toml,
+    integer,
+    number,
+    parse_toml,
+    read_text,
+)
 from aanexo.errors import AanexoError
 
 PAPER_SCENARIOS = ("paper-smc", "paper-aan-s1", "paper-aan-s2", "paper-aan-s3", "paper-aan-s4")
@@ -30,95 +40,124 @@ class ScenarioError(AanexoError):
     """A scenario that cannot be run: the message names the file and the key."""
 
 
-# The schema: table -> {key: (type, default)}; a default of REQUIRED must be given.
-REQUIRED = object()
-NUM = (int, float)
-SCHEMA: dict[str, dict[str, tuple[Any, Any]]] = {
-    "scenario": {"name": (str, REQUIRED), "description": (str, ""), "duration": (NUM, 90.0)},
-    "model": {
-        "controller": (str, "paper"),
-        "plant": (str, ""),
-        "uncertainty": (str, "scaled"),
-        "rho": (NUM, 0.2),
-        "seed": (int, 0),
-    },
-    "controller": {
-        "rate_hz": (NUM, 1000.0),
-        "lambda": (list, [15.0, 15.0, 15.0, 15.0]),
-        "eta": (list, [4.0, 4.0, 4.0, 4.0]),
-        "theta": (NUM, 0.5),
-        "rho": (NUM, 0.2),
-        "disturbance_bound": (list, [0.0, 0.0, 0.0, 0.5]),
-    },
-    "aan": {
-        "enabled": (bool, True),
-        "fis": (str, "paper"),
-        "joint": (int, 4),
-        "output": (int, 1),
-        # Several muscles: the channels (labels or 0-based indices of the sEMG recording or
-        # stream) that feed this joint, and how their efforts combine (docs/guide.md).
-        "channels": (list, []),
-        "combine": (str, "max"),
-        "weights": (list, []),
-        "agonist": (list, []),
-        "antagonist": (list, []),
-        "blend": (NUM, 0.05),
-    },
-    "trajectory": {
-        "waypoints_deg": (list, [[0, 0, 0, 0], [0, 0, 0, 120], [0, 0, 0, 0]]),
-        "v_max": (NUM, 0.24),
-        "a_max": (NUM, 1.0),
-        "dwell": (NUM, 0.0),
-        "repeats": (int, 5),
-    },
-    "disturbance": {
-        "joint": (int, 4),
-        "amplitude": (NUM, 0.5),
-        "period": (NUM, 2.0),
-        "phase": (NUM, 0.0),
-    },
-    "emg": {
-        "source": (str, REQUIRED),
-        "channel": ((str, int), None),
-        "seed": (int, 0),
-        "fs": (NUM, 2000.0),
-        "band": (list, [20.0, 150.0]),
-        "window_s": (NUM, 0.2),
-        "calibration_s": (NUM, 10.0),
-        "stale_s": (NUM, 0.05),
-        "rails": (list, []),
-        "noise_floor": (NUM, 0.0),
-        # synthetic:N only: the muscles to record (data/subjects.toml [muscles]); none: the
-        # biceps alone, as the paper.
-        "muscles": (list, []),
-    },
-    # The human's own torque gain·α in the flexion direction (SPEC §7): on one joint, or on
-    # several (joints = [...], gains = [...], each driven by its adapted joint's effort).
-    "human": {
-        "gain": (NUM, 0.0),
-        "joint": (int, 4),
-        "joints": (list, []),
-        "gains": (list, []),
-        "limbs": (list, []),
-    },
-    "integrator": {"substeps": (int, 1)},
-}
-UNCERTAINTY = ("none", "scaled", "random", "parameters")
-COMBINE = ("max", "mean", "weighted", "direction")
+Uncertainty = Literal["none", "scaled", "random", "parameters"]
+Combine = Literal["max", "mean", "weighted", "direction"]
+UNCERTAINTY, COMBINE = get_args(Uncertainty), get_args(Combine)
+
+# --- the schema: one Table per table of the file, every key with its default (the paper's) ---
+
+#: An sEMG channel: a label of the recording (or of ``emg.muscles``), or its 0-based index.
+Channel = described(str | int, expected="channel labels or indices")
 
 
-def _typename(t) -> str:
-    if t is NUM:
-        return "a number"
-    if isinstance(t, tuple):
-        return " or ".join(_typename(x) for x in t)
-    return {str: "a string", int: "an integer", bool: "true or false", list: "an array"}[t]
+class ScenarioTable(Table):
+    name: str
+    description: str = ""
+    duration: number(gt=0) = 90.0
 
 
-def _check_type(value, t, where: str):
-    types = t if isinstance(t, tuple) else (t,)
-    if (isinstance(value, bool) and bool not in types) or not isinstance(value, types):
-        raise ScenarioError(f"{where}: expected {_typename(t)}, got {type(value).__name__}")
+class ModelTable(Table):
+    controller: str = "paper"
+    plant: str = ""
+    uncertainty: Uncertainty = "scaled"
+    rho: float = 0.2
+    seed: int = 0
+
+
+class ControllerTable(Table):
+    rate_hz: number(gt=0) = 1000.0
+    lambda_: list[float] = msgspec.field(default_factory=lambda: [15.0] * 4, name="lambda")
+    eta: list[float] = msgspec.field(default_factory=lambda: [4.0] * 4)
+    theta: float = 0.5
+    rho: float = 0.2
+    disturbance_bound: list[float] = msgspec.field(default_factory=lambda: [0.0, 0.0, 0.0, 0.5])
+
+
+class AanTable(Table):
+    enabled: bool = True
+    fis: str = "paper"
+    joint: int = 4
+    output: int = 1
+    # Several muscles: the channels that feed this joint, and how their efforts combine
+    # (docs/guide.md).
+    channels: list[Channel] = []
+    combine: Combine = "max"
+    weights: list[float] = []
+    agonist: list[Channel] = []
+    antagonist: list[Channel] = []
+    blend: float = 0.05
+
+
+class TrajectoryTable(Table):
+    waypoints_deg: list[list[float]] = msgspec.field(
+        default_factory=lambda: [[0.0, 0.0, 0.0, 0.0], [0.0, 0.0, 0.0, 120.0], [0.0] * 4]
+    )
+    v_max: float = 0.24
+    a_max: float = 1.0
+    dwell: float = 0.0
+    repeats: int = 5
+
+
+class DisturbanceTable(Table):
+    joint: int = 4
+    amplitude: float = 0.5
+    period: float = 2.0
+    phase: float = 0.0
+
+
+class EmgTable(Table):
+    source: str
+    channel: str | int | None = None
+    seed: int = 0
+    fs: float = 2000.0
+    band: list[float] = msgspec.field(default_factory=lambda: [20.0, 150.0])
+    window_s: float = 0.2
+    calibration_s: float = 10.0
+    stale_s: float = 0.05
+    rails: list[float] = []
+    noise_floor: float = 0.0
+    # synthetic:N only: the muscles to record (data/subjects.toml [muscles]); none: the biceps
+    # alone, as the paper.
+    muscles: list[str] = []
+
+
+class Limb(Table):
+    """A segment of the human's limb the plant carries (``link`` and ``mass`` are needed)."""
+
+    link: int | None = None
+    mass: float | None = None
+    com: list[float] = msgspec.field(default_factory=lambda: [0.0, 0.0, 0.0])
+
+
+class HumanTable(Table):
+    """The human's own torque gain·α in the flexion direction (SPEC §7): on one joint, or on
+    several (``joints``, ``gains``, each driven by its adapted joint's effort)."""
+
+    gain: float = 0.0
+    joint: int = 4
+    joints: list[int] = []
+    gains: list[float] = []
+    limbs: list[described(Limb, expected="{ link, mass, com }")] = []
+
+
+class IntegratorTable(Table):
+    substeps: integer(ge=1) = 1
+
+
+class ScenarioFile(Table):
+    """A scenario file: ``[scenario]`` is needed, every other table has its defaults;
+    ``[aan]`` (one table or ``[[aan]]``), ``[[disturbance]]``, ``[emg]`` and ``[human]`` are
+    left out when not given."""
+
+    scenario: ScenarioTable
+    model: ModelTable = msgspec.field(default_factory=ModelTable)
+    controller: ControllerTable = msgspec.field(default_factory=ControllerTable)
+    aan: AanTable | list[AanTable] | None = None
+    trajectory: TrajectoryTable = msgspec.field(default_factory=TrajectoryTable)
+    disturbance: list[DisturbanceTable] | None = None
+    emg: EmgTable | None = None
+    human: HumanTable | None = None
+    integrator: IntegratorTable = msgspec.field(default_factory=IntegratorTable)
 
 
 def synthetic_subject(value: str, source: str) -> int | None:
@@ -131,27 +170,31 @@ def synthetic_subject(value: str, source: str) -> int | None:
         raise ScenarioError(f"{source}: emg.source: expected synthetic:N, got {value}") from None
 
 
-def _check_human(h: dict, source: str) -> None:
-    """``[human]``: one gain per joint, and each limb a ``{ link, mass, com }`` of numbers."""
-    joints, gains = h["joints"], h["gains"]
-    if (joints or gains) and len(joints) != len(gains):
+def _check(f: ScenarioFile, source: str) -> None:
+    """What the schema cannot say and the file alone decides: an [aan] needs an [emg], a
+    combination needs its channels, one gain per joint, each limb its link and mass, and
+    ``emg.source`` a path or ``synthetic:N``."""
+    units = f.aan if isinstance(f.aan, list) else [] if f.aan is None else [f.aan]
+    for k, u in enumerate(units):
+        where = f"{source}: aan" + (f"[{k}]" if isinstance(f.aan, list) else "")
+        if u.enabled and f.emg is None:
+            raise ScenarioError(f"{where}: [aan] needs an [emg] source")
+        if u.combine == "direction" and not (u.agonist and u.antagonist):
+            raise ScenarioError(f'{where}: combine = "direction" needs agonist and antagonist')
+    if f.emg is not None:
+        synthetic_subject(f.emg.source, source)
+    h = f.human
+    if h is None:
+        return
+    if (h.joints or h.gains) and len(h.joints) != len(h.gains):
         raise ScenarioError(
             f"{source}: human: joints and gains: one gain per joint, got "
-            f"{len(joints)} and {len(gains)}"
+            f"{len(h.joints)} and {len(h.gains)}"
         )
-    try:
-        [(int(j), float(g)) for j, g in zip(joints, gains, strict=True)]
-    except (TypeError, ValueError) as err:
-        raise ScenarioError(f"{source}: human: joints and gains: {err}") from None
-    for k, limb in enumerate(h["limbs"]):
-        where = f"{source}: human.limbs[{k}]"
-        if not isinstance(limb, dict) or set(limb) - {"link", "mass", "com"}:
-            raise ScenarioError(f"{where}: expected {{ link, mass, com }}")
-        try:  # as the plant reads them (aanexo.assemble.with_limbs)
-            [float(c) for c in limb.get("com", [0.0, 0.0, 0.0])]
-            int(limb["link"]), float(limb["mass"])
-        except (KeyError, TypeError, ValueError) as err:
-            raise ScenarioError(f"{where}: {err}") from None
+    for k, limb in enumerate(h.limbs):
+        for key in ("link", "mass"):
+            if getattr(limb, key) is None:
+                raise ScenarioError(f"{source}: human.limbs[{k}]: {key!r}")
 
 
 @dataclass
@@ -206,86 +249,18 @@ class Scenario:
 
     @classmethod
     def from_text(cls, text: str, source: str = "<text>", base_dir: Path | None = None) -> Scenario:
-        try:
-            data = tomllib.loads(text)
-        except tomllib.TOMLDecodeError as e:
-            raise ScenarioError(f"{source}: invalid TOML: {e}") from None
-        raw = cls._validate(data, source)
+        raw = cls._validate(parse_toml(text, source, ScenarioError), source)
         return cls(raw["scenario"]["name"], raw, source, base_dir or Path.cwd())
 
     @staticmethod
     def _validate(data: dict, source: str) -> dict:
-        unknown = [k for k in data if k not in SCHEMA]
-        if unknown:
-            raise ScenarioError(
-                f"{source}: unknown table [{unknown[0]}] (expected: {', '.join(SCHEMA)})"
-            )
-        if "scenario" not in data:
-            raise ScenarioError(f"{source}: missing table [scenario]")
-        out: dict[str, Any] = {}
-        optional = ("aan", "emg", "disturbance", "human")
-        for table, keys in SCHEMA.items():
-            if table not in data and table in optional:
-                continue
-            given = data.get(table, {})
-            if table == "disturbance" or (table == "aan" and isinstance(given, list)):
-                given_list = given if isinstance(given, list) else [given]
-                out[table] = [
-                    Scenario._table(g, keys, f"{source}: {table}[{k}]")
-                    for k, g in enumerate(given_list)
-                ]
-                continue
-            if not isinstance(given, dict):
-                raise ScenarioError(f"{source}: [{table}] must be a table")
-            out[table] = Scenario._table(given, keys, f"{source}: {table}")
-        m = out["model"]
-        if m["uncertainty"] not in UNCERTAINTY:
-            raise ScenarioError(
-                f"{source}: model.uncertainty: expected one of {', '.join(UNCERTAINTY)}, "
-                f"got '{m['uncertainty']}'"
-            )
-        for key in ("duration",):
-            if not out["scenario"][key] > 0:
-                raise ScenarioError(f"{source}: scenario.{key}: must be > 0")
-        if not out["controller"]["rate_hz"] > 0:
-            raise ScenarioError(f"{source}: controller.rate_hz: must be > 0")
-        if out["integrator"]["substeps"] < 1:
-            raise ScenarioError(f"{source}: integrator.substeps: must be at least 1")
-        units = out.get("aan", [])
-        for k, u in enumerate(units if isinstance(units, list) else [units]):
-            where = f"{source}: aan" + (f"[{k}]" if isinstance(units, list) else "")
-            if u["enabled"] and "emg" not in out:
-                raise ScenarioError(f"{where}: [aan] needs an [emg] source")
-            if u["combine"] not in COMBINE:
-                raise ScenarioError(
-                    f"{where}.combine: expected one of {', '.join(COMBINE)}, got '{u['combine']}'"
-                )
-            for key in ("channels", "agonist", "antagonist"):
-                if not all(isinstance(c, str | int) and not isinstance(c, bool) for c in u[key]):
-                    raise ScenarioError(f"{where}.{key}: expected channel labels or indices")
-            if u["combine"] == "direction" and not (u["agonist"] and u["antagonist"]):
-                raise ScenarioError(f'{where}: combine = "direction" needs agonist and antagonist')
-        if "emg" in out:
-            synthetic_subject(out["emg"]["source"], source)
-        if "human" in out:
-            _check_human(out["human"], source)
-        return out
-
-    @staticmethod
-    def _table(given: dict, keys: dict, where: str) -> dict:
-        for k in given:
-            if k not in keys:
-                raise ScenarioError(f"{where}: unknown key '{k}' (expected: {', '.join(keys)})")
-        out = {}
-        for k, (t, default) in keys.items():
-            if k in given:
-                _check_type(given[k], t, f"{where}.{k}")
-                out[k] = given[k]
-            elif default is REQUIRED:
-                raise ScenarioError(f"{where}.{k}: missing")
-            else:
-                out[k] = default
-        return out
+        """The file's tables, checked, with every default filled in (the tables left out of the
+        file that have no defaults stay out)."""
+        if isinstance(data.get("disturbance"), dict):  # one [disturbance] is one of [[...]]
+            data = {**data, "disturbance": [data["disturbance"]]}
+        f = decode(data, ScenarioFile, source, ScenarioError)
+        _check(f, source)
+        return {k: v for k, v in as_dict(f).items() if v is not None}
 
     def with_overrides(self, overrides: dict[str, Any]) -> Scenario:
         """A copy with keys set by dotted path (``controller.theta``, ``disturbance.0.amplitude``),
@@ -325,27 +300,6 @@ class Scenario:
         return arr
 
 
-def _toml_value(v: Any) -> str:
-    if isinstance(v, bool):
-        return "true" if v else "false"
-    if isinstance(v, (int, float)):
-        return repr(v)
-    if isinstance(v, str):
-        return '"' + v.replace("\\", "\\\\").replace('"', '\\"') + '"'
-    if isinstance(v, list):
-        return "[" + ", ".join(_toml_value(x) for x in v) + "]"
-    if isinstance(v, dict):
-        return "{ " + ", ".join(f"{k} = {_toml_value(x)}" for k, x in v.items()) + " }"
-    raise TypeError(f"cannot write {type(v).__name__} as TOML")
-
-
 def to_toml(raw: dict[str, Any]) -> str:
     """A scenario's tables (defaults filled in) as TOML text that loads back to the same."""
-    lines: list[str] = []
-    for table, body in raw.items():
-        rows = body if isinstance(body, list) else [body]
-        for row in rows:
-            lines.append(f"[[{table}]]" if isinstance(body, list) else f"[{table}]")
-            lines += [f"{k} = {_toml_value(v)}" for k, v in row.items() if v is not None]
-            lines.append("")
-    return "\n".join(lines)
+    return dump_toml(raw)
