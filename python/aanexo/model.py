@@ -110,7 +110,7 @@ class Model(_core.Model):
         ``rho`` outside ``[0, 1)`` is a ``ValueError``."""
         import tomllib
 
-        from aanexo.scenario import to_toml
+        from aanexo._files import dump_toml
 
         if not (np.isfinite(rho) and 0 <= rho < 1):
             raise ValueError(f"rho: must be in [0, 1), got {rho}")
@@ -129,7 +129,7 @@ class Model(_core.Model):
             link["com"] = (np.asarray(link["com"], dtype=float) + rho * radius * shift).tolist()
             upper = new[[0, 1, 2, 0, 0, 1], [0, 1, 2, 1, 2, 2]]
             link["inertia"] = {k: float(x) for k, x in zip(keys, upper, strict=True)}
-        return Model(to_toml(data), "toml")
+        return Model(dump_toml(data), "toml")
 
     def unphysical_links(self) -> list[str]:
         """The links whose inertia breaks the triangle inequality, with by how much (the most
