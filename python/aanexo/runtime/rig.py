@@ -16,10 +16,22 @@ import re
 import tomllib
 from dataclasses import dataclass, field
 from importlib import resources
-from typing import Any
+from typing import Any, Literal
+
+import msgspec
 
 from aanexo import _core
-from aanexo._files import finite, parse_toml, read_toml
+from aanexo._files import (
+    FINITE,
+    Table,
+    as_dict,
+    decode,
+    described,
+    integer,
+    number,
+    parse_toml,
+    read_toml,
+)
 from aanexo.runtime.errors import RigError
 
 
@@ -30,19 +42,6 @@ def motor_models() -> dict[str, dict[str, Any]]:
 
 
 BUNDLED_RIGS = ("paper-x8",)
-NUM = (int, float)
-BUS_KEYS = {"interface": str, "channel": (str, int), "bitrate": int, "options": dict}
-MOTOR_KEYS = {
-    "joint": int,
-    "can_id": int,
-    "model": str,
-    "kt": NUM,
-    "rated_torque": NUM,
-    "direction": int,
-    "zero_deg": NUM,
-    "brake": bool,
-    "bus": int,
-}
 #: A named model's ``kt`` may be replaced by a measured one this close to it (a fraction).
 KT_TOLERANCE = 0.10
 #: Without a model name: the largest rated torque (N*m) and the range of Kt (N*m/A) accepted.
@@ -51,38 +50,95 @@ KT_RANGE = (0.05, 50.0)
 #: The rig file's defaults, from the one table in Rust (``SafetyConfig::defaults``,
 #: ``RuntimeConfig::paper``); docs/runtime.md lists them.
 SAFETY_DEFAULTS: dict[str, float] = _core.rig_defaults()["safety"]
-#: ``[safety]`` keys without a number for a default: ``rest_pose_deg`` (one angle a joint; by
-#: default the model's zero, moved inside the soft limits: see :meth:`Rig.safety_config`).
-SAFETY_LISTS = ("rest_pose_deg",)
 RUNTIME_DEFAULTS: dict[str, float] = _core.rig_defaults()["runtime"]
-INTEGER_KEYS = {"comm_loss_ms", "overrun_streak", "fine_every", "status_every"}
-#: Fixed bounds: key -> (low, low included, high, high included). Bounds in ticks are in
+#: The largest ``comm_loss_ms``; its smallest, and the other bounds in ticks, are in
 #: :meth:`Rig.check_rate` (the rate may come from ``aanexo run --rate``).
 MAX_COMM_LOSS_MS = 200
-BOUNDS: dict[str, tuple[float, bool, float, bool]] = {
-    "stop_ramp_s": (0.0, False, 5.0, True),
-    "soft_margin_deg": (0.0, True, 45.0, False),
-    "max_following_error_deg": (0.0, False, 45.0, True),
-    "hold_kp": (0.0, True, 500.0, True),
-    "hold_kd": (0.0, True, 50.0, True),
-    "lower_speed_dps": (1.0, True, 30.0, True),
+#: The bounds of the ``[safety]`` and ``[runtime]`` settings that do not depend on the rate;
+#: every other setting must be > 0. The defaults are Rust's.
+SETTINGS = {
+    "stop_ramp_s": number(gt=0, le=5, unit="s"),
+    "soft_margin_deg": number(ge=0, lt=45, unit="deg"),
+    "max_following_error_deg": number(gt=0, le=45, unit="deg"),
+    "hold_kp": number(ge=0, le=500, unit="N*m/rad"),
+    "hold_kd": number(ge=0, le=50, unit="N*m*s/rad"),
+    "lower_speed_dps": number(ge=1, le=30, unit="deg/s"),
 }
-UNITS = {
-    "stop_ramp_s": " s",
-    "soft_margin_deg": " deg",
-    "max_following_error_deg": " deg",
-    "hold_kp": " N*m/rad",
-    "hold_kd": " N*m*s/rad",
-    "lower_speed_dps": " deg/s",
-}
+#: One angle a joint (degrees): ``rest_pose_deg``.
+ANGLES = "a list of numbers (degrees, one a joint)"
+
+# --- the schema: one Table per table of the file ----------------------------------------------
 
 
-@dataclass
-class Bus:
+class Bus(Table):
+    """A CAN bus: ``[bus]``, or each of ``[[buses]]``."""
+
     interface: str
     channel: str | int
-    bitrate: int = 1_000_000
-    options: dict = field(default_factory=dict)
+    bitrate: integer(ge=10_000, le=1_000_000, expected="10000..1000000 bit/s") = 1_000_000
+    options: dict[str, Any] = {}  # passed to python-can's Bus() as keyword arguments
+
+
+class MotorTable(Table):
+    """One of ``[[motors]]`` as written; :func:`_motor` resolves it against its model."""
+
+    joint: described(int, missing="1-based, the model's joint")
+    can_id: described(integer(ge=1, le=32, expected="1..32"), missing="1..32")
+    model: str | None = None
+    kt: number(gt=0) | None = None
+    rated_torque: number(gt=0) | None = None
+    direction: described(Literal[1, -1], expected="1 or -1") = 1
+    zero_deg: FINITE = 0.0
+    brake: bool = False
+    bus: int = 1
+
+
+def _settings_table(name: str, defaults: dict[str, Any], extra=()) -> type[Table]:
+    """The table of ``defaults``' keys, each of its default's type: an integer or a number,
+    > 0 unless :data:`SETTINGS` bounds it."""
+    fields = [
+        (k, SETTINGS.get(k, integer(gt=0) if isinstance(v, int) else number(gt=0)), v)
+        for k, v in defaults.items()
+    ]
+    return msgspec.defstruct(name, [*fields, *extra], bases=(Table,))
+
+
+Angle = described(FINITE, expected=ANGLES)
+Safety = _settings_table(
+    "Safety",
+    SAFETY_DEFAULTS,
+    [("rest_pose_deg", described(list[Angle], expected=ANGLES) | None, None)],
+)
+Runtime = _settings_table("Runtime", RUNTIME_DEFAULTS)
+
+
+class RigTable(Table):
+    name: str = ""
+    description: str = ""
+
+
+class EmgTable(Table):
+    """The amplifier on this bench; what is left out is the scenario's."""
+
+    rails: (
+        described(list[float], expected="[low, high] with low < high", min_length=2, max_length=2)
+        | msgspec.UnsetType
+    ) = msgspec.UNSET
+    noise_floor: number(ge=0, expected="a number >= 0") | msgspec.UnsetType = msgspec.UNSET
+
+
+class RigFile(Table, kw_only=True):
+    rig: described(RigTable, expected="name and description only") = msgspec.field(
+        default_factory=RigTable
+    )
+    bus: Bus | None = None
+    buses: list[Bus] | None = None
+    motors: described(list[MotorTable], missing="one per joint")
+    safety: Safety = msgspec.field(default_factory=Safety)
+    runtime: Runtime = msgspec.field(default_factory=Runtime)
+    emg: described(EmgTable, expected="rails = [low, high] and noise_floor only") = msgspec.field(
+        default_factory=EmgTable
+    )
 
 
 @dataclass
@@ -162,26 +218,21 @@ class Rig:
 
     @staticmethod
     def _parse(data: dict, src: str) -> Rig:
-        known = {"rig", "bus", "buses", "motors", "safety", "runtime", "emg"}
-        for k in data:
-            if k not in known:
-                raise RigError(f"{src}: unknown table [{k}] (expected: {', '.join(sorted(known))})")
-        if "bus" in data and "buses" in data:
+        """The rig file decoded, then what its schema cannot say: one bus table, each motor
+        against its model and the rig's buses, one motor a joint and a CAN id a bus, one rest
+        angle a motor, the rails in order and the bounds at the rig's rate."""
+        f = decode(data, RigFile, src, RigError)
+        if f.bus is not None and f.buses is not None:
             raise RigError(f"{src}: give [bus] or [[buses]], not both")
-        raw_buses = data.get("buses", [data["bus"]] if "bus" in data else None)
-        if not raw_buses or not isinstance(raw_buses, list):
+        buses = [f.bus] if f.bus is not None else f.buses
+        if not buses:
             raise RigError(f"{src}: missing [bus] (or [[buses]]): interface, channel, bitrate")
-        buses = [
-            _bus(b, f"{src}: {'buses' if 'buses' in data else 'bus'}", k, len(raw_buses))
-            for k, b in enumerate(raw_buses)
-        ]
-        raw_motors = data.get("motors")
-        if not raw_motors or not isinstance(raw_motors, list):
-            raise RigError(f"{src}: missing [[motors]] (one per joint)")
         table = motor_models()
         motors = [
-            _motor(m, f"{src}: motors[{k}]", table, len(buses)) for k, m in enumerate(raw_motors)
+            _motor(m, f"{src}: motors[{k}]", table, len(buses)) for k, m in enumerate(f.motors)
         ]
+        if not motors:
+            raise RigError(f"{src}: missing [[motors]] (one per joint)")
         seen_joint: dict[int, int] = {}
         seen_id: dict[tuple[int, int], int] = {}
         for k, m in enumerate(motors):
@@ -198,26 +249,17 @@ class Rig:
                     f"(motors[{seen_id[key]}] has it)"
                 )
             seen_id[key] = k
-        safety = _settings(data.get("safety", {}), SAFETY_DEFAULTS, f"{src}: safety", len(motors))
-        runtime = _settings(data.get("runtime", {}), RUNTIME_DEFAULTS, f"{src}: runtime")
-        emg = data.get("emg", {})
-        if not isinstance(emg, dict) or set(emg) - {"rails", "noise_floor"}:
-            raise RigError(f"{src}: [emg]: expected rails = [low, high] and noise_floor only")
-        if "rails" in emg and not (
-            isinstance(emg["rails"], list)
-            and len(emg["rails"]) == 2
-            and all(isinstance(v, NUM) and not isinstance(v, bool) for v in emg["rails"])
-            and emg["rails"][0] < emg["rails"][1]
-        ):
+        rest = f.safety.rest_pose_deg
+        if rest is not None and len(rest) != len(motors):
+            raise RigError(
+                f"{src}: safety.rest_pose_deg: expected {len(motors)} angles (one a joint), "
+                f"got {len(rest)}"
+            )
+        emg = as_dict(f.emg)
+        if "rails" in emg and not emg["rails"][0] < emg["rails"][1]:
             raise RigError(f"{src}: emg.rails: expected [low, high] with low < high")
-        if "noise_floor" in emg and not (
-            isinstance(emg["noise_floor"], NUM) and emg["noise_floor"] >= 0
-        ):
-            raise RigError(f"{src}: emg.noise_floor: expected a number >= 0")
-        rig_t = data.get("rig", {})
-        if not isinstance(rig_t, dict) or set(rig_t) - {"name", "description"}:
-            raise RigError(f"{src}: [rig]: expected name and description only")
-        rig = Rig(buses, motors, safety, runtime, str(rig_t.get("name", "")), src, emg=emg)
+        safety, runtime = as_dict(f.safety), as_dict(f.runtime)
+        rig = Rig(list(buses), motors, safety, runtime, f.rig.name, src, emg=emg)
         rig.check_rate(runtime["rate_hz"])
         return rig
 
@@ -347,174 +389,62 @@ class Rig:
             )
 
 
-def _check(value, t, where: str):
-    types = t if isinstance(t, tuple) else (t,)
-    if (isinstance(value, bool) and bool not in types) or not isinstance(value, types):
-        names = {
-            str: "a string",
-            int: "an integer",
-            float: "a number",
-            bool: "true or false",
-            dict: "a table",
-        }
-        want = " or ".join(dict.fromkeys(names[x] for x in types))
-        raise RigError(f"{where}: expected {want}, got {type(value).__name__}")
-
-
-def _bus(b, where: str, k: int, count: int) -> Bus:
-    where = f"{where}[{k}]" if count > 1 or where.endswith("buses") else where
-    if not isinstance(b, dict):
-        raise RigError(f"{where}: expected a table")
-    for key in b:
-        if key not in BUS_KEYS:
-            raise RigError(f"{where}: unknown key '{key}' (expected: {', '.join(BUS_KEYS)})")
-    for key in ("interface", "channel"):
-        if key not in b:
-            raise RigError(f"{where}.{key}: missing")
-    for key, t in BUS_KEYS.items():
-        if key in b:
-            _check(b[key], t, f"{where}.{key}")
-    bitrate = b.get("bitrate", 1_000_000)
-    if not 10_000 <= bitrate <= 1_000_000:
-        raise RigError(f"{where}.bitrate: expected 10000..1000000 bit/s, got {bitrate}")
-    return Bus(b["interface"], b["channel"], bitrate, dict(b.get("options", {})))
-
-
-def _motor(m, where: str, table: dict, n_buses: int) -> Motor:
-    if not isinstance(m, dict):
-        raise RigError(f"{where}: expected a table")
-    for key in m:
-        if key not in MOTOR_KEYS:
-            raise RigError(f"{where}: unknown key '{key}' (expected: {', '.join(MOTOR_KEYS)})")
-    for key, t in MOTOR_KEYS.items():
-        if key in m:
-            _check(m[key], t, f"{where}.{key}")
-    for key in ("joint", "can_id"):
-        if key not in m:
-            raise RigError(f"{where}.{key}: missing")
-    if not 1 <= m["can_id"] <= 32:
-        raise RigError(f"{where}.can_id: expected 1..32, got {m['can_id']}")
-    spec: dict[str, Any] = {}
-    if "model" in m:
-        if m["model"] not in table:
+def _motor(m: MotorTable, where: str, table: dict, n_buses: int) -> Motor:
+    """A ``[[motors]]`` entry resolved against its model (``data/motors.toml``): a named model
+    gives ``kt`` and ``rated_torque``, which the rig may bring closer (a measured ``kt`` within
+    :data:`KT_TOLERANCE`, a derated torque); without one, both are needed, within
+    :data:`KT_RANGE` and :data:`MAX_RATED_TORQUE`."""
+    if m.model is not None:
+        if m.model not in table:
             raise RigError(
-                f"{where}.model: unknown motor '{m['model']}' "
-                f"(known: {', '.join(table)}; or give kt)"
+                f"{where}.model: unknown motor '{m.model}' (known: {', '.join(table)}; or give kt)"
             )
-        spec = table[m["model"]]
-    for key in ("kt", "rated_torque"):
-        if key in m:
-            v = _finite(m[key], f"{where}.{key}")
-            if not v > 0:
-                raise RigError(f"{where}.{key}: must be > 0, got {m[key]}")
-    if spec:
-        name = m["model"]
+        spec = table[m.model]
         kt = float(spec["kt"])
-        if "kt" in m:
+        if m.kt is not None:
             lo, hi = kt * (1 - KT_TOLERANCE), kt * (1 + KT_TOLERANCE)
-            if not lo <= m["kt"] <= hi:
+            if not lo <= m.kt <= hi:
                 raise RigError(
-                    f"{where}.kt: must be within {KT_TOLERANCE * 100:g} % of {name}'s {kt:g} N*m/A "
-                    f"({lo:.4g}..{hi:.4g}), got {m['kt']}; for another motor drop model and "
-                    "give its kt and rated_torque"
+                    f"{where}.kt: must be within {KT_TOLERANCE * 100:g} % of {m.model}'s "
+                    f"{kt:g} N*m/A ({lo:.4g}..{hi:.4g}), got {m.kt:.15g}; for another motor drop "
+                    "model and give its kt and rated_torque"
                 )
-            kt = float(m["kt"])
+            kt = m.kt
         rated = float(spec["rated_torque"])
-        if "rated_torque" in m:
-            if not m["rated_torque"] <= rated:
+        if m.rated_torque is not None:
+            if not m.rated_torque <= rated:
                 raise RigError(
-                    f"{where}.rated_torque: must be > 0 and at most {name}'s {rated:g} N*m, "
-                    f"got {m['rated_torque']}"
+                    f"{where}.rated_torque: must be > 0 and at most {m.model}'s {rated:g} N*m, "
+                    f"got {m.rated_torque:.15g}"
                 )
-            rated = float(m["rated_torque"])
+            rated = m.rated_torque
+        family = str(spec.get("family", ""))
     else:
-        if "kt" not in m:
+        if m.kt is None:
             raise RigError(
                 f'{where}: missing kt: name the motor (model = "rmd-x8-v2", ...) or give kt '
                 "(N*m/A, output side)"
             )
-        if "rated_torque" not in m:
+        if m.rated_torque is None:
             raise RigError(
                 f"{where}.rated_torque: missing (needed with an explicit kt and no model)"
             )
-        kt, rated = float(m["kt"]), float(m["rated_torque"])
+        kt, rated, family = m.kt, m.rated_torque, ""
         if not KT_RANGE[0] <= kt <= KT_RANGE[1]:
             raise RigError(
                 f"{where}.kt: must be from {KT_RANGE[0]:g} to {KT_RANGE[1]:g} N*m/A (output "
-                f"side), got {m['kt']}"
+                f"side), got {kt:.15g}"
             )
         if not rated <= MAX_RATED_TORQUE:
             raise RigError(
                 f"{where}.rated_torque: must be > 0 and at most {MAX_RATED_TORQUE:g} N*m, "
-                f"got {m['rated_torque']}"
+                f"got {rated:.15g}"
             )
-    direction = m.get("direction", 1)
-    if direction not in (1, -1):
-        raise RigError(f"{where}.direction: expected 1 or -1, got {direction}")
-    bus = m.get("bus", 1)
-    if not 1 <= bus <= n_buses:
-        raise RigError(f"{where}.bus: expected 1..{n_buses} (the rig's buses), got {bus}")
-    zero = _finite(m.get("zero_deg", 0.0), f"{where}.zero_deg")
+    if not 1 <= m.bus <= n_buses:
+        raise RigError(f"{where}.bus: expected 1..{n_buses} (the rig's buses), got {m.bus}")
     return Motor(
-        m["joint"],
-        m["can_id"],
-        float(kt),
-        float(rated),
-        m.get("model", ""),
-        direction,
-        zero,
-        m.get("brake", False),
-        bus,
-        str(spec.get("family", "")),
+        m.joint, m.can_id, kt, rated, m.model or "", m.direction, m.zero_deg, m.brake, m.bus, family
     )
-
-
-def _finite(v, where: str) -> float:
-    return finite(v, where, RigError)
-
-
-def _range(lo: float, lo_in: bool, hi: float, hi_in: bool, unit: str) -> str:
-    return (
-        f"{'from' if lo_in else 'above'} {lo:g}{unit} {'to' if hi_in else 'to below'} {hi:g}{unit}"
-    )
-
-
-def _settings(given, defaults: dict, where: str, n_motors: int = 0) -> dict:
-    if not isinstance(given, dict):
-        raise RigError(f"{where}: expected a table")
-    lists = SAFETY_LISTS if defaults is SAFETY_DEFAULTS else ()
-    out: dict[str, Any] = dict(defaults)
-    out.update(dict.fromkeys(lists))
-    for key, v in given.items():
-        if key in lists:
-            out[key] = _angles(v, f"{where}.{key}", n_motors)
-            continue
-        if key not in defaults:
-            known = ", ".join([*defaults, *lists])
-            raise RigError(f"{where}: unknown key '{key}' (expected: {known})")
-        want = int if key in INTEGER_KEYS else NUM
-        _check(v, want, f"{where}.{key}")
-        x = _finite(v, f"{where}.{key}")
-        if key in BOUNDS:
-            lo, lo_in, hi, hi_in = BOUNDS[key]
-            if not ((lo <= x if lo_in else lo < x) and (x <= hi if hi_in else x < hi)):
-                span = _range(lo, lo_in, hi, hi_in, UNITS.get(key, ""))
-                raise RigError(f"{where}.{key}: must be {span}, got {v}")
-        elif not x > 0:
-            raise RigError(f"{where}.{key}: must be > 0, got {v}")
-        out[key] = v
-    return out
-
-
-def _angles(v, where: str, n: int) -> list[float]:
-    """One finite angle (degrees) a joint."""
-    if not isinstance(v, list) or not all(
-        isinstance(x, NUM) and not isinstance(x, bool) for x in v
-    ):
-        raise RigError(f"{where}: expected a list of numbers (degrees, one a joint)")
-    if len(v) != n:
-        raise RigError(f"{where}: expected {n} angles (one a joint), got {len(v)}")
-    return [_finite(x, f"{where}[{k}]") for k, x in enumerate(v)]
 
 
 _FAMILY = re.compile(r"(?<![A-Z0-9])X(\d{1,2})(?!\d)")
