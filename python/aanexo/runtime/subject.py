@@ -23,17 +23,37 @@ from __future__ import annotations
 import math
 import os
 from dataclasses import dataclass, field
-from typing import Any
 
+import msgspec
 import numpy as np
 
-from aanexo._files import finite, parse_toml, read_toml
+from aanexo._files import Table, decode, described, finite, number, parse_toml, read_toml
 from aanexo.runtime.errors import SubjectError
 
 BUNDLED_SUBJECTS = ("example",)
-SUBJECT_KEYS = {"id": str, "description": str}
-JOINT_KEYS = ("joint", "rom_deg", "max_speed_dps", "max_torque_nm")
-LIMIT_KEYS = JOINT_KEYS[1:]
+#: The limits a ``[[joints]]`` entry may give.
+LIMIT_KEYS = ("rom_deg", "max_speed_dps", "max_torque_nm")
+
+# --- the schema: one Table per table of the file ----------------------------------------------
+
+
+class SubjectTable(Table):
+    id: described(str, missing='id = "S01": who these limits are for')
+    description: str = ""
+
+
+class JointTable(Table):
+    """One ``[[joints]]`` entry as written; a limit left out is None."""
+
+    joint: described(int, missing="1-based, the model's joint")
+    rom_deg: described(tuple[float, float], expected="[low, high] in degrees") | None = None
+    max_speed_dps: number(gt=0, unit="deg/s") | None = None
+    max_torque_nm: number(gt=0, unit="N*m") | None = None
+
+
+class SubjectFile(Table, kw_only=True):
+    subject: described(SubjectTable, missing='with id = "..."')
+    joints: list[JointTable] = []
 
 
 @dataclass(frozen=True)
@@ -195,71 +215,28 @@ def _rows(limits, src: str) -> list[tuple[float, float, float, float]]:
 
 
 def _parse(data: dict, src: str) -> Subject:
-    known = {"subject", "joints"}
-    for k in data:
-        if k not in known:
-            raise SubjectError(f"{src}: unknown table [{k}] (expected: subject, joints)")
-    head = data.get("subject")
-    if not isinstance(head, dict):
-        raise SubjectError(f'{src}: missing [subject] with id = "..."')
-    for k, v in head.items():
-        if k not in SUBJECT_KEYS:
-            raise SubjectError(
-                f"{src}: subject: unknown key '{k}' (expected: {', '.join(SUBJECT_KEYS)})"
-            )
-        if not isinstance(v, str):
-            raise SubjectError(f"{src}: subject.{k}: expected a string, got {type(v).__name__}")
-    if not head.get("id", "").strip():
+    """The subject file decoded, then what its schema cannot say: an id that is not blank,
+    joints numbered from 1 and listed once, each giving a limit, each range of motion two finite
+    angles, low < high."""
+    f = decode(data, SubjectFile, src, SubjectError)
+    if not f.subject.id.strip():
         raise SubjectError(f'{src}: subject.id: missing (id = "S01": who these limits are for)')
-    raw = data.get("joints", [])
-    if not isinstance(raw, list) or not all(isinstance(x, dict) for x in raw):
-        raise SubjectError(f"{src}: joints: expected [[joints]] tables")
     joints: list[SubjectJoint] = []
     seen: dict[int, int] = {}
-    for k, entry in enumerate(raw):
-        x = _joint(entry, f"{src}: joints[{k}]", k)
+    for k, x in enumerate(f.joints):
+        where = f"{src}: joints[{k}]"
+        if x.joint < 1:
+            raise SubjectError(f"{where}.joint: joints are numbered from 1, got {x.joint}")
+        if all(msgspec.structs.asdict(x)[key] is None for key in LIMIT_KEYS):
+            raise SubjectError(f"{where}: gives no limit (expected: {', '.join(LIMIT_KEYS)})")
+        if x.rom_deg is not None:
+            lo, hi = (finite(v, f"{where}.rom_deg", SubjectError) for v in x.rom_deg)
+            if not lo < hi:
+                raise SubjectError(f"{where}.rom_deg: expected low < high, got [{lo:g}, {hi:g}]")
         if x.joint in seen:
             raise SubjectError(
-                f"{src}: joints[{k}].joint: joint {x.joint} already has joints[{seen[x.joint]}]"
+                f"{where}.joint: joint {x.joint} already has joints[{seen[x.joint]}]"
             )
         seen[x.joint] = k
-        joints.append(x)
-    return Subject(head["id"].strip(), joints, src, description=head.get("description", ""))
-
-
-def _number(v: Any, where: str) -> float:
-    if isinstance(v, bool) or not isinstance(v, int | float):
-        raise SubjectError(f"{where}: expected a number, got {type(v).__name__}")
-    return finite(v, where, SubjectError)
-
-
-def _joint(entry: dict, where: str, k: int) -> SubjectJoint:
-    for key in entry:
-        if key not in JOINT_KEYS:
-            raise SubjectError(f"{where}: unknown key '{key}' (expected: {', '.join(JOINT_KEYS)})")
-    j = entry.get("joint")
-    if j is None:
-        raise SubjectError(f"{where}.joint: missing (1-based, the model's joint)")
-    if isinstance(j, bool) or not isinstance(j, int):
-        raise SubjectError(f"{where}.joint: expected an integer, got {type(j).__name__}")
-    if j < 1:
-        raise SubjectError(f"{where}.joint: joints are numbered from 1, got {j}")
-    if not any(key in entry for key in LIMIT_KEYS):
-        raise SubjectError(f"{where}: gives no limit (expected: {', '.join(LIMIT_KEYS)})")
-    rom = None
-    if "rom_deg" in entry:
-        r = entry["rom_deg"]
-        if not isinstance(r, list) or len(r) != 2:
-            raise SubjectError(f"{where}.rom_deg: expected [low, high] in degrees")
-        lo, hi = (_number(v, f"{where}.rom_deg") for v in r)
-        if not lo < hi:
-            raise SubjectError(f"{where}.rom_deg: expected low < high, got [{r[0]}, {r[1]}]")
-        rom = (lo, hi)
-    caps: dict[str, float] = {}
-    for key, unit in (("max_speed_dps", "deg/s"), ("max_torque_nm", "N*m")):
-        if key in entry:
-            v = _number(entry[key], f"{where}.{key}")
-            if not v > 0:
-                raise SubjectError(f"{where}.{key}: must be > 0 {unit}, got {entry[key]}")
-            caps[key] = v
-    return SubjectJoint(j, k, rom, caps.get("max_speed_dps"), caps.get("max_torque_nm"))
+        joints.append(SubjectJoint(x.joint, k, x.rom_deg, x.max_speed_dps, x.max_torque_nm))
+    return Subject(f.subject.id.strip(), joints, src, description=f.subject.description)
