@@ -12,14 +12,24 @@ from __future__ import annotations
 
 import hashlib
 import math
-import tomllib
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any
+from typing import Any, Literal
 
+import msgspec
 import numpy as np
 
-from aanexo._files import read_text
+from aanexo._files import (
+    FINITE,
+    Table,
+    decode,
+    described,
+    dump_toml,
+    integer,
+    number,
+    parse_toml,
+    read_text,
+)
 from aanexo.errors import AanexoError
 from aanexo.scenario import BUNDLED_SCENARIOS, Scenario, ScenarioError
 
@@ -28,21 +38,90 @@ class StudyError(AanexoError):
     """A study that cannot run: the message names the file and the axis or key."""
 
 
-DISTRIBUTIONS = {
-    "uniform": ("low", "high"),
-    "normal": ("mean", "sd"),
-    "lognormal": ("mean", "sigma"),  # of the underlying normal, as numpy's
-    "choice": ("values",),
-}
-METRICS = ("error", "torque")
-TABLES = {
-    "study": {"name", "scenario", "runs", "seed", "set"},
-    "criteria": None,  # an array of tables, checked on its own
-    "output": {"series", "failures", "decimate", "envelope_s"},
-    "plant": {"rho"},
-    "grid": None,
-    "random": None,
-}
+Metric = Literal["error", "torque"]
+
+# --- the schema: one Table per table of the file ----------------------------------------------
+
+#: The values of an axis: at least one.
+Values = described(list[Any], expected="a non-empty array", min_length=1)
+
+
+class StudyTable(Table):
+    scenario: described(str, missing="NAME or PATH")
+    name: str | None = None
+    runs: integer(ge=1, expected="an integer ≥ 1") = 1
+    seed: integer(ge=0, expected="an integer ≥ 0") = 0
+    set: described(dict[str, Any], expected='a table of { "dotted.key" = value }') = {}
+
+
+class GridAxis(Table):
+    key: str
+    values: Values
+
+
+class Uniform(Table, tag="uniform", tag_field="dist"):
+    key: str
+    low: FINITE
+    high: FINITE
+
+
+class Normal(Table, tag="normal", tag_field="dist"):
+    key: str
+    mean: FINITE
+    sd: number(gt=0)
+
+
+class Lognormal(Table, tag="lognormal", tag_field="dist"):
+    """``mean`` and ``sigma`` of the underlying normal, as numpy's."""
+
+    key: str
+    mean: FINITE
+    sigma: number(gt=0)
+
+
+class Choice(Table, tag="choice", tag_field="dist"):
+    key: str
+    values: Values
+
+
+#: A ``[[random]]`` axis, by its ``dist``.
+RandomAxis = Uniform | Normal | Lognormal | Choice
+
+
+class CriterionTable(Table):
+    metric: Metric
+    name: described(str, expected="letters, digits and _ only", pattern=r"^\w+$") | None = None
+    joint: int | list[int] | None = None
+    min: FINITE = -math.inf
+    max: FINITE = math.inf
+
+
+class OutputTable(Table):
+    series: list[int] = []
+    failures: bool = True
+    decimate: integer(ge=1, expected="an integer ≥ 1") = 10
+    envelope_s: number(gt=0) = 0.5
+
+
+class PlantTable(Table):
+    rho: number(ge=0, lt=1, expected="0 ≤ rho < 1") = 0.2
+
+
+class StudyFile(Table, kw_only=True):
+    study: described(StudyTable, missing="scenario = NAME or PATH")
+    criteria: list[CriterionTable] | None = None
+    output: OutputTable = msgspec.field(default_factory=OutputTable)
+    plant: PlantTable | None = None
+    grid: list[GridAxis] = []
+    random: list[RandomAxis] = []
+
+
+def _label(table: str, k: int, entry: Any) -> str | None:
+    """An axis or a criterion as the study's messages name it: ``[[grid]] 1 (controller.theta)``."""
+    if table not in ("grid", "random", "criteria"):
+        return None
+    key = entry.get("key", "?") if isinstance(entry, dict) else "?"
+    return f"[[{table}]] {k + 1}" + (f" ({key})" if table != "criteria" else "")
 
 
 @dataclass
@@ -178,10 +257,8 @@ class Study:
     @property
     def digest(self) -> str:
         """What identifies the study's runs: its file and its base scenario, as run."""
-        from aanexo.scenario import to_toml
-
         h = hashlib.sha256(self.text.encode())
-        h.update(to_toml(self.base.raw).encode())
+        h.update(dump_toml(self.base.raw).encode())
         return h.hexdigest()[:16]
 
     # --- checks before any run --------------------------------------------------------------
@@ -239,18 +316,6 @@ def _extremes(values: list) -> list:
     return seen[:20]
 
 
-def _number(v: Any, where: str) -> float:
-    if isinstance(v, bool) or not isinstance(v, int | float) or not math.isfinite(v):
-        raise StudyError(f"{where}: expected a number, got {v!r}")
-    return float(v)
-
-
-def _keys(table: dict, allowed: set[str], where: str) -> None:
-    for k in table:
-        if k not in allowed:
-            raise StudyError(f"{where}: unknown key '{k}' (expected: {', '.join(sorted(allowed))})")
-
-
 #: Studies shipped with aanexo (``data/studies/``), by name.
 BUNDLED_STUDIES = ("paper-smc-robustness", "theta-sweep", "cohort")
 
@@ -275,88 +340,50 @@ def load(path: str | Path) -> Study:
 
 
 def parse(text: str, source: str = "<study>", base_dir: Path | None = None) -> Study:
-    """A study from its TOML text; paths in it are relative to ``base_dir``."""
+    """A study from its TOML text; paths in it are relative to ``base_dir``.
+
+    The file is decoded into its schema, then what the schema cannot say is checked here: the
+    base scenario loads, the axes vary different keys, ``[plant]`` is not varied as well, draws
+    need something random, the criteria's joints are the model's and ``output.series`` names
+    runs of the study."""
     base_dir = base_dir or Path.cwd()
-    try:
-        data = tomllib.loads(text)
-    except tomllib.TOMLDecodeError as e:
-        raise StudyError(f"{source}: invalid TOML: {e}") from None
-    for k in data:
-        if k not in TABLES:
-            raise StudyError(f"{source}: unknown table [{k}] (expected: {', '.join(TABLES)})")
-    st = data.get("study")
-    if not isinstance(st, dict) or "scenario" not in st:
-        raise StudyError(f"{source}: missing [study] scenario = NAME or PATH")
-    _keys(st, TABLES["study"], f"{source}: [study]")
-    name_or_path = str(st["scenario"])
+    f = decode(parse_toml(text, source, StudyError), StudyFile, source, StudyError, _label)
+    st = f.study
+    name_or_path = st.scenario
     if name_or_path not in BUNDLED_SCENARIOS and not Path(name_or_path).is_absolute():
         name_or_path = str(base_dir / name_or_path)
     try:
         base = Scenario.load(name_or_path)
     except ScenarioError as e:
         raise StudyError(f"{source}: study.scenario: {e}") from None
-    runs, seed = st.get("runs", 1), st.get("seed", 0)
-    for key, v in (("runs", runs), ("seed", seed)):
-        if isinstance(v, bool) or not isinstance(v, int) or v < (1 if key == "runs" else 0):
-            raise StudyError(f"{source}: study.{key}: expected an integer ≥ {int(key == 'runs')}")
-    fixed = st.get("set", {})
-    if not isinstance(fixed, dict):
-        raise StudyError(f'{source}: study.set: expected a table of {{ "dotted.key" = value }}')
+    fixed = st.set
 
-    grid = []
-    for k, g in enumerate(_array(data, "grid", source)):
-        label = f"[[grid]] {k + 1} ({g.get('key', '?')})"
-        _keys(g, {"key", "values"}, f"{source}: {label}")
-        values = g.get("values")
-        if "key" not in g or not isinstance(values, list) or not values:
-            raise StudyError(f'{source}: {label}: expected key = "table.key" and values = [...]')
-        grid.append(Axis(label, str(g["key"]), "grid", list(values)))
-
+    grid = [
+        Axis(f"[[grid]] {k + 1} ({g.key})", g.key, "grid", list(g.values))
+        for k, g in enumerate(f.grid)
+    ]
     rand = []
-    for k, r in enumerate(_array(data, "random", source)):
-        label = f"[[random]] {k + 1} ({r.get('key', '?')})"
-        dist = r.get("dist", "")
-        if "key" not in r or dist not in DISTRIBUTIONS:
-            raise StudyError(
-                f'{source}: {label}: expected key = "table.key" and dist = '
-                f"{' | '.join(DISTRIBUTIONS)}"
-            )
-        need = DISTRIBUTIONS[dist]
-        _keys(r, {"key", "dist", *need}, f"{source}: {label}")
-        missing = [n for n in need if n not in r]
-        if missing:
-            raise StudyError(f"{source}: {label}: {dist} needs {', '.join(need)}")
-        params: dict[str, Any] = {}
-        if dist == "choice":
-            if not isinstance(r["values"], list) or not r["values"]:
-                raise StudyError(f"{source}: {label}: values: expected a non-empty array")
-            params["values"] = list(r["values"])
-        else:
-            params = {n: _number(r[n], f"{source}: {label}: {n}") for n in need}
-            a, b = params[need[0]], params[need[1]]
-            if (dist == "uniform" and not a < b) or (dist != "uniform" and not b > 0):
-                rule = "low < high" if dist == "uniform" else f"{need[1]} > 0"
-                raise StudyError(f"{source}: {label}: expected {rule}")
-        rand.append(Axis(label, str(r["key"]), "random", dist=dist, params=params))
+    for k, r in enumerate(f.random):
+        label = f"[[random]] {k + 1} ({r.key})"
+        params = {n: getattr(r, n) for n in r.__struct_fields__ if n != "key"}
+        if isinstance(r, Uniform) and not r.low < r.high:
+            raise StudyError(f"{source}: {label}: expected low < high")
+        dist = r.__struct_config__.tag
+        rand.append(Axis(label, r.key, "random", dist=dist, params=params))
 
     keys = [a.key for a in grid + rand]
     dup = {k for k in keys if keys.count(k) > 1} | (set(keys) & set(fixed))
     if dup:
         raise StudyError(f"{source}: {sorted(dup)[0]} is varied twice")
 
-    plant_rho = None
-    if "plant" in data:
-        pl = data["plant"]
-        _keys(pl, TABLES["plant"], f"{source}: [plant]")
-        plant_rho = _number(pl.get("rho", 0.2), f"{source}: plant.rho")
-        if not 0 <= plant_rho < 1:
-            raise StudyError(f"{source}: plant.rho: expected 0 ≤ rho < 1, got {plant_rho}")
+    plant_rho = None if f.plant is None else f.plant.rho
+    if plant_rho is not None:
         clash = {"model.uncertainty", "model.rho", "model.seed"} & set(keys + list(fixed))
         if clash:
             raise StudyError(f"{source}: [plant] sets {sorted(clash)[0]}; do not vary it as well")
-    if not rand and plant_rho is None and runs != 1:
+    if not rand and plant_rho is None and st.runs != 1:
         raise StudyError(
-            f"{source}: study.runs: {runs} draws of nothing random (no [[random]], no [plant])"
+            f"{source}: study.runs: {st.runs} draws of nothing random (no [[random]], no [plant])"
         )
 
     from aanexo.model import ModelError, load_model
@@ -365,35 +392,25 @@ def parse(text: str, source: str = "<study>", base_dir: Path | None = None) -> S
         n_joints = load_model(base.path(base.raw["model"]["controller"])).dof
     except ModelError as e:
         raise StudyError(f"{source}: study.scenario: {e}") from None
-    criteria = _criteria(data.get("criteria"), source, n_joints)
-    out = data.get("output", {})
-    _keys(out, TABLES["output"], f"{source}: [output]")
-    series = out.get("series", [])
-    if not isinstance(series, list) or not all(isinstance(i, int) for i in series):
-        raise StudyError(f"{source}: output.series: expected an array of run ids")
-    decimate, env = out.get("decimate", 10), out.get("envelope_s", 0.5)
-    if isinstance(decimate, bool) or not isinstance(decimate, int) or decimate < 1:
-        raise StudyError(f"{source}: output.decimate: expected an integer ≥ 1")
-    env = _number(env, f"{source}: output.envelope_s")
-    if env <= 0:
-        raise StudyError(f"{source}: output.envelope_s: must be > 0")
-    name = str(st.get("name", Path(source).stem if source != "<study>" else "study"))
+    criteria = _criteria(f.criteria, source, n_joints)
+    out = f.output
+    name = st.name if st.name is not None else Path(source).stem if source != "<study>" else "study"
     study = Study(
         name,
         source,
         text,
         base,
-        runs,
-        seed,
+        st.runs,
+        st.seed,
         dict(fixed),
         grid,
         rand,
         plant_rho,
         criteria,
-        list(series),
-        bool(out.get("failures", True)),
-        decimate,
-        env,
+        list(out.series),
+        out.failures,
+        out.decimate,
+        out.envelope_s,
         base_dir,
     )
     bad = [i for i in study.series_ids if not 0 <= i < study.n_runs]
@@ -402,14 +419,7 @@ def parse(text: str, source: str = "<study>", base_dir: Path | None = None) -> S
     return study
 
 
-def _array(data: dict, name: str, source: str) -> list[dict]:
-    v = data.get(name, [])
-    if not isinstance(v, list) or not all(isinstance(t, dict) for t in v):
-        raise StudyError(f"{source}: [[{name}]]: expected an array of tables")
-    return v
-
-
-def _criteria(given, source: str, n: int) -> list[Criterion]:
+def _criteria(given: list[CriterionTable] | None, source: str, n: int) -> list[Criterion]:
     """``[[criteria]]``: by default the paper's bounds, ±5e-2 rad and ±5 N·m on every joint."""
     if given is None:
         every = list(range(1, n + 1))
@@ -417,28 +427,18 @@ def _criteria(given, source: str, n: int) -> list[Criterion]:
             Criterion("error", "error", every, -0.05, 0.05),
             Criterion("torque", "torque", every, -5.0, 5.0),
         ]
-    if not isinstance(given, list) or not all(isinstance(t, dict) for t in given):
-        raise StudyError(f"{source}: [[criteria]]: expected an array of tables")
     out = []
     for k, c in enumerate(given):
         where = f"{source}: [[criteria]] {k + 1}"
-        _keys(c, {"name", "metric", "joint", "min", "max"}, where)
-        metric = c.get("metric")
-        if metric not in METRICS:
-            raise StudyError(f"{where}: metric: expected {' or '.join(METRICS)}, got {metric!r}")
-        joint = c.get("joint", list(range(1, n + 1)))
+        joint = list(range(1, n + 1)) if c.joint is None else c.joint
         joints = joint if isinstance(joint, list) else [joint]
-        if not joints or not all(isinstance(j, int) and 1 <= j <= n for j in joints):
+        if not joints or not all(1 <= j <= n for j in joints):
             raise StudyError(f"{where}: joint: expected joints in 1..{n}, got {joint!r}")
-        lo = _number(c.get("min", -math.inf), f"{where}: min") if "min" in c else -math.inf
-        hi = _number(c.get("max", math.inf), f"{where}: max") if "max" in c else math.inf
-        if not lo < hi:
+        if not c.min < c.max:
             raise StudyError(f"{where}: expected min < max")
-        default = metric + ("" if len(joints) == n else "_j" + "".join(map(str, joints)))
-        name = str(c.get("name", default))
-        if not name.replace("_", "").isalnum():
-            raise StudyError(f"{where}: name: letters, digits and _ only, got {name!r}")
-        out.append(Criterion(name, metric, joints, lo, hi))
+        default = c.metric + ("" if len(joints) == n else "_j" + "".join(map(str, joints)))
+        name = default if c.name is None else c.name
+        out.append(Criterion(name, c.metric, joints, c.min, c.max))
     names = [c.name for c in out]
     if len(set(names)) != len(names):
         raise StudyError(f"{source}: [[criteria]]: two criteria named the same (give each a name)")
