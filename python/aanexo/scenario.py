@@ -48,6 +48,8 @@ UNCERTAINTY, COMBINE = get_args(Uncertainty), get_args(Combine)
 
 #: An sEMG channel: a label of the recording (or of ``emg.muscles``), or its 0-based index.
 Channel = described(str | int, expected="channel labels or indices")
+#: A per-joint setting: one number for every joint, or one per joint.
+PerJoint = float | list[float]
 
 
 class ScenarioTable(Table):
@@ -68,7 +70,7 @@ class ControllerTable(Table):
     rate_hz: number(gt=0) = 1000.0
     lambda_: list[float] = msgspec.field(default_factory=lambda: [15.0] * 4, name="lambda")
     eta: list[float] = msgspec.field(default_factory=lambda: [4.0] * 4)
-    theta: float = 0.5
+    theta: PerJoint = 0.5
     rho: float = 0.2
     disturbance_bound: list[float] = msgspec.field(default_factory=lambda: [0.0, 0.0, 0.0, 0.5])
 
@@ -92,8 +94,8 @@ class TrajectoryTable(Table):
     waypoints_deg: list[list[float]] = msgspec.field(
         default_factory=lambda: [[0.0, 0.0, 0.0, 0.0], [0.0, 0.0, 0.0, 120.0], [0.0] * 4]
     )
-    v_max: float = 0.24
-    a_max: float = 1.0
+    v_max: PerJoint = 0.24
+    a_max: PerJoint = 1.0
     dwell: float = 0.0
     repeats: int = 5
 
