@@ -30,26 +30,30 @@ import tempfile
 import threading
 import time
 
+from aanexo._files import dump_toml
 from aanexo.runtime.rig import Rig
 from aanexo.runtime.session import Session, prepare
 from aanexo.scenario import Scenario
 
 
 def rig_text(buses: int, rate: float, interface: str) -> str:
-    text = ""
     base = random.randint(20000, 40000)
-    for k in range(buses):
-        if interface == "virtual":
-            text += f'[[buses]]\ninterface = "virtual"\nchannel = "soak{k}"\n\n'
-        else:
-            text += (
-                f'[[buses]]\ninterface = "udp_multicast"\nchannel = "239.74.163.{10 + k}"\n'
-                f"options = {{ hop_limit = 0, port = {base + k} }}\n\n"
-            )
-    for j in range(1, 5):
-        text += f'[[motors]]\njoint = {j}\ncan_id = {j}\nmodel = "rmd-x8-v2"\n'
-        text += f"bus = {1 + (j - 1) % buses}\n\n"
-    return text + f"[runtime]\nrate_hz = {rate}\n"
+    if interface == "virtual":
+        tables = [{"interface": "virtual", "channel": f"soak{k}"} for k in range(buses)]
+    else:
+        tables = [
+            {
+                "interface": "udp_multicast",
+                "channel": f"239.74.163.{10 + k}",
+                "options": {"hop_limit": 0, "port": base + k},
+            }
+            for k in range(buses)
+        ]
+    motors = [
+        {"joint": j, "can_id": j, "model": "rmd-x8-v2", "bus": 1 + (j - 1) % buses}
+        for j in range(1, 5)
+    ]
+    return dump_toml({"buses": tables, "motors": motors, "runtime": {"rate_hz": rate}})
 
 
 def steal_ticks() -> int:
