@@ -354,10 +354,7 @@ def _keys(cls) -> list[str]:
 
 def _tags(t) -> str:
     """``dist = uniform | normal``: the kinds of a tagged table."""
-    base, _ = _info(t)
-    if get_origin(base) is list:
-        base, _ = _info(get_args(base)[0])
-    kinds = [_info(m)[0].__struct_config__ for m in _members(base)]
+    kinds = [_info(m)[0].__struct_config__ for m in _members(_info(t)[0])]
     return f"{kinds[0].tag_field} = " + " | ".join(str(k.tag) for k in kinds)
 
 
