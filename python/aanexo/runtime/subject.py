@@ -24,7 +24,6 @@ import math
 import os
 from dataclasses import dataclass, field
 
-import msgspec
 import numpy as np
 
 from aanexo._files import Table, decode, described, finite, number, parse_toml, read_toml
@@ -227,7 +226,7 @@ def _parse(data: dict, src: str) -> Subject:
         where = f"{src}: joints[{k}]"
         if x.joint < 1:
             raise SubjectError(f"{where}.joint: joints are numbered from 1, got {x.joint}")
-        if all(msgspec.structs.asdict(x)[key] is None for key in LIMIT_KEYS):
+        if all(getattr(x, key) is None for key in LIMIT_KEYS):
             raise SubjectError(f"{where}: gives no limit (expected: {', '.join(LIMIT_KEYS)})")
         if x.rom_deg is not None:
             lo, hi = (finite(v, f"{where}.rom_deg", SubjectError) for v in x.rom_deg)

@@ -359,12 +359,12 @@ def parse(text: str, source: str = "<study>", base_dir: Path | None = None) -> S
     fixed = st.set
 
     grid = [
-        Axis(f"[[grid]] {k + 1} ({g.key})", g.key, "grid", list(g.values))
+        Axis(_label("grid", k, {"key": g.key}), g.key, "grid", list(g.values))
         for k, g in enumerate(f.grid)
     ]
     rand = []
     for k, r in enumerate(f.random):
-        label = f"[[random]] {k + 1} ({r.key})"
+        label = _label("random", k, {"key": r.key})
         params = {n: getattr(r, n) for n in r.__struct_fields__ if n != "key"}
         if isinstance(r, Uniform) and not r.low < r.high:
             raise StudyError(f"{source}: {label}: expected low < high")
