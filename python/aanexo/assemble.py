@@ -135,6 +135,7 @@ def build(sc: Scenario, plant: Model | None = None) -> Built:
                 fis=fises[0] if fises else None,
                 effort=efforts[0] if efforts else None,
             )
+        ctrl.set_observer_gain(sc.vector("observer", "gain", n))
         simulation = _core.Simulation(
             ctrl,
             plant,
@@ -209,6 +210,24 @@ def with_limbs(sc: Scenario, plant: Model) -> Model:
 def trajectory(sc: Scenario, n: int) -> Trajectory:
     """``[trajectory]`` for a model of ``n`` joints."""
     tr = sc.raw["trajectory"]
+    if tr["kind"] == "fourier":
+        a, b = np.asarray(tr["a"], dtype=float), np.asarray(tr["b"], dtype=float)
+        if len(tr["offset_deg"]) != n or a.ndim != 2 or a.shape[0] != n or b.shape != a.shape:
+            raise ScenarioError(
+                f"{sc.source}: trajectory: offset_deg, a and b need {n} rows (one per joint) "
+                f"of as many harmonics, got {len(tr['offset_deg'])}, {a.shape} and {b.shape}"
+            )
+        try:
+            return Trajectory.fourier(
+                np.deg2rad(tr["offset_deg"]),
+                a,
+                b,
+                tr["period_s"],
+                tr["periods"],
+                tr["ramp_periods"],
+            )
+        except ValueError as err:
+            raise ScenarioError(f"{sc.source}: trajectory: {err}") from None
     way = np.deg2rad(np.asarray(tr["waypoints_deg"], dtype=float))
     if way.ndim != 2 or way.shape[1] != n:
         raise ScenarioError(

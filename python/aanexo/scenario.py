@@ -91,6 +91,13 @@ class AanTable(Table):
 
 
 class TrajectoryTable(Table):
+    """``kind = "waypoints"``: trapezoidal moves through the waypoints (the paper's);
+    ``kind = "fourier"``: an excitation for identification (docs/identification.md), per joint
+    ``offset + s(t) Σ_l [a_l/(ωl) sin(ωlt) − b_l/(ωl) cos(ωlt)]``, ``ω = 2π/period_s``, over
+    ``periods`` periods, the envelope ``s`` growing over the first ``ramp_periods`` and fading
+    over the last. ``v_max`` and ``a_max`` also bound the runtime's lead-in move."""
+
+    kind: Literal["waypoints", "fourier"] = "waypoints"
     waypoints_deg: list[list[float]] = msgspec.field(
         default_factory=lambda: [[0.0, 0.0, 0.0, 0.0], [0.0, 0.0, 0.0, 120.0], [0.0] * 4]
     )
@@ -98,6 +105,18 @@ class TrajectoryTable(Table):
     a_max: PerJoint = 1.0
     dwell: float = 0.0
     repeats: int = 5
+    offset_deg: list[float] = []
+    a: list[list[float]] = []
+    b: list[list[float]] = []
+    period_s: number(gt=0) = 10.0
+    periods: integer(ge=1) = 6
+    ramp_periods: integer(ge=1) = 1
+
+
+class ObserverTable(Table):
+    """The momentum observer's gain ``K_O`` (1/s): one number, or one per joint."""
+
+    gain: PerJoint = 20.0
 
 
 class DisturbanceTable(Table):
@@ -160,6 +179,7 @@ class ScenarioFile(Table):
     emg: EmgTable | None = None
     human: HumanTable | None = None
     integrator: IntegratorTable = msgspec.field(default_factory=IntegratorTable)
+    observer: ObserverTable = msgspec.field(default_factory=ObserverTable)
 
 
 def synthetic_subject(value: str, source: str) -> int | None:
@@ -170,6 +190,17 @@ def synthetic_subject(value: str, source: str) -> int | None:
         return int(value.split(":", 1)[1])
     except ValueError:
         raise ScenarioError(f"{source}: emg.source: expected synthetic:N, got {value}") from None
+
+
+def check_period(period_s: float, rate_hz: float, where: str) -> None:
+    """A Fourier excitation's period must be a whole number of control ticks (so every period
+    samples the same points)."""
+    ticks = period_s * rate_hz
+    if abs(ticks - round(ticks)) > 1e-6 * max(1.0, ticks):
+        raise ScenarioError(
+            f"{where}: must be a whole number of ticks at {rate_hz:g} Hz, got {period_s:g} s "
+            f"({ticks:.3f} ticks)"
+        )
 
 
 def _check(f: ScenarioFile, source: str) -> None:
@@ -185,6 +216,11 @@ def _check(f: ScenarioFile, source: str) -> None:
             raise ScenarioError(f'{where}: combine = "direction" needs agonist and antagonist')
     if f.emg is not None:
         synthetic_subject(f.emg.source, source)
+    tr = f.trajectory
+    if tr.kind == "fourier":
+        if not (tr.offset_deg and tr.a and tr.b):
+            raise ScenarioError(f'{source}: trajectory: kind = "fourier" needs offset_deg, a and b')
+        check_period(tr.period_s, f.controller.rate_hz, f"{source}: trajectory.period_s")
     h = f.human
     if h is None:
         return

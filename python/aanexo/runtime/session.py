@@ -39,7 +39,7 @@ from aanexo.runtime.errors import SessionError
 from aanexo.runtime.log import SessionLog
 from aanexo.runtime.rig import Rig, RigError
 from aanexo.runtime.subject import Subject, effective_limits
-from aanexo.scenario import Scenario, ScenarioError
+from aanexo.scenario import Scenario, ScenarioError, check_period
 
 # The exit statuses of `aanexo run` (docs/runtime.md, "Exit statuses").
 EXIT_END = 0  # the trajectory (or --duration) ended; controlled stop
@@ -192,6 +192,13 @@ def prepare(
     if not (math.isfinite(rate) and rate > 0):
         raise RigError(f"--rate: must be > 0 Hz, got {rate}")
     rig.check_rate(rate)
+    if sc.raw["trajectory"]["kind"] == "fourier":
+        try:
+            check_period(
+                sc.raw["trajectory"]["period_s"], rate, f"{sc.source}: trajectory.period_s"
+            )
+        except ScenarioError as e:
+            raise SessionError(str(e)) from None
     if subject is not None:
         subject.check_model(n)
     limits = effective_limits(b.model, subject)

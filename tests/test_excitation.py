@@ -1,0 +1,96 @@
+"""The Fourier excitation as a scenario's trajectory, and the observer's gain setting."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+import aanexo
+from aanexo.cli import main
+from aanexo.scenario import ScenarioError
+
+EXCITE = """
+[scenario]
+name = "excite"
+duration = 42.0
+
+[model]
+uncertainty = "none"
+
+[controller]
+rate_hz = 250.0
+theta = 2.0
+
+[trajectory]
+kind = "fourier"
+offset_deg = [0, 0, 20, 45]
+a = [[0.1, 0.05], [0.1, -0.05], [0.3, 0.1], [0.4, -0.1]]
+b = [[0.0, 0.05], [0.05, 0.0], [0.1, -0.1], [0.2, 0.1]]
+period_s = 10.0
+periods = 4
+"""
+
+
+def scenario(tmp_path, text=EXCITE, name="excite.toml") -> aanexo.Scenario:
+    p = tmp_path / name
+    p.write_text(text)
+    return aanexo.Scenario.load(p)
+
+
+def test_an_excitation_runs_from_rest_to_rest_and_tracks(tmp_path):
+    r = aanexo.simulate(scenario(tmp_path))
+    off = np.deg2rad([0, 0, 20, 45])
+    np.testing.assert_allclose(r.q_d[0], off, atol=1e-12)
+    np.testing.assert_allclose(r.q_d[-1], off, atol=1e-12)  # held after the 40 s
+    assert np.abs(r.qd_d[0]).max() < 1e-12 and np.abs(r.qd_d[-1]).max() < 1e-12
+    # The amplitude grows over the first period: its first quarter moves far less.
+    t = r.t
+    start, second = (t < 2.5), (t >= 10) & (t < 20)
+    swing = np.abs(r.q_d - off)
+    assert swing[start].max() < 0.25 * swing[second].max()
+    assert max(r.metrics["error_max"]) < 1e-3  # the sliding mode follows it
+
+
+def test_bad_excitations_are_one_line_errors(tmp_path, capsys):
+    bad = EXCITE.replace("period_s = 10.0", "period_s = 10.001")
+    with pytest.raises(ScenarioError, match=r"period_s: must be a whole number of ticks at 250 Hz"):
+        scenario(tmp_path, bad)
+    (tmp_path / "b.toml").write_text(bad)
+    assert main(["simulate", str(tmp_path / "b.toml"), "--out", str(tmp_path / "o")]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "period_s" in err[0]
+    no_b = "\n".join(line for line in EXCITE.splitlines() if not line.startswith("b = "))
+    with pytest.raises(ScenarioError, match='kind = "fourier" needs offset_deg, a and b'):
+        scenario(tmp_path, no_b)
+    short = EXCITE.replace("a = [[0.1, 0.05], ", "a = [")
+    with pytest.raises(ScenarioError, match="need 4 rows"):
+        aanexo.simulate(scenario(tmp_path, short))
+    ramp = EXCITE + "ramp_periods = 3\n"
+    with pytest.raises(ScenarioError, match="ramp_periods"):
+        aanexo.simulate(scenario(tmp_path, ramp))
+
+
+def test_the_runtime_refuses_a_period_off_its_ticks(tmp_path):
+    from aanexo.runtime.errors import SessionError
+    from aanexo.runtime.rig import Rig
+    from aanexo.runtime.session import prepare
+
+    sc = scenario(tmp_path, EXCITE.replace("period_s = 10.0", "period_s = 10.004"))
+    with pytest.raises(SessionError, match="whole number of ticks at 333 Hz"):
+        prepare(sc, Rig.load("paper-x8"), rate=333.0)
+
+
+def test_the_observer_gain_is_a_setting(tmp_path):
+    base = aanexo.Scenario.load("shoulder-elbow-s1").with_overrides({"scenario.duration": 5.0})
+    slow = aanexo.simulate(base.with_overrides({"observer.gain": 5.0}))
+    fast = aanexo.simulate(base.with_overrides({"observer.gain": [20.0, 20.0, 20.0, 80.0]}))
+    default = aanexo.simulate(base)
+    # A higher gain follows the elbow's changing torque more closely; the default is 20.
+    e = {
+        k: np.abs(np.diff(r.tau_ext[:, 3])).sum()
+        for k, r in (("slow", slow), ("fast", fast), ("default", default))
+    }
+    assert e["slow"] < e["default"] < e["fast"]
+    np.testing.assert_array_equal(fast.tau_ext[:, 2], default.tau_ext[:, 2])
+    with pytest.raises(ScenarioError, match="observer.gain"):
+        aanexo.simulate(base.with_overrides({"observer.gain": 0.0}))
