@@ -94,3 +94,26 @@ def test_the_observer_gain_is_a_setting(tmp_path):
     np.testing.assert_array_equal(fast.tau_ext[:, 2], default.tau_ext[:, 2])
     with pytest.raises(ScenarioError, match="observer.gain"):
         aanexo.simulate(base.with_overrides({"observer.gain": 0.0}))
+
+
+def test_simulate_takes_set_and_an_identified_model(tmp_path, capsys):
+    heavier = aanexo.Model.paper().with_point_mass(3, 1.0, [0.1, 0.0, 0.0])
+    heavier.to_toml(tmp_path / "model.toml")
+    out = tmp_path / "out"
+    args = ["simulate", "paper-smc", "--out", str(out), "--no-plots", "-q"]
+    assert (
+        main(
+            args
+            + [
+                "--set",
+                f"model.controller={tmp_path / 'model.toml'}",
+                "--set",
+                "scenario.duration=2",
+            ]
+        )
+        == 0
+    )
+    assert "2.0 s simulated" in capsys.readouterr().out
+    assert main(args + ["--set", "controller.nope=1"]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "controller.nope" in err[0]

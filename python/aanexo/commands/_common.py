@@ -1,15 +1,44 @@
-"""What more than one command group uses: the usage error, output paths, one simulated run."""
+"""What more than one command group uses: the usage error, ``--set``, output paths, one
+simulated run."""
 
 from __future__ import annotations
 
+import tomllib
 from pathlib import Path
 
 from aanexo.errors import AanexoError
+from aanexo.scenario import ScenarioError
 from aanexo.sim import progress_bar, simulate
 
 
 class UsageError(AanexoError):
     """A mistake in what the user asked for: reported in one line, exit status 2."""
+
+
+def add_set_option(parser) -> None:
+    """``--set KEY=VALUE``, repeatable: a scenario key by its dotted path, the value as TOML."""
+    parser.add_argument(
+        "--set",
+        action="append",
+        default=[],
+        metavar="KEY=VALUE",
+        help="override a scenario key, e.g. controller.theta=3.7 or "
+        "model.controller=DIR/model.toml (repeatable)",
+    )
+
+
+def overrides(items: list[str]) -> dict:
+    """``--set`` items as ``{dotted.key: value}``: the value read as TOML, else a bare string."""
+    out = {}
+    for item in items:
+        key, eq, value = item.partition("=")
+        if not eq or not key:
+            raise ScenarioError(f"--set: expected KEY=VALUE, got '{item}'")
+        try:
+            out[key] = tomllib.loads(f"v = {value}")["v"]
+        except tomllib.TOMLDecodeError:
+            out[key] = value  # a bare string
+    return out
 
 
 def output_path(path: str) -> Path:

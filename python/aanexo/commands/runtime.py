@@ -9,13 +9,13 @@ import os
 import select
 import sys
 import time
-import tomllib
 from pathlib import Path
 
 import numpy as np
 
 from aanexo import _core
 from aanexo.assemble import build
+from aanexo.commands._common import add_set_option, overrides
 from aanexo.runtime.errors import RigError, SessionError
 from aanexo.scenario import Scenario, ScenarioError
 
@@ -32,19 +32,6 @@ stop before the end, 4 a fault (torque cut at once), 5 a motor did not confirm i
 
 #: The operator's "Apply torque?" prompt waits this long, s; no answer is no.
 PROMPT_TIMEOUT_S = 60.0
-
-
-def _overrides(items: list[str]) -> dict:
-    out = {}
-    for item in items:
-        key, eq, value = item.partition("=")
-        if not eq or not key:
-            raise ScenarioError(f"--set: expected KEY=VALUE, got '{item}'")
-        try:
-            out[key] = tomllib.loads(f"v = {value}")["v"]
-        except tomllib.TOMLDecodeError:
-            out[key] = value  # a bare string
-    return out
 
 
 def _confirm(prep):
@@ -98,7 +85,7 @@ def run(args: argparse.Namespace) -> int:
 
     sc = Scenario.load(args.scenario)
     if args.set:
-        sc = sc.with_overrides(_overrides(args.set))
+        sc = sc.with_overrides(overrides(args.set))
     rig = Rig.load(args.rig)
     subject = Subject.load(args.subject) if args.subject else None
     prep = prepare(sc, rig, rate=args.rate, duration=args.duration, subject=subject)
@@ -320,13 +307,7 @@ def register(sub) -> None:
         "bundled 'example'); without it real motors run with the model's limits only",
     )
     run_p.add_argument("--yes", action="store_true", help="no confirmation before torque")
-    run_p.add_argument(
-        "--set",
-        action="append",
-        default=[],
-        metavar="KEY=VALUE",
-        help="override a scenario key, e.g. controller.theta=3.7 (repeatable)",
-    )
+    add_set_option(run_p)
     run_p.add_argument(
         "--fault",
         action="append",

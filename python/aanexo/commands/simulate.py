@@ -5,12 +5,15 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
-from aanexo.commands._common import save_run
+from aanexo.commands._common import add_set_option, overrides, save_run
 from aanexo.scenario import Scenario
 
 
 def simulate(args: argparse.Namespace) -> int:
-    save_run(Scenario.load(args.scenario), Path(args.out), args.quiet, args.no_plots)
+    sc = Scenario.load(args.scenario)
+    if args.set:
+        sc = sc.with_overrides(overrides(args.set))
+    save_run(sc, Path(args.out), args.quiet, args.no_plots)
     return 0
 
 
@@ -24,6 +27,7 @@ def register(sub) -> None:
     )
     p.add_argument("scenario", metavar="SCENARIO", help="a scenario .toml or a bundled name")
     p.add_argument("--out", required=True, metavar="DIR", help="folder for the results")
+    add_set_option(p)
     p.add_argument("--no-plots", action="store_true", help="skip the figures")
     p.add_argument("-q", "--quiet", action="store_true", help="no progress bar")
     p.set_defaults(func=simulate)
