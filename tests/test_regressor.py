@@ -187,3 +187,14 @@ def test_a_fixed_branch_is_folded_into_its_parent():
     )
     with pytest.raises(ModelError, match="link 'upper_arm' has 2 child joints that lead to"):
         aanexo.Model(two, "urdf")
+
+
+def test_a_link_with_two_parents_is_a_loop_not_a_hang():
+    text = aanexo.Model.paper().to_urdf_string()
+    loop = text.replace(
+        "</robot>",
+        '<joint name="back" type="fixed"><parent link="forearm"/><child link="upper_arm"/>'
+        "</joint></robot>",
+    )
+    with pytest.raises(ModelError, match="link 'upper_arm' is the child of 2 joints"):
+        aanexo.Model(loop, "urdf")

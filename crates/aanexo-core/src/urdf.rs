@@ -7,7 +7,8 @@
 //! its parent, the chain after the last moving joint becomes the tool frame; a fixed subtree that
 //! branches off the chain — a sensor, a marker, a DH frame — is merged into the link it hangs
 //! from), and the base link's inertia is ignored (the base is fixed). `<dynamics damping
-//! friction>` are the joint's viscous and Coulomb friction; URDF has no armature. URDF has no gravity: imports use `(0, 0, −9.81)`.
+//! friction>` are the joint's viscous and Coulomb friction; URDF has no armature, and no gravity:
+//! imports use `(0, 0, −9.81)`.
 
 use crate::model::{err, Convention, JointDynamics, Limits, Link, Model, ModelError, Placement};
 use crate::model_toml::num;
@@ -148,6 +149,21 @@ impl Model {
                 if find_link(l).is_none() {
                     return err(format!("joint '{}': link '{l}' is not defined", j.name));
                 }
+            }
+        }
+        // A link with two parents closes a loop the walk below would follow forever.
+        for (l, _) in &links {
+            let parents: Vec<&str> = joints
+                .iter()
+                .filter(|j| &j.child == l)
+                .map(|j| j.name.as_str())
+                .collect();
+            if parents.len() > 1 {
+                return err(format!(
+                    "link '{l}' is the child of {} joints ({}): the joints form a loop",
+                    parents.len(),
+                    parents.join(", ")
+                ));
             }
         }
         let roots: Vec<&String> = links
