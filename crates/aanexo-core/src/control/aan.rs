@@ -17,13 +17,13 @@
 
 use super::observer::MomentumObserver;
 use super::smc::SlidingMode;
-
-/// The momentum observer's default gain (1/s): `τ_ext` through a 3.2 Hz first-order low-pass.
-pub const OBSERVER_GAIN: f64 = 20.0;
 use super::trajectory::Trajectory;
 use crate::emg::{EffortSample, MuscleEffort};
 use crate::fuzzy::FuzzySystem;
 use crate::fuzzy::Workspace;
+
+/// The momentum observer's default gain (1/s): `τ_ext` through a 3.2 Hz first-order low-pass.
+pub const OBSERVER_GAIN: f64 = 20.0;
 
 /// Why a tick used full assistance (bits of [`TickOutput::assist`]).
 pub const ASSIST_NO_EMG: u32 = 1;
