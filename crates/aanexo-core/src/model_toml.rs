@@ -430,4 +430,100 @@ mod tests {
         assert!(w.iter().any(|s| s.contains("(forearm).inertia")), "{w:?}");
         assert!(!w.iter().any(|s| s.contains("(shoulder_link_2)")), "{w:?}");
     }
+
+    #[test]
+    fn errors_keep_their_wording() {
+        let first_limits = "limits = { lower = -3.141592653589793, upper = 3.141592653589793, velocity = 10.0, effort = 9.0 }";
+        let at = "links[0] (shoulder_link_1)";
+        for (old, new, want) in [
+            ("com = [0.0, 0.0, 0.0]", "com = [0.0, 0.0, 0.0, 1.0]", format!("{at}.com: expected 3 numbers, got 4")),
+            ("com = [0.0, 0.0, 0.0]", "com = 0", format!("{at}.com: expected an array of 3 numbers, got integer")),
+            ("com = [0.0, 0.0, 0.0]", "com = [0.0, \"x\", 0.0]", format!("{at}.com[1]: expected a number, got string")),
+            ("dh = { a = 0.0, alpha", "dh = { alpha", format!("{at}.dh.a: missing field")),
+            ("dh = { a = 0.0,", "dh = { a = 0.0, b = 1,", format!("{at}.dh: unknown key 'b' (expected one of: a, alpha, d, theta_offset, sign)")),
+            (first_limits, "limits = 3", format!("{at}.limits: expected a table, got integer")),
+            (first_limits, "limits = { effort = 9.0 }", format!("{at}.limits.velocity: missing field")),
+            ("com = [0.0, 0.0, 0.0]", "friction = { viscous = 1.0, stiction = 1 }", format!("{at}.friction: unknown key 'stiction' (expected one of: viscous, coulomb)")),
+            ("com = [0.0, 0.0, 0.0]", "friction = { viscous = true }", format!("{at}.friction.viscous: expected a number, got boolean")),
+            ("com = [0.0, 0.0, 0.0]", "armature = 1979-05-27", format!("{at}.armature: expected a number, got datetime")),
+            ("inertia = { ixx = 0.076, iyy = 0.165, izz = 0.089, ixy = 0.0002, ixz = -0.078, iyz = 0.0000882 }", "inertia = 1", format!("{at}.inertia: expected {{ ixx, iyy, izz, ixy, ixz, iyz }} or a 3x3 array")),
+            ("com = [0.0, 0.0, 0.0]", "axis = [0, 0, 1]", format!("{at}: unknown key 'axis' (expected one of: name, joint, dh, mass, com, inertia, limits, friction, armature)")),
+            ("convention = \"dh\"", "convention = \"urdf\"", format!("{at}: unknown key 'dh' (expected one of: name, joint, origin, axis, mass, com, inertia, limits, friction, armature)")),
+            ("ixy = 0.0002,", "ixy = 0.0002, foo = 1,", format!("{at}.inertia: unknown key 'foo' (expected one of: ixx, iyy, izz, ixy, ixz, iyz)")),
+            ("iyz = 0.0000882 }", "}", format!("{at}.inertia.iyz: missing field")),
+            ("inertia = { ixx = 0.076, iyy = 0.165, izz = 0.089, ixy = 0.0002, ixz = -0.078, iyz = 0.0000882 }", "inertia = [[1, 0, 0], [0, 1], [0, 0, 1]]", format!("{at}.inertia[1]: expected 3 numbers, got 2")),
+            ("inertia = { ixx = 0.076, iyy = 0.165, izz = 0.089, ixy = 0.0002, ixz = -0.078, iyz = 0.0000882 }", "inertia = [[1, 0, 0], [0, 1, 0]]", format!("{at}.inertia: expected {{ ixx, iyy, izz, ixy, ixz, iyz }} or a 3x3 array")),
+            ("name = \"shoulder_link_1\"", "name = 3", "links[0].name: expected a string, got integer".into()),
+            ("gravity = [0.0, 0.0, -9.81]", "wheels = 3", "model: unknown key 'wheels' (expected one of: name, convention, gravity, tool)".into()),
+            ("gravity = [0.0, 0.0, -9.81]", "tool = {}", "model.tool: only for convention \"urdf\" (DH places the tool itself)".into()),
+            ("name = \"paper\"", "name = [1]", "model.name: expected a string, got array".into()),
+        ] {
+            assert_eq!(paper_with(old, new).unwrap_err().0, want);
+        }
+        let head = "[model]\nname = \"x\"\nconvention = \"dh\"\n";
+        let e = Model::from_toml_str(&format!("{head}[links]\n"))
+            .unwrap_err()
+            .0;
+        assert_eq!(
+            e,
+            "links: expected an array of tables ([[links]]), got table"
+        );
+        let e = Model::from_toml_str(&format!("links = [1]\n{head}"))
+            .unwrap_err()
+            .0;
+        assert!(e.starts_with("links[0]: expected a table"), "{e}");
+        let e = Model::from_toml_str(head).unwrap_err().0;
+        assert_eq!(e, "links: missing field");
+        let e = Model::from_toml_str("links = []").unwrap_err().0;
+        assert_eq!(e, "model: missing field");
+        let e = Model::from_toml_str(&format!("links = []\nx = 1\n{head}"))
+            .unwrap_err()
+            .0;
+        assert!(
+            e.ends_with("unknown key 'x' (expected one of: model, links)"),
+            "{e}"
+        );
+    }
+
+    #[test]
+    fn optional_keys_take_their_defaults() {
+        let m = Model::from_toml_str(
+            "[model]\nname = \"x\"\nconvention = \"dh\"\n[[links]]\nname = \"l\"\njoint = \"j\"\n\
+             dh = { a = 1, alpha = 0, d = 0 }\nmass = 1\n\
+             inertia = [[1, 0, 0], [0, 1, 0], [0, 0, 1]]\nlimits = { velocity = 1, effort = 1 }\n",
+        )
+        .unwrap();
+        assert_eq!(m.gravity, [0.0, 0.0, -9.81]);
+        let l = &m.links[0];
+        let dh = Placement::Dh {
+            a: 1.0,
+            alpha: 0.0,
+            d: 0.0,
+            theta_offset: 0.0,
+            sign: 1.0,
+        };
+        assert_eq!((l.placement, l.com, l.mass), (dh, [0.0; 3], 1.0));
+        assert_eq!(
+            (l.limits.lower, l.limits.upper),
+            (f64::NEG_INFINITY, f64::INFINITY)
+        );
+        assert!(l.joint_dynamics.is_zero());
+        let m = Model::from_toml_str(
+            "[model]\nname = \"x\"\nconvention = \"urdf\"\ntool = {}\n[[links]]\nname = \"l\"\n\
+             joint = \"j\"\norigin = {}\nmass = 1\ninertia = { ixx = 1, iyy = 1, izz = 1, ixy = 0, \
+             ixz = 0, iyz = 0 }\nlimits = { velocity = 1, effort = 1 }\nfriction = { coulomb = 0.5 }\n",
+        )
+        .unwrap();
+        let o = Placement::Origin {
+            xyz: [0.0; 3],
+            rpy: [0.0; 3],
+            axis: [0.0, 0.0, 1.0],
+        };
+        assert_eq!(
+            (m.links[0].placement, m.tool_origin),
+            (o, Some(([0.0; 3], [0.0; 3])))
+        );
+        let jd = m.links[0].joint_dynamics;
+        assert_eq!((jd.viscous, jd.coulomb, jd.armature), (0.0, 0.5, 0.0));
+    }
 }
