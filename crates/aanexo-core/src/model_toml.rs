@@ -1,140 +1,300 @@
 //! The TOML model format (see [`crate::model`] for the schema): reading with errors that name the
 //! field, and writing that reads back to the identical model.
+//!
+//! Reading is serde's, into the private structs below; [`read`] turns serde's error into one line
+//! that names the field. What a valid model is (masses, inertias, limits) is
+//! [`Model::new`]'s business.
 
 use crate::model::{err, Convention, JointDynamics, Limits, Link, Model, ModelError, Placement};
 use crate::spatial::{M3, V3};
+use serde::de::{DeserializeOwned, IgnoredAny};
+use serde::Deserialize;
+use serde_path_to_error::Segment;
 use std::fmt::Write;
 use toml::{Table, Value};
 
-const DEFAULT_GRAVITY: V3 = [0.0, 0.0, -9.81];
+// The schema. Every table rejects unknown keys; an optional key's default is given with it.
 
-struct Fields<'a> {
-    table: &'a Table,
-    at: String,
+#[derive(Deserialize)]
+#[serde(deny_unknown_fields)]
+struct File {
+    model: Head,
+    // Each link is read on its own, from the table as parsed, so that an error names its link.
+    #[serde(rename = "links")]
+    _links: Vec<IgnoredAny>,
 }
 
-impl<'a> Fields<'a> {
-    fn new(table: &'a Table, at: impl Into<String>, allowed: &[&str]) -> Result<Self, ModelError> {
-        let at = at.into();
-        for key in table.keys() {
-            if !allowed.contains(&key.as_str()) {
-                return err(format!(
-                    "{at}: unknown key '{key}' (expected one of: {})",
-                    allowed.join(", ")
-                ));
-            }
-        }
-        Ok(Fields { table, at })
-    }
-
-    fn path(&self, key: &str) -> String {
-        if self.at.is_empty() {
-            key.to_string()
-        } else {
-            format!("{}.{key}", self.at)
-        }
-    }
-
-    fn get(&self, key: &str) -> Result<&'a Value, ModelError> {
-        match self.table.get(key) {
-            Some(v) => Ok(v),
-            None => err(format!("{}: missing field", self.path(key))),
-        }
-    }
-
-    fn number(&self, key: &str) -> Result<f64, ModelError> {
-        as_number(self.get(key)?, &self.path(key))
-    }
-
-    fn number_or(&self, key: &str, default: f64) -> Result<f64, ModelError> {
-        match self.table.get(key) {
-            Some(v) => as_number(v, &self.path(key)),
-            None => Ok(default),
-        }
-    }
-
-    fn string(&self, key: &str) -> Result<String, ModelError> {
-        match self.get(key)? {
-            Value::String(s) => Ok(s.clone()),
-            other => err(format!(
-                "{}: expected a string, got {}",
-                self.path(key),
-                other.type_str()
-            )),
-        }
-    }
-
-    fn vec3_or(&self, key: &str, default: V3) -> Result<V3, ModelError> {
-        match self.table.get(key) {
-            Some(v) => as_vec3(v, &self.path(key)),
-            None => Ok(default),
-        }
-    }
-
-    fn table(&self, key: &str, allowed: &[&str]) -> Result<Fields<'a>, ModelError> {
-        match self.get(key)? {
-            Value::Table(t) => Fields::new(t, self.path(key), allowed),
-            other => err(format!(
-                "{}: expected a table, got {}",
-                self.path(key),
-                other.type_str()
-            )),
-        }
-    }
+#[derive(Deserialize)]
+#[serde(deny_unknown_fields)]
+struct Head {
+    name: String,
+    convention: String,
+    #[serde(default = "gravity")]
+    gravity: V3,
+    tool: Option<Origin>,
 }
 
-fn as_number(v: &Value, path: &str) -> Result<f64, ModelError> {
-    match v {
-        Value::Float(f) => Ok(*f),
-        Value::Integer(i) => Ok(*i as f64),
-        other => err(format!(
-            "{path}: expected a number, got {}",
-            other.type_str()
-        )),
-    }
+/// A link of a `convention = "dh"` model.
+#[derive(Deserialize)]
+#[serde(deny_unknown_fields)]
+struct DhLink {
+    name: String,
+    joint: String,
+    dh: Dh,
+    mass: f64,
+    #[serde(default)]
+    com: V3,
+    inertia: Inertia,
+    #[serde(with = "LimitsDef")]
+    limits: Limits,
+    #[serde(default, with = "FrictionDef")]
+    friction: JointDynamics,
+    #[serde(default)]
+    armature: f64,
 }
 
-fn as_vec3(v: &Value, path: &str) -> Result<V3, ModelError> {
-    match v {
-        Value::Array(a) if a.len() == 3 => Ok([
-            as_number(&a[0], &format!("{path}[0]"))?,
-            as_number(&a[1], &format!("{path}[1]"))?,
-            as_number(&a[2], &format!("{path}[2]"))?,
-        ]),
-        Value::Array(a) => err(format!("{path}: expected 3 numbers, got {}", a.len())),
-        other => err(format!(
-            "{path}: expected an array of 3 numbers, got {}",
-            other.type_str()
-        )),
-    }
+/// A link of a `convention = "urdf"` model.
+#[derive(Deserialize)]
+#[serde(deny_unknown_fields)]
+struct UrdfLink {
+    name: String,
+    joint: String,
+    origin: Origin,
+    #[serde(default = "z_axis")]
+    axis: V3,
+    mass: f64,
+    #[serde(default)]
+    com: V3,
+    inertia: Inertia,
+    #[serde(with = "LimitsDef")]
+    limits: Limits,
+    #[serde(default, with = "FrictionDef")]
+    friction: JointDynamics,
+    #[serde(default)]
+    armature: f64,
+}
+
+#[derive(Deserialize)]
+#[serde(deny_unknown_fields)]
+struct Dh {
+    a: f64,
+    alpha: f64,
+    d: f64,
+    #[serde(default)]
+    theta_offset: f64,
+    #[serde(default = "one")]
+    sign: f64,
+}
+
+#[derive(Default, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+struct Origin {
+    xyz: V3,
+    rpy: V3,
+}
+
+#[derive(Deserialize)]
+#[serde(remote = "Limits", deny_unknown_fields)]
+struct LimitsDef {
+    #[serde(default = "neg_inf")]
+    lower: f64,
+    #[serde(default = "inf")]
+    upper: f64,
+    velocity: f64,
+    effort: f64,
+}
+
+/// The `friction` table; the armature is the link's own key.
+#[derive(Deserialize)]
+#[serde(remote = "JointDynamics", deny_unknown_fields)]
+struct FrictionDef {
+    #[serde(default)]
+    viscous: f64,
+    #[serde(default)]
+    coulomb: f64,
+    #[serde(skip)]
+    armature: f64,
 }
 
 /// An inertia given as `{ixx, iyy, izz, ixy, ixz, iyz}` or as a 3×3 array of rows.
-fn as_inertia(v: &Value, path: &str) -> Result<M3, ModelError> {
-    match v {
-        Value::Table(t) => {
-            let f = Fields::new(t, path, &["ixx", "iyy", "izz", "ixy", "ixz", "iyz"])?;
-            let (xx, yy, zz) = (f.number("ixx")?, f.number("iyy")?, f.number("izz")?);
-            let (xy, xz, yz) = (f.number("ixy")?, f.number("ixz")?, f.number("iyz")?);
-            Ok([[xx, xy, xz], [xy, yy, yz], [xz, yz, zz]])
+#[derive(Deserialize)]
+#[serde(untagged)]
+enum Inertia {
+    Six(Six),
+    Rows(M3),
+}
+
+#[derive(Deserialize)]
+#[serde(deny_unknown_fields)]
+struct Six {
+    ixx: f64,
+    iyy: f64,
+    izz: f64,
+    ixy: f64,
+    ixz: f64,
+    iyz: f64,
+}
+
+fn gravity() -> V3 {
+    [0.0, 0.0, -9.81]
+}
+fn z_axis() -> V3 {
+    [0.0, 0.0, 1.0]
+}
+fn one() -> f64 {
+    1.0
+}
+fn inf() -> f64 {
+    f64::INFINITY
+}
+fn neg_inf() -> f64 {
+    f64::NEG_INFINITY
+}
+
+impl Inertia {
+    fn matrix(self) -> M3 {
+        match self {
+            Inertia::Six(i) => [
+                [i.ixx, i.ixy, i.ixz],
+                [i.ixy, i.iyy, i.iyz],
+                [i.ixz, i.iyz, i.izz],
+            ],
+            Inertia::Rows(rows) => rows,
         }
-        Value::Array(rows) if rows.len() == 3 => Ok([
-            as_vec3(&rows[0], &format!("{path}[0]"))?,
-            as_vec3(&rows[1], &format!("{path}[1]"))?,
-            as_vec3(&rows[2], &format!("{path}[2]"))?,
-        ]),
-        _ => err(format!(
-            "{path}: expected {{ ixx, iyy, izz, ixy, ixz, iyz }} or a 3x3 array"
-        )),
     }
 }
 
-const LINK_KEYS_DH: &[&str] = &[
-    "name", "joint", "dh", "mass", "com", "inertia", "limits", "friction", "armature",
-];
-const LINK_KEYS_URDF: &[&str] = &[
-    "name", "joint", "origin", "axis", "mass", "com", "inertia", "limits", "friction", "armature",
-];
+impl From<DhLink> for Link {
+    fn from(l: DhLink) -> Link {
+        let dh = l.dh;
+        Link {
+            name: l.name,
+            joint: l.joint,
+            placement: Placement::Dh {
+                a: dh.a,
+                alpha: dh.alpha,
+                d: dh.d,
+                theta_offset: dh.theta_offset,
+                sign: dh.sign,
+            },
+            mass: l.mass,
+            com: l.com,
+            inertia: l.inertia.matrix(),
+            limits: l.limits,
+            joint_dynamics: JointDynamics {
+                armature: l.armature,
+                ..l.friction
+            },
+        }
+    }
+}
+
+impl From<UrdfLink> for Link {
+    fn from(l: UrdfLink) -> Link {
+        Link {
+            name: l.name,
+            joint: l.joint,
+            placement: Placement::Origin {
+                xyz: l.origin.xyz,
+                rpy: l.origin.rpy,
+                axis: l.axis,
+            },
+            mass: l.mass,
+            com: l.com,
+            inertia: l.inertia.matrix(),
+            limits: l.limits,
+            joint_dynamics: JointDynamics {
+                armature: l.armature,
+                ..l.friction
+            },
+        }
+    }
+}
+
+/// Deserialize `value`, found at `at` ("" for the file), as a `T`; serde's error becomes one line
+/// that names the field, e.g. `links[3] (forearm).mass: expected a number, got string`.
+fn read<T: DeserializeOwned>(value: &Value, at: &str) -> Result<T, ModelError> {
+    serde_path_to_error::deserialize(value.clone()).map_err(|e| {
+        let msg = e.inner().message();
+        let unknown = between(msg, "unknown field `", "`");
+        // Walk to the value the error is about: its place in the file and what is there.
+        let mut path: Vec<&Segment> = e.path().iter().collect();
+        if matches!(path.last(), Some(Segment::Map { key }) if Some(key.as_str()) == unknown) {
+            path.pop(); // the unknown key itself: the error is about the table that has it
+        }
+        let (mut place, mut found) = (at.to_string(), Some(value));
+        for segment in path {
+            match segment {
+                Segment::Map { key } => {
+                    place = join(&place, key);
+                    found = found.and_then(|v| v.get(key));
+                }
+                Segment::Seq { index } => {
+                    place = format!("{place}[{index}]");
+                    found = found.and_then(|v| v.get(index));
+                }
+                _ => {}
+            }
+        }
+        if let Some(field) = between(msg, "missing field `", "`") {
+            return ModelError(format!("{}: missing field", join(&place, field)));
+        }
+        let expected = msg.rsplit_once(", expected ").map(|(_, x)| x);
+        let what = match (unknown, expected, found) {
+            (Some(key), Some(keys), _) => format!(
+                "unknown key '{key}' (expected one of: {})",
+                keys.trim_start_matches("one of ")
+                    .replace("` or `", ", ")
+                    .replace('`', "")
+            ),
+            _ if msg.contains("untagged enum Inertia") => {
+                // serde only says that neither form fits: read it again as the form it looks like.
+                let again = match found {
+                    Some(v @ Value::Table(_)) => read::<Six>(v, &place).err(),
+                    Some(v @ Value::Array(rows)) if rows.len() == 3 => read::<M3>(v, &place).err(),
+                    _ => None,
+                };
+                match again {
+                    Some(e) => return e,
+                    None => "expected { ixx, iyy, izz, ixy, ixz, iyz } or a 3x3 array".into(),
+                }
+            }
+            (_, Some(x), Some(Value::Array(a))) if x.contains("array") => {
+                format!("expected 3 numbers, got {}", a.len())
+            }
+            (_, Some(x), Some(v)) => {
+                let x = match x {
+                    "f64" => "a number",
+                    "a sequence" => "an array of tables ([[links]])",
+                    x if x.contains("array") => "an array of 3 numbers",
+                    x if x.starts_with("struct ") => "a table",
+                    x => x,
+                };
+                format!("expected {x}, got {}", v.type_str())
+            }
+            _ => msg.to_string(),
+        };
+        ModelError(if place.is_empty() {
+            what
+        } else {
+            format!("{place}: {what}")
+        })
+    })
+}
+
+/// `at.key`, or `key` at the top of the file.
+fn join(at: &str, key: &str) -> String {
+    if at.is_empty() {
+        key.to_string()
+    } else {
+        format!("{at}.{key}")
+    }
+}
+
+/// The text between `start` (at the beginning of `s`) and the next `end`.
+fn between<'a>(s: &'a str, start: &str, end: &str) -> Option<&'a str> {
+    s.strip_prefix(start)?.split(end).next()
+}
 
 impl Model {
     /// Parse a model from TOML text. Errors name the field, e.g. `links[3] (forearm).mass: …`.
@@ -148,10 +308,9 @@ impl Model {
                 return err(format!("invalid TOML: {first} {detail}"));
             }
         };
-        let top = Fields::new(&root, "", &["model", "links"])?;
-        let head = top.table("model", &["name", "convention", "gravity", "tool"])?;
-        let name = head.string("name")?;
-        let convention = match head.string("convention")?.as_str() {
+        let root = Value::Table(root);
+        let head = read::<File>(&root, "")?.model;
+        let convention = match head.convention.as_str() {
             "dh" => Convention::Dh,
             "urdf" => Convention::Urdf,
             other => {
@@ -160,43 +319,32 @@ impl Model {
                 ))
             }
         };
-        let gravity = head.vec3_or("gravity", DEFAULT_GRAVITY)?;
-        let tool_origin = match (convention, head.table.get("tool")) {
+        let tool_origin = match (convention, head.tool) {
             (_, None) => None,
             (Convention::Dh, Some(_)) => {
                 return err("model.tool: only for convention \"urdf\" (DH places the tool itself)")
             }
-            (Convention::Urdf, Some(_)) => {
-                let t = head.table("tool", &["xyz", "rpy"])?;
-                Some((t.vec3_or("xyz", [0.0; 3])?, t.vec3_or("rpy", [0.0; 3])?))
-            }
+            (Convention::Urdf, Some(Origin { xyz, rpy })) => Some((xyz, rpy)),
         };
-        let rows = match top.get("links")? {
-            Value::Array(a) => a,
-            other => {
-                return err(format!(
-                    "links: expected an array of tables ([[links]]), got {}",
-                    other.type_str()
-                ))
-            }
-        };
-        let mut links = Vec::with_capacity(rows.len());
-        for (i, row) in rows.iter().enumerate() {
-            let Value::Table(t) = row else {
-                return err(format!("links[{i}]: expected a table"));
-            };
-            let label = match t.get("name") {
-                Some(Value::String(s)) => format!("links[{i}] ({s})"),
-                _ => format!("links[{i}]"),
-            };
-            let keys = match convention {
-                Convention::Dh => LINK_KEYS_DH,
-                Convention::Urdf => LINK_KEYS_URDF,
-            };
-            let f = Fields::new(t, label, keys)?;
-            links.push(parse_link(&f, convention)?);
-        }
-        Model::new(name, convention, gravity, links, tool_origin)
+        let rows = root
+            .get("links")
+            .and_then(Value::as_array)
+            .into_iter()
+            .flatten();
+        let links = rows
+            .enumerate()
+            .map(|(i, row)| {
+                let at = match row.get("name").and_then(Value::as_str) {
+                    Some(name) => format!("links[{i}] ({name})"),
+                    None => format!("links[{i}]"),
+                };
+                match convention {
+                    Convention::Dh => read::<DhLink>(row, &at).map(Link::from),
+                    Convention::Urdf => read::<UrdfLink>(row, &at).map(Link::from),
+                }
+            })
+            .collect::<Result<_, _>>()?;
+        Model::new(head.name, convention, head.gravity, links, tool_origin)
     }
 
     /// Write the model as TOML, in the convention it was stated in; it reads back identical.
@@ -283,56 +431,6 @@ impl Model {
         }
         s
     }
-}
-
-fn parse_link(f: &Fields, convention: Convention) -> Result<Link, ModelError> {
-    let placement = match convention {
-        Convention::Dh => {
-            let dh = f.table("dh", &["a", "alpha", "d", "theta_offset", "sign"])?;
-            Placement::Dh {
-                a: dh.number("a")?,
-                alpha: dh.number("alpha")?,
-                d: dh.number("d")?,
-                theta_offset: dh.number_or("theta_offset", 0.0)?,
-                sign: dh.number_or("sign", 1.0)?,
-            }
-        }
-        Convention::Urdf => {
-            let o = f.table("origin", &["xyz", "rpy"])?;
-            Placement::Origin {
-                xyz: o.vec3_or("xyz", [0.0; 3])?,
-                rpy: o.vec3_or("rpy", [0.0; 3])?,
-                axis: f.vec3_or("axis", [0.0, 0.0, 1.0])?,
-            }
-        }
-    };
-    let lim = f.table("limits", &["lower", "upper", "velocity", "effort"])?;
-    let (viscous, coulomb) = match f.table.get("friction") {
-        None => (0.0, 0.0),
-        Some(_) => {
-            let fr = f.table("friction", &["viscous", "coulomb"])?;
-            (fr.number_or("viscous", 0.0)?, fr.number_or("coulomb", 0.0)?)
-        }
-    };
-    Ok(Link {
-        name: f.string("name")?,
-        joint: f.string("joint")?,
-        placement,
-        mass: f.number("mass")?,
-        com: f.vec3_or("com", [0.0; 3])?,
-        inertia: as_inertia(f.get("inertia")?, &f.path("inertia"))?,
-        limits: Limits {
-            lower: lim.number_or("lower", f64::NEG_INFINITY)?,
-            upper: lim.number_or("upper", f64::INFINITY)?,
-            velocity: lim.number("velocity")?,
-            effort: lim.number("effort")?,
-        },
-        joint_dynamics: JointDynamics {
-            viscous,
-            coulomb,
-            armature: f.number_or("armature", 0.0)?,
-        },
-    })
 }
 
 /// A float as TOML: shortest text that reads back to the same bits (`inf`/`nan` spelled TOML's way).
