@@ -463,6 +463,7 @@ def build_parser() -> argparse.ArgumentParser:
 
     register(sub)
     register_study(sub)
+    __import__("aanexo.identify.commands").identify.commands.register(sub)
     return p
 
 
