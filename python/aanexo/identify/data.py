@@ -109,20 +109,32 @@ def load_all(paths, *, rig=None, torque: str = "measured") -> list[Recording]:
     return recs
 
 
-def _uniform_time(t: np.ndarray, source: str) -> None:
+def _gaps(t: np.ndarray, source: str) -> np.ndarray:
+    """Where the samples skip ticks (a missed deadline): True at each sample that follows a gap.
+    The samples must lie on one grid of ticks."""
     if t.ndim != 1 or len(t) < 3 or not np.all(np.isfinite(t)):
         raise IdentifyError(f"{source}: t: expected a finite time column of 3 samples or more")
     d = np.diff(t)
     dt = float(np.median(d))
-    if not dt > 0 or np.max(np.abs(d - dt)) > 1e-6 * dt + 1e-9:
-        raise IdentifyError(f"{source}: t: samples must be evenly spaced (one a control tick)")
+    steps = d / dt if dt > 0 else d
+    if not dt > 0 or np.any(steps < 0.5) or np.max(np.abs(steps - np.round(steps))) > 1e-3:
+        raise IdentifyError(f"{source}: t: samples must be one a control tick, in order")
+    return np.concatenate([[False], steps > 1.5])
 
 
-def _segments(ok: np.ndarray) -> list[tuple[int, int]]:
-    """``[start, stop)`` of every run of True in ``ok``."""
+def _segments(ok: np.ndarray, gaps: np.ndarray | None = None) -> list[tuple[int, int]]:
+    """``[start, stop)`` of every run of True in ``ok``, split where ``gaps`` is True."""
     x = np.concatenate([[False], ok, [False]]).astype(np.int8)
     d = np.diff(x)
-    return list(zip(np.flatnonzero(d == 1).tolist(), np.flatnonzero(d == -1).tolist(), strict=True))
+    out = []
+    starts = np.flatnonzero(d == 1).tolist()
+    stops = np.flatnonzero(d == -1).tolist()
+    cuts = np.flatnonzero(gaps) if gaps is not None else np.zeros(0, dtype=int)
+    for a, b in zip(starts, stops, strict=True):
+        inner = [int(c) for c in cuts if a < c < b]
+        for lo, hi in zip([a, *inner], [*inner, b], strict=True):
+            out.append((lo, hi))
+    return out
 
 
 def _load_run(p: Path) -> Recording:
@@ -140,7 +152,7 @@ def _load_run(p: Path) -> Recording:
     t = np.asarray(arrays["t"], dtype=float)
     q = np.asarray(arrays["q"], dtype=float)
     tau = np.asarray(arrays["tau"], dtype=float)
-    _uniform_time(t, src)
+    gaps = _gaps(t, src)
     if q.ndim != 2 or q.shape != tau.shape or q.shape[0] != len(t):
         raise IdentifyError(
             f"{src}: q and tau must be (ticks, joints) arrays beside t ({len(t)} ticks), got "
@@ -155,7 +167,9 @@ def _load_run(p: Path) -> Recording:
             "with a relaxed arm)"
         )
     dt = float(np.median(np.diff(t)))
-    return Recording(src, t, q, tau, _segments(ok), "torque applied (simulation)", 0.5 * dt, notes)
+    return Recording(
+        src, t, q, tau, _segments(ok, gaps), "torque applied (simulation)", 0.5 * dt, notes
+    )
 
 
 def _kt(rec, rig, source: str) -> tuple[np.ndarray | None, str]:
@@ -191,7 +205,7 @@ def _load_session(p: Path, rig, torque: str) -> Recording:
     if n == 0 or "t" not in rec.ticks:
         raise IdentifyError(f"{src}: no joint columns in the log")
     t = rec.ticks["t"]
-    _uniform_time(t, src)
+    gaps = _gaps(t, src)
     q = rec.joint("q")
     notes = []
     kt, kt_from = _kt(rec, rig, src)
@@ -220,7 +234,7 @@ def _load_session(p: Path, rig, torque: str) -> Recording:
     ok = on & np.all(np.isfinite(q), axis=1) & np.all(np.isfinite(tau), axis=1)
     if not ok.any():
         raise IdentifyError(f"{src}: no tick with the motors on and finite angles and torques")
-    return Recording(src, t, q, tau, _segments(ok), what, None, notes)
+    return Recording(src, t, q, tau, _segments(ok, gaps), what, None, notes)
 
 
 @dataclass
