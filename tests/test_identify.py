@@ -14,6 +14,7 @@ read with 5e-5 rad of noise and the motor's 0.01° resolution.
 
 from __future__ import annotations
 
+import dataclasses
 import json
 import tomllib
 
@@ -272,6 +273,15 @@ def test_the_torque_delay_is_estimated(runs):
     assert abs(ident.delay_s - 0.5 / RATE) < 0.6e-3, ident.delay_s
     delays, residuals = np.array(ident.delay_search).T
     assert residuals[np.argmin(np.abs(delays + 1.0 / RATE))] > 1.5 * residuals.min()
+
+
+def test_other_recordings_are_aligned_with_their_own_delay(ident, runs):
+    """A run at another rate keeps its own half tick; a log (delay unknown) takes the fit's."""
+    assert ident.delay_mode == "known" and ident.delay_s == pytest.approx(0.5 / RATE)
+    (rec,) = load(runs["held-out"])
+    fast = dataclasses.replace(rec, t=rec.t / 4, delay_s=0.5e-3)
+    log = dataclasses.replace(rec, delay_s=None)
+    assert ident.delay_for(fast) == 0.5e-3 and ident.delay_for(log) == ident.delay_s
 
 
 def test_several_files_at_once_and_preprocessing(runs):

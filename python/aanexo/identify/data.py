@@ -21,6 +21,7 @@ from __future__ import annotations
 
 import math
 import os
+from collections.abc import Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -316,17 +317,24 @@ class Samples:
 
 
 def preprocess(
-    recordings: list[Recording], options: Preprocessing | None = None, delay_s: float = 0.0
+    recordings: list[Recording],
+    options: Preprocessing | None = None,
+    delay_s: float | Sequence[float] = 0.0,
 ) -> Samples:
     """Filter, differentiate, align (the torque that acted at ``t`` is the one logged at
-    ``t − delay_s``), trim and decimate every recording (see the module's description)."""
+    ``t − delay_s``; one delay for all, or one a recording), trim and decimate every recording
+    (see the module's description)."""
     from scipy import interpolate
     from scipy import signal as sps
 
     opt = options or Preprocessing()
     opt.check()
+    delays = [float(d) for d in delay_s] if isinstance(delay_s, Sequence) else None
+    if delays is not None and len(delays) != len(recordings):
+        raise ValueError(f"delay_s: one a recording ({len(recordings)}), got {len(delays)}")
     parts: list[tuple] = []
     for k, rec in enumerate(recordings):
+        delay = delays[k] if delays is not None else float(delay_s)
         fs = rec.rate_hz
         if opt.cutoff_hz >= 0.5 * fs:
             raise IdentifyError(
@@ -345,8 +353,8 @@ def preprocess(
             tf = sps.sosfiltfilt(sos, rec.tau[a:b], axis=0)
             qd = np.gradient(qf, dt, axis=0)
             qdd = np.gradient(qd, dt, axis=0)
-            if delay_s:
-                tf = interpolate.CubicSpline(t, tf, axis=0)(t - delay_s)
+            if delay:
+                tf = interpolate.CubicSpline(t, tf, axis=0)(t - delay)
             keep = np.arange(edge, b - a - edge, step)
             parts.append((t[keep], qf[keep], qd[keep], qdd[keep], tf[keep], k))
     if not parts:

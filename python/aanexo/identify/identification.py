@@ -30,8 +30,10 @@ class Identification:
     ls: fitmod.LeastSquares
     samples: Samples
     preprocessing: Preprocessing
-    delay_s: float
-    delay_estimated: bool
+    #: The torque's delay (s) per fitting recording, and how it was found: "known" (each
+    #: recording's own: a simulation's half tick), "estimated" or "given".
+    delays: list[float]
+    delay_mode: str
     rate_hz: float
     regularization: float
     recordings: list[Recording]
@@ -42,6 +44,22 @@ class Identification:
     @property
     def n(self) -> int:
         return self.samples.n
+
+    @property
+    def delay_s(self) -> float | None:
+        """The delay when it is one for every fitting recording (else None)."""
+        return self.delays[0] if len(set(self.delays)) == 1 else None
+
+    @property
+    def delay_estimated(self) -> bool:
+        return self.delay_mode == "estimated"
+
+    def delay_for(self, rec: Recording) -> float:
+        """The delay to prepare another recording with: the given one; else the recording's
+        own, when it knows it; else the fit's."""
+        if self.delay_mode != "given" and rec.delay_s is not None:
+            return float(rec.delay_s)
+        return self.delay_s if self.delay_s is not None else float(np.median(self.delays))
 
     def predict(self, which: str, samples: Samples) -> np.ndarray:
         """The torque ``(M, n)`` the ``"prior"``, the ``"identified"`` model or the ``"wls"``
@@ -54,9 +72,9 @@ class Identification:
         return tau.reshape(len(samples), self.n)
 
     def prepare(self, recordings: list[Recording]) -> Samples:
-        """Other recordings (a validation run) prepared as the fitting data were, with the
-        same delay."""
-        return preprocess(recordings, self.preprocessing, self.delay_s)
+        """Other recordings (a validation run) prepared as the fitting data were (the delay:
+        :meth:`delay_for`)."""
+        return preprocess(recordings, self.preprocessing, [self.delay_for(r) for r in recordings])
 
 
 def _weighted_rows(w, samples: Samples, sigma=None):
@@ -108,13 +126,12 @@ def identify(
     bp = basemod.base_parameters(prior)
     say(f"base parameters: {bp.rank} of {13 * n} parameters are identifiable combinations")
 
-    known = {r.delay_s for r in recordings}
     search: list[tuple[float, float]] = []
-    if delay == "auto" and None not in known and len(known) == 1:
-        d, estimated = float(known.pop()), False
+    if delay == "auto" and all(r.delay_s is not None for r in recordings):
+        delays, mode = [float(r.delay_s) for r in recordings], "known"
     elif delay in ("auto", "estimate"):
         d, search = _estimate_delay(recordings, prior, bp, opt, 1.0 / rate)
-        estimated = True
+        delays, mode = [d] * len(recordings), "estimated"
         say(f"torque delay estimated: {1e3 * d:.2f} ms")
     else:
         try:
@@ -125,8 +142,8 @@ def identify(
             ) from None
         if not (math.isfinite(d) and abs(d) < 1.0):
             raise IdentifyError(f"delay: must be within ±1 s, got {delay}")
-        estimated = False
-    samples = preprocess(recordings, opt, d)
+        delays, mode = [d] * len(recordings), "given"
+    samples = preprocess(recordings, opt, delays)
     used = samples.use.sum(axis=0)
     say(
         f"{len(samples)} samples at {rate / opt.factor(rate):g} Hz from {len(recordings)} "
@@ -175,7 +192,7 @@ def identify(
         raise IdentifyError(f"the identified model is not physical: {warnings[0]}")
     say(f"done in {time.perf_counter() - t0:.2f} s ({pf.evaluations} evaluations)")
     return Identification(
-        prior, model, phi, phi_prior, bp, ls, samples, opt, d, estimated, rate,
+        prior, model, phi, phi_prior, bp, ls, samples, opt, delays, mode, rate,
         regularization, list(recordings), notes, search,
     )  # fmt: skip
 

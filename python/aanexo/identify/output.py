@@ -15,6 +15,11 @@ from aanexo.identify.data import Samples
 from aanexo.identify.identification import Identification
 
 MODELS = ("prior", "identified")
+DELAY_MODES = {
+    "known": "the recordings' own: a simulation's zero-order hold, half a tick",
+    "estimated": "estimated from the data: the smallest least-squares residual",
+    "given": "given",
+}
 #: At most this many figures per kind of data (fitting, validation).
 MAX_FIGURES = 4
 
@@ -61,7 +66,8 @@ def summary(ident: Identification, validate: Samples | None, model_source: str) 
         "samples_used_per_joint": used.sum(axis=0).tolist(),
         "preprocessing": ident.preprocessing.as_dict(ident.rate_hz),
         "delay_s": ident.delay_s,
-        "delay_estimated": ident.delay_estimated,
+        "delays_s": ident.delays,
+        "delay_mode": ident.delay_mode,
         "delay_search": [{"delay_s": d, "weighted_residual": r} for d, r in ident.delay_search],
         "regularization": ident.regularization,
         "parameter_names": bp.full_names,
@@ -161,8 +167,8 @@ def report(
         f" after a zero-phase low-pass at {ident.preprocessing.cutoff_hz:g} Hz (order "
         f"{ident.preprocessing.order}); samples used per joint (faster than "
         f"{ident.preprocessing.min_speed:g} rad/s): {table['samples_used_per_joint']}",
-        f"- torque delay {1e3 * ident.delay_s:.3g} ms "
-        f"({'estimated from the data' if ident.delay_estimated else 'known or given'})",
+        f"- torque delay {', '.join(f'{1e3 * d:.3g}' for d in sorted(set(ident.delays)))} ms "
+        f"({DELAY_MODES[ident.delay_mode]})",
         f"- base parameters: {table['rank']['structural']} (the data determine "
         f"{table['rank']['data']}); condition number of the weighted base regressor "
         f"{_fmt(table['condition_number'])} ({_fmt(table['condition_number_scaled'])} with "
