@@ -183,6 +183,7 @@ def identify(
         regularization,
     )
     phi = pf.phi
+    phi[10 * n :][phi[10 * n :] < 1e-12] = 0.0  # at the bound: zero, not 1e-40
     try:
         model = prior.with_parameters(phi[: 10 * n], phi[10 * n :])
     except ValueError as e:

@@ -101,6 +101,10 @@ def summary(ident: Identification, validate: Samples | None, model_source: str) 
     }
     if validate is not None:
         table["residual_rms"]["validate"] = errors(ident, validate)
+        if len(validate.files) > 1:
+            table["residual_rms"]["validate_per_file"] = {
+                f: errors(ident, validate.of_file(k)) for k, f in enumerate(validate.files)
+            }
     return table
 
 
@@ -186,6 +190,9 @@ def report(
     if "validate" in table["residual_rms"]:
         lines += ["", "On the validation data (not fitted):", ""]
         lines += _table(_rms_rows(table["residual_rms"]["validate"], n), header)
+        for f, err in table["residual_rms"].get("validate_per_file", {}).items():
+            lines += ["", f"On `{f}` alone:", ""]
+            lines += _table(_rms_rows(err, n), header)
     lines.append("")
     if figures:
         fig_dir = out / "figures"
