@@ -438,3 +438,129 @@ def test_a_session_log_gives_the_torque_of_the_replied_currents(tmp_path):
     assert np.abs(sent[:, 1]).max() > 0.05  # joint 2 (reversed motor) did carry torque
     (cmd,) = load(tmp_path / "s.mcap", torque="command")
     np.testing.assert_array_equal(cmd.tau[a:b], log.joint("tau")[a:b])
+
+
+# --- the excitation design (aanexo excite) ---------------------------------------------------
+
+
+def _series(f, t):
+    """The brief's formula, written out again: q_j = offset_j + s(t) Σ a/(ωl) sin − b/(ωl) cos."""
+    w = 2 * np.pi / f.period_s
+    q = np.tile(f.offset, (len(t), 1))
+    total, ramp = f.period_s * f.periods, f.period_s * f.ramp_periods
+    for k, tk in enumerate(t):
+        x = min(tk / ramp, (total - tk) / ramp, 1.0)
+        s = 6 * x**5 - 15 * x**4 + 10 * x**3
+        for j in range(f.dof):
+            for m in range(f.harmonics):
+                wl = w * (m + 1)
+                q[k, j] += s * (f.a[j, m] / wl * np.sin(wl * tk) - f.b[j, m] / wl * np.cos(wl * tk))
+    return q
+
+
+def test_the_fourier_series_starts_and_ends_at_rest():
+    from aanexo.identify.excite import Fourier
+
+    rng = np.random.default_rng(1)
+    f = Fourier(8.0, 4, 1, rng.normal(size=3), rng.normal(size=(3, 4)), rng.normal(size=(3, 4)))
+    t = np.linspace(0.0, f.duration, 8001)
+    q, qd, qdd = f.sample(t)
+    np.testing.assert_allclose(q, _series(f, t), atol=1e-12)
+    dt = t[1] - t[0]
+    np.testing.assert_allclose(np.gradient(q, dt, axis=0)[5:-5], qd[5:-5], atol=2e-3)
+    np.testing.assert_allclose(np.gradient(qd, dt, axis=0)[5:-5], qdd[5:-5], atol=2e-2)
+    for k in (0, -1):  # at the offset, at rest, not accelerating
+        np.testing.assert_allclose(q[k], f.offset, atol=1e-12)
+        np.testing.assert_allclose(qd[k], 0.0, atol=1e-12)
+        np.testing.assert_allclose(qdd[k], 0.0, atol=1e-12)
+    # Between the ramps the motion repeats every period.
+    mid = f.sample(np.array([8.0 + 1.3, 16.0 + 1.3]))[0]
+    np.testing.assert_allclose(mid[0], mid[1], atol=1e-12)
+    assert f.table()["kind"] == "fourier" and len(f.table()["a"][0]) == 4
+
+
+@pytest.fixture(scope="module")
+def designed():
+    from aanexo.identify import excite
+
+    return excite.design(aanexo.Model.paper(), duration=40.0, period_s=8.0, harmonics=4,
+                         max_iter=25)  # fmt: skip
+
+
+def _check_within(d, model, slack=1.001):
+    """The designed motion, sampled at 100 Hz (not the design's samples), within its limits."""
+    t = np.arange(0.0, d.fourier.duration, 0.01)
+    q, qd, qdd = d.fourier.sample(t)
+    lim = d.limits
+    mid, half = 0.5 * (lim.lower + lim.upper), 0.5 * (lim.upper - lim.lower)
+    assert np.all(np.abs(q - mid) <= slack * half)
+    assert np.all(np.abs(qd) <= slack * lim.velocity)
+    assert np.all(np.abs(qdd) <= slack * lim.acceleration)
+    tau = (regressor(model, q, qd, qdd) @ basemod.parameters(model)).reshape(len(t), -1)
+    assert np.all(d.load_factor * np.abs(tau) <= slack * d.torque_fraction * lim.torque)
+    return q, qd, qdd
+
+
+def test_the_design_is_well_conditioned_within_the_limits(designed):
+    prior = aanexo.Model.paper()
+    q, qd, qdd = _check_within(designed, prior)
+    # Better conditioned than where the optimiser started, by far; and the number is right.
+    assert designed.condition < designed.start_condition / 10
+    steady = (np.arange(0, 8.0, 0.05) + 8.0) / 0.01
+    idx = steady.round().astype(int)
+    bp = base_parameters(prior)
+    wb = bp.columns(regressor(prior, q[idx], qd[idx], qdd[idx])) / 9.0
+    assert np.linalg.cond(wb) == pytest.approx(designed.condition, rel=0.1)
+    assert designed.condition < 100
+    # Every joint moves, and the excitation uses its limits.
+    assert np.all(designed.speed > 0.5)
+
+
+def test_the_subject_narrows_the_design():
+    from aanexo.identify import excite
+    from aanexo.runtime.subject import Subject
+
+    prior = aanexo.Model.paper()
+    lim = excite.limits_for(prior, subject=Subject.load("example"))
+    # joint 4: the person's 0..110° less the rig's 5° soft margin and 5° more.
+    np.testing.assert_allclose(np.rad2deg([lim.lower[3], lim.upper[3]]), [10.0, 100.0])
+    assert lim.velocity[3] == pytest.approx(np.deg2rad(60)) and lim.torque[3] == 5.0
+    d = excite.design(prior, limits=lim, duration=24.0, period_s=8.0, harmonics=3, max_iter=15)
+    _check_within(d, prior)
+
+
+def test_identification_from_the_designed_excitation(designed, truth, runs, ident, tmp_path):
+    """The designed motion on the true plant (which it did not know): the identification meets
+    the same bar, and its data are better conditioned than the hand-made sines'."""
+    f = designed.fourier
+    traj = lambda t: tuple(x[0] for x in f.sample(np.array([t])))  # noqa: E731
+    data = run(truth, aanexo.Model.paper(), traj, f.duration, seed=4)
+    assert np.abs(data["tau"]).max() < 9.0  # the margin held for the person's arm
+    np.savez(tmp_path / "designed.npz", **data)
+    ours = identify(load(tmp_path / "designed.npz"), aanexo.Model.paper())
+    assert ours.ls.condition_scaled < ident.ls.condition_scaled  # the hand-made sines
+    held = ours.prepare(load(runs["held-out"]))
+    assert np.all(rel_rms(ours, held, "identified") <= 0.10)
+    got = ours.model.joint_parameters().reshape(4, 3)[:, :2]
+    np.testing.assert_allclose(got, truth.joint_parameters().reshape(4, 3)[:, :2], rtol=0.25)
+
+
+def test_excite_writes_a_scenario(tmp_path, capsys):
+    out = tmp_path / "excite.toml"
+    argv = ["excite", "paper", "--out", str(out), "--duration", "24", "--period", "8"]
+    assert main([*argv, "--harmonics", "3", "--max-iter", "10", "-q"]) == 0
+    assert "condition number" in capsys.readouterr().out
+    text = out.read_text()
+    data = tomllib.loads(text)
+    tr = data["trajectory"]
+    assert tr["kind"] == "fourier" and tr["period_s"] == 8.0 and tr["periods"] == 3
+    assert tr["ramp_periods"] == 1 and len(tr["offset_deg"]) == 4
+    assert np.shape(tr["a"]) == np.shape(tr["b"]) == (4, 3)
+    assert data["scenario"]["duration"] == 24.0 and "emg" not in data and "aan" not in data
+    assert data["controller"]["rate_hz"] * tr["period_s"] == 2000  # whole ticks at 250 Hz
+    # Everything but the (new) trajectory kind is a scenario aanexo reads today.
+    rest = text.split("[trajectory]")[0]
+    sc = aanexo.Scenario.from_text(rest, source="excite.toml")
+    assert sc.raw["model"]["uncertainty"] == "none"
+    assert main(["excite", "paper", "--out", str(tmp_path / "x.txt")]) == 2
+    assert "expected a .toml scenario file" in capsys.readouterr().err
