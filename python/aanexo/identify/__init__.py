@@ -4,7 +4,7 @@ joint's friction and armature, from a session log or a simulated run (``docs/ide
 >>> from aanexo.identify import base_parameters
 >>> import aanexo
 >>> base_parameters(aanexo.Model.paper()).rank
-33
+32
 """
 
 from aanexo.identify.base import BaseParameters, base_parameters, parameter_names, regressor

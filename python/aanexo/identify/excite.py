@@ -36,7 +36,7 @@ def envelope(t, period_s: float, periods: int, ramp_periods: int):
     over the last ones (smootherstep), 1 in between.
 
     >>> s, sd, sdd = envelope(np.array([0.0, 5.0, 10.0, 30.0, 60.0]), 10.0, 6, 1)
-    >>> s.round(3).tolist(), float(sd[0]), float(sd[-1])
+    >>> s.round(3).tolist(), abs(float(sd[0])), abs(float(sd[-1]))
     ([0.0, 0.5, 1.0, 1.0, 0.0], 0.0, 0.0)
     """
     t = np.asarray(t, dtype=float)
