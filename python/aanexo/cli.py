@@ -12,11 +12,11 @@ import argparse
 import sys
 
 from aanexo import __version__
-from aanexo.commands import emg, fis, model, reproduce, runtime, simulate, study
+from aanexo.commands import emg, fis, identify, model, reproduce, runtime, simulate, study
 from aanexo.errors import AanexoError
 
 #: The command groups, in the order ``aanexo --help`` lists them.
-GROUPS = (model, fis, emg, simulate, reproduce, runtime, study)
+GROUPS = (model, fis, emg, simulate, reproduce, runtime, study, identify)
 
 
 def build_parser() -> argparse.ArgumentParser:
