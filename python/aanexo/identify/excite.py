@@ -444,42 +444,39 @@ def scenario_text(d: Design, model, model_ref: str, *, rate_hz: float, runtime_r
                   bandwidth_hz: float, name: str = "excite") -> str:  # fmt: skip
     """A scenario for ``aanexo simulate`` and ``aanexo run``: the paper's sliding mode at a
     damped θ, no assistance, no sEMG, no disturbance, the designed trajectory."""
-    from aanexo.scenario import _toml_value
+    from aanexo._files import dump_toml
 
     n = model.dof
     lam, eta = [15.0] * n, [4.0] * n
     dist, rho = [0.0] * n, 0.2
-    # One θ (the scenario's is a number): the largest a joint needs.
-    theta = max(theta_per_joint(model, d.fourier, runtime_rate_hz, bandwidth_hz, eta, dist, rho,
-                                lam))  # fmt: skip
+    theta = theta_per_joint(model, d.fourier, runtime_rate_hz, bandwidth_hz, eta, dist, rho, lam)
     f = d.fourier
-    lines = [
+    head = [
         "# An excitation for identification (aanexo excite): a finite Fourier series per joint",
         "# (Swevers et al. 1997) with a smooth start and end, designed for the condition number of",
         f"# the base regressor ({d.condition:.4g}) within the limits; the prior's torque times "
         f"{d.load_factor:g}",
-        f"# stays within {100 * d.torque_fraction:g} % of each joint's limit. Run it with a relaxed"
-        " arm, then",
+        f"# stays within {100 * d.torque_fraction:g} % of each joint's limit. theta is damped at "
+        f"{runtime_rate_hz:g} Hz",
+        "# (the runtime's rate). Run it with a relaxed arm, then",
         "# aanexo identify LOG --model MODEL --out DIR (docs/identification.md).",
-        "[scenario]",
-        f"name = {_toml_value(name)}",
-        f'description = "Excitation for identification: {f.periods} periods of {f.period_s:g} s, '
-        f'{f.harmonics} harmonics"',
-        f"duration = {_toml_value(float(f.duration))}",
-        "",
-        "[model]",
-        f"controller = {_toml_value(model_ref)}",
-        'uncertainty = "none"',
-        "",
-        "[controller]",
-        f"rate_hz = {_toml_value(float(rate_hz))}",
-        f"lambda = {_toml_value(lam)}",
-        f"eta = {_toml_value(eta)}",
-        f"theta = {_toml_value(theta)}  # damped at {runtime_rate_hz:g} Hz (the runtime's rate)",
-        f"rho = {_toml_value(rho)}",
-        f"disturbance_bound = {_toml_value(dist)}",
-        "",
-        "[trajectory]",
     ]
-    lines += [f"{k} = {_toml_value(v)}" for k, v in f.table().items()]
-    return "\n".join(lines) + "\n"
+    data = {
+        "scenario": {
+            "name": name,
+            "description": f"Excitation for identification: {f.periods} periods of "
+            f"{f.period_s:g} s, {f.harmonics} harmonics",
+            "duration": float(f.duration),
+        },
+        "model": {"controller": model_ref, "uncertainty": "none"},
+        "controller": {
+            "rate_hz": float(rate_hz),
+            "lambda": lam,
+            "eta": eta,
+            "theta": theta,
+            "rho": rho,
+            "disturbance_bound": dist,
+        },
+        "trajectory": dict(f.table()),
+    }
+    return "\n".join(head) + "\n" + dump_toml(data)
