@@ -117,3 +117,21 @@ def test_simulate_takes_set_and_an_identified_model(tmp_path, capsys):
     assert main(args + ["--set", "controller.nope=1"]) == 2
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and "controller.nope" in err[0]
+
+
+def test_the_designs_series_is_the_engines_trajectory():
+    from aanexo.identify.excite import Fourier
+
+    rng = np.random.default_rng(3)
+    f = Fourier(
+        period_s=8.0,
+        periods=5,
+        ramp_periods=2,
+        offset=np.array([0.1, -0.2, 0.3, 0.5]),
+        a=rng.normal(0, 0.2, (4, 3)),
+        b=rng.normal(0, 0.2, (4, 3)),
+    )
+    tr = aanexo.Trajectory.fourier(f.offset, f.a, f.b, 8.0, 5, 2)
+    t = np.linspace(0.0, 41.0, 2001)
+    for ours, engine in zip(f.sample(t), tr.sample(t), strict=True):
+        np.testing.assert_allclose(ours, engine, atol=1e-12)

@@ -202,21 +202,41 @@ def _load_session(p: Path, rig, torque: str) -> Recording:
 
     src = str(p)
     rec = review.load(p)  # a SessionError (an AanexoError) for a file that is not a log
-    n = rec.n
-    if n == 0 or "t" not in rec.ticks:
+    if rec.n == 0 or "t" not in rec.ticks:
         raise IdentifyError(f"{src}: no joint columns in the log")
-    t = rec.ticks["t"]
-    gaps = _gaps(t, src)
-    q = rec.joint("q")
-    notes = []
     kt, kt_from = _kt(rec, rig, src)
+    return from_ticks(rec.ticks, src, kt=kt, kt_from=kt_from, torque=torque)
+
+
+def from_ticks(
+    ticks: dict[str, np.ndarray],
+    source: str,
+    *,
+    kt: np.ndarray | None = None,
+    kt_from: str = "the rig",
+    torque: str = "measured",
+) -> Recording:
+    """A recording from the runtime's tick columns by name (a session log's ``/tick`` rows, or
+    :func:`aanexo.runtime.session.lockstep`'s): ``q1…``, the currents (joint side, A) times
+    ``kt`` (N·m/A per joint) for the torque, else ``tau1…``, the torque sent."""
+    n = sum(1 for k in ticks if k.startswith("q_d"))
+
+    def joint(col: str) -> np.ndarray:
+        return np.column_stack([ticks[f"{col}{j + 1}"] for j in range(n)])
+
+    if n == 0 or "t" not in ticks:
+        raise IdentifyError(f"{source}: no joint columns in the log")
+    t = ticks["t"]
+    gaps = _gaps(t, source)
+    q = joint("q")
+    notes = []
     tau = None
     what = ""
     if kt is not None and torque in ("measured", "sent"):
         order = ("current_meas", "current") if torque == "measured" else ("current",)
         for col in order:
-            if all(f"{col}{j + 1}" in rec.ticks for j in range(n)):
-                cur = rec.joint(col)
+            if all(f"{col}{j + 1}" in ticks for j in range(n)):
+                cur = joint(col)
                 if np.any(np.isfinite(cur) & (cur != 0)):
                     tau = cur * kt
                     what = (
@@ -228,14 +248,14 @@ def _load_session(p: Path, rig, torque: str) -> Recording:
     elif kt is None and torque != "command":
         notes.append(f"no kt: {kt_from}; using the torque the controller asked for")
     if tau is None:
-        tau = rec.joint("tau")
+        tau = joint("tau")
         what = "torque sent (controller)"
-    state = rec.ticks.get("state", np.zeros(len(t)))
+    state = ticks.get("state", np.zeros(len(t)))
     on = state <= 2  # enable, run, stopping: torque on the arm (3 = off)
     ok = on & np.all(np.isfinite(q), axis=1) & np.all(np.isfinite(tau), axis=1)
     if not ok.any():
-        raise IdentifyError(f"{src}: no tick with the motors on and finite angles and torques")
-    return Recording(src, t, q, tau, _segments(ok, gaps), what, None, notes)
+        raise IdentifyError(f"{source}: no tick with the motors on and finite angles and torques")
+    return Recording(source, t, q, tau, _segments(ok, gaps), what, None, notes)
 
 
 @dataclass

@@ -5,8 +5,8 @@
 //! τ = M̂ q̈_r + Ĉ q̇_r + ĥ − K sat(Φ / θ)                       (Eq. 12)
 //! K_i = ρ (|M̂ q̈_r|_i + |Ĉ q̇_r|_i + |ĥ|_i) + d_i + η_i          (Eq. 11)
 //! ```
-//! where the hats are the controller's model (`ĥ = ĝ` plus the joints' friction at `q̇_r`, if the
-//! model has any; `M̂` includes the armature), `ρ` the relative model uncertainty, `d` the
+//! where the hats are the controller's model (`ĥ = ĝ` plus the joints' friction at the desired
+//! `q̇_d`, if the model has any; `M̂` includes the armature), `ρ` the relative model uncertainty, `d` the
 //! disturbance bound and `η` the reaching margin. `Λ` is diagonal and given at every call, so an
 //! outer layer (the assist-as-needed fuzzy system) can set its entries.
 
@@ -146,8 +146,9 @@ impl SlidingMode {
                 a += m[i * n + j] * self.qr_dd[j];
                 b += c[i * n + j] * self.qr_d[j];
             }
-            // ĥ = g + the joint's friction at the reference velocity (zero without friction).
-            let h = g[i] + self.model.joint_dynamics(i).friction(self.qr_d[i]);
+            // ĥ = g + the joint's friction at the desired velocity (zero without friction): a
+            // feed-forward, so the Coulomb term does not switch with the error's noise.
+            let h = g[i] + self.model.joint_dynamics(i).friction(qd_des[i]);
             let k = p.rho * (a.abs() + b.abs() + h.abs()) + p.disturbance_bound[i] + p.eta[i];
             let sat = (self.surface[i] / p.theta[i]).clamp(-1.0, 1.0);
             self.gain[i] = k;
