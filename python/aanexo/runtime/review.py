@@ -100,46 +100,66 @@ def load(path: str | Path) -> Recorded:
 def to_result(rec: Recorded):
     """The tracking part of the session (enable and run) as a :class:`aanexo.sim.Result`, so it
     gets the simulation's metrics and figures."""
+    fs = float(rec.meta.get("emg_fs", "0") or 0)
+    return tracking_result(rec.scenario, rec.ticks, rec.emg, rec.emg_times, fs)
+
+
+def tracking_result(
+    scenario: Scenario,
+    ticks: dict[str, np.ndarray],
+    emg: np.ndarray | None = None,
+    emg_times: np.ndarray | None = None,
+    emg_fs: float = 0.0,
+):
+    """The tracking part (enable and run) of the runtime's per-tick columns — a session's log,
+    or :func:`aanexo.runtime.session.lockstep`'s — as a :class:`aanexo.sim.Result`, with the
+    simulation's metrics. ``emg`` (samples, one column a channel) at ``emg_times``: what of it
+    falls within the tracking becomes the Result's sEMG (none by default)."""
     from aanexo.sim import Result
 
-    run = rec.ticks["state"] <= 1
-    col = rec.joint
-    fs = float(rec.meta.get("emg_fs", "0") or 0)
-    t = rec.ticks["t"][run]
-    keep = rec.emg_times <= (t[-1] if len(t) else 0)
-    first = rec.emg[keep] if rec.emg.ndim == 1 else rec.emg[keep, 0]  # channel 0's samples
+    n = sum(1 for k in ticks if k.startswith("q_d") and k[3:].isdigit())
+    run = ticks["state"] <= 1
+
+    def col(name: str) -> np.ndarray:
+        return np.column_stack([ticks[f"{name}{j + 1}"] for j in range(n)])
+
+    t = ticks["t"][run]
+    emg = np.zeros(0) if emg is None else emg
+    emg_times = np.zeros(len(emg)) if emg_times is None else emg_times
+    keep = emg_times <= (t[-1] if len(t) else 0)
+    first = emg[keep] if emg.ndim == 1 else emg[keep, 0]  # channel 0's samples
     adapted = sorted(
-        (int(k[len("lambda_j") :]) - 1 for k in rec.ticks if k.startswith("lambda_j")),
-        key=lambda j: list(rec.ticks).index(f"lambda_j{j + 1}"),
+        (int(k[len("lambda_j") :]) - 1 for k in ticks if k.startswith("lambda_j")),
+        key=lambda j: list(ticks).index(f"lambda_j{j + 1}"),
     )
 
     def per_unit(name: str) -> np.ndarray:
-        cols = [rec.ticks[f"{name}_j{j + 1}"][run] for j in adapted]
+        cols = [ticks[f"{name}_j{j + 1}"][run] for j in adapted]
         return np.column_stack(cols) if cols else np.zeros((int(run.sum()), 0))
 
     log = {
         "t": t,
         **{k: col(k)[run] for k in ("q", "qd", "q_d", "qd_d", "tau")},
-        "alpha": rec.ticks["alpha"][run],
-        "lam": rec.ticks["lambda"][run],
-        "assist": rec.ticks["assist"][run].astype(np.uint32),
-        "emg_quality": rec.ticks["emg_quality"][run].astype(np.uint32),
-        "calibrating": rec.ticks["calibrating"][run].astype(bool),
-        "fis_flags": rec.ticks["fis_flags"][run].astype(np.uint32),
+        "alpha": ticks["alpha"][run],
+        "lam": ticks["lambda"][run],
+        "assist": ticks["assist"][run].astype(np.uint32),
+        "emg_quality": ticks["emg_quality"][run].astype(np.uint32),
+        "calibrating": ticks["calibrating"][run].astype(bool),
+        "fis_flags": ticks["fis_flags"][run].astype(np.uint32),
         "emg_filtered": np.zeros(int(keep.sum())),
         "lambdas": per_unit("lambda"),
         "alphas": per_unit("alpha"),
         "assists": per_unit("assist").astype(np.uint32),
     }  # no tau_human: a session does not measure the human's torque; the observer estimates it
-    if "tau_ext1" in rec.ticks:
+    if "tau_ext1" in ticks:
         log["tau_ext"] = col("tau_ext")[run]
     return Result.from_log(
-        rec.scenario,
+        scenario,
         log,
-        emg_fs=fs,
+        emg_fs=emg_fs,
         emg_raw=first,
         wall_time_s=float(t[-1] - t[0]) if len(t) > 1 else 0.0,
-        aan_joint=rec.scenario.aan_units[0]["joint"] - 1 if rec.scenario.aan else rec.n - 1,
+        aan_joint=scenario.aan_units[0]["joint"] - 1 if scenario.aan else n - 1,
         adapted_joints=adapted,
     )
 
