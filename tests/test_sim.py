@@ -13,7 +13,7 @@ import pytest
 from scipy.integrate import solve_ivp
 
 from aanexo import assemble, sim
-from aanexo.scenario import Scenario, ScenarioError
+from aanexo.scenario import MULTI_JOINT_SCENARIOS, PAPER_SCENARIOS, Scenario, ScenarioError
 from aanexo.trajectory import Trajectory
 
 
@@ -397,22 +397,69 @@ def test_emg_that_stops_falls_back_to_full_assistance(tmp_path):
 
 
 def test_report_has_every_figure_and_claim(tmp_path, paper_runs):
-    from aanexo import report
+    from aanexo.report import experiments, figures, markdown
 
-    figs = report.figures(paper_runs, tmp_path / "figures")
-    assert sorted(figs, key=int) == ["3", "4", "5", "7", "8", "9", "10", "11", "12", "13"]
-    for rel in figs.values():
+    rt = experiments.runtime_check()
+    exp = experiments.Experiments(paper_runs, experiments.heavier_plant_check(), rt)
+    figs = figures.draw(exp, tmp_path / "figures")
+    assert sorted(figs.paper, key=int) == ["3", "4", "5", "7", "8", "9", "10", "11", "12", "13"]
+    for rel in figs.paper.values():
         assert (tmp_path / rel).stat().st_size > 10_000
-    rt = report.runtime_check(tmp_path / "figures")
-    assert (tmp_path / rt["figure"]).stat().st_size > 10_000
-    text = report.report_text(paper_runs, figs, 1.0, report.heavier_plant_check(), rt)
+    assert (tmp_path / figs.runtime).stat().st_size > 10_000
+    text = markdown.report(exp, figs, 1.0)
     assert "| claim | paper | aanexo | agreement and explanation |" in text
     assert "## On the real-time runtime" in text and "![The runtime beside" in text
     for name in paper_runs:
-        assert rt["runs"][f"{name}@theta=2"]["within_paper_bounds"], name
-        assert not rt["runs"][f"{name}@theta=0.5"]["within_paper_bounds"], name
-    for k in figs:
-        assert f"### Figure {k}." in text and f"![Figure {k}]({figs[k]})" in text
+        assert rt.runs[f"{name}@theta=2"].within_paper_bounds, name
+        assert not rt.runs[f"{name}@theta=0.5"].within_paper_bounds, name
+    for k in figs.paper:
+        assert f"### Figure {k}." in text and f"![Figure {k}]({figs.paper[k]})" in text
     assert "[−20e−3, 4e−3]" in text and "[−0.5, 1.5]" in text and "1.69 … 13.31" in text
     for name in paper_runs:
         assert f"| {name} |" in text
+
+
+def test_the_runtime_check_takes_its_ranges_from_the_tracking_metrics():
+    """A lock-step run's ranges, from Result.compute_metrics, are its tracking ticks' own."""
+    from aanexo.runtime.review import tracking_result
+    from aanexo.runtime.rig import Rig
+    from aanexo.runtime.session import lockstep, prepare
+
+    sc = Scenario.load("paper-smc").with_overrides({"controller.theta": 2.0})
+    log = lockstep(prepare(sc, Rig.load("paper-x8")))
+    r = tracking_result(sc, log)
+    run = log["state"] <= 1
+    e = np.column_stack([log[f"q{j}"] - log[f"q_d{j}"] for j in range(1, 5)])[run]
+    tau = np.column_stack([log[f"tau{j}"] for j in range(1, 5)])[run]
+    assert r.metrics["error_min"] == e.min(axis=0).tolist()
+    assert r.metrics["error_max"] == e.max(axis=0).tolist()
+    assert r.metrics["torque_min"] == tau.min(axis=0).tolist()
+    assert r.metrics["torque_max"] == tau.max(axis=0).tolist()
+    assert len(r.t) == run.sum() and r.adapted_joints == []
+
+
+def test_reproduce_writes_the_report_metrics_and_figures(tmp_path):
+    from aanexo.report import reproduce
+
+    path = reproduce(tmp_path, progress=False, robustness_runs=3)
+    assert path == tmp_path / "report.md"
+    text = path.read_text()
+    m = json.loads((tmp_path / "metrics.json").read_text())
+    assert set(m) == {"scenarios", "runtime", "multi_joint", "robustness"}
+    assert set(m["scenarios"]) == set(PAPER_SCENARIOS)
+    assert set(m["multi_joint"]) == set(MULTI_JOINT_SCENARIOS)
+    assert len(m["runtime"]) == 2 * len(PAPER_SCENARIOS) and m["robustness"]["runs"] == 3
+    for section in (
+        "## The paper's numbers beside ours",
+        "## Runs",
+        "## How the runs are set up",
+        "## On the real-time runtime",
+        "## Beyond the paper: the shoulder and the elbow",
+        "## Robustness: 3 random plants",
+        "## Figures",
+    ):
+        assert section in text, section
+    for rel in re.findall(r"!\[[^\]]*\]\(([^)]+)\)", text):
+        assert (tmp_path / rel).is_file(), rel
+    assert (tmp_path / "runs" / "paper-smc.npz").is_file()
+    assert (tmp_path / "robustness" / "report.md").is_file()

@@ -331,20 +331,19 @@ def test_wilson_interval():
 
 
 def test_the_robustness_section_of_reproduce(tmp_path):
-    from aanexo.report import robustness_check, robustness_lines
+    from aanexo.report.experiments import robustness_check
+    from aanexo.report.markdown import robustness_lines
 
     rb = robustness_check(tmp_path / "rb", runs=4, progress=False)
-    assert rb["runs"] == 4 and set(rb["criteria"]) == {
+    assert rb.runs == 4 and set(rb.criteria) == {
         "paper_bounds_error",
         "paper_bounds_torque",
         "s5_1_error_j4",
         "s5_1_torque_j4",
     }
     _, runs, _ = load_results(tmp_path / "rb")
-    assert rb["criteria"]["paper_bounds_error"]["passed"] == int(
-        (runs["max_abs_error"] <= 0.05).sum()
-    )
-    text = "\n".join(robustness_lines(rb, "rb"))
+    assert rb.criteria["paper_bounds_error"].passed == int((runs["max_abs_error"] <= 0.05).sum())
+    text = "\n".join(robustness_lines(rb))
     assert "4 random plants" in text and "§5.1 joint-4 error range" in text
     assert (tmp_path / "rb" / "figures" / "envelope.png").exists()
 
