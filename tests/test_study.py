@@ -17,6 +17,7 @@ import pytest
 
 from aanexo.cli import main
 from aanexo.model import Model
+from aanexo.report.experiments import clopper_pearson
 from aanexo.study import StudyError, parse, report, run_study
 from aanexo.study.execute import Task, done_ids, run_one
 from aanexo.study.report import load_results, wilson
@@ -345,7 +346,52 @@ def test_the_robustness_section_of_reproduce(tmp_path):
     assert rb.criteria["paper_bounds_error"].passed == int((runs["max_abs_error"] <= 0.05).sum())
     text = "\n".join(robustness_lines(rb))
     assert "4 random plants" in text and "§5.1 joint-4 error range" in text
+    assert "95 % interval (Clopper–Pearson)" in text
+    for c in rb.criteria.values():  # the exact interval of each pass count, shown outwards
+        assert c.ci95 == clopper_pearson(c.passed, 4)
+    if all(rb.criteria[k].passed == 4 for k in ("paper_bounds_error", "paper_bounds_torque")):
+        assert "hold on 4/4 plants: at 95 % confidence they hold on at least 39.7 %" in text
     assert (tmp_path / "rb" / "figures" / "envelope.png").exists()
+
+
+def test_clopper_pearson_interval():
+    lo, hi = clopper_pearson(200, 200)
+    assert lo == pytest.approx(0.025 ** (1 / 200)) and hi == 1.0
+    lo, hi = clopper_pearson(0, 10)
+    assert lo == 0.0 and hi == pytest.approx(1 - 0.025 ** (1 / 10))
+    lo, hi = clopper_pearson(5, 20)  # the exact interval is wider than Wilson's (0.112, 0.469)
+    assert lo == pytest.approx(0.08657, abs=2e-5) and hi == pytest.approx(0.49105, abs=2e-5)
+
+
+def _robustness(n: int, passed: dict[str, int]):
+    from aanexo.report.experiments import Criterion, Robustness
+
+    crit = {k: Criterion(k, p, p / n, clopper_pearson(p, n)) for k, p in passed.items()}
+    return Robustness(runs=n, criteria=crit, summary={}, folder=Path("robustness"))
+
+
+def test_the_robustness_section_states_what_the_plants_say_of_the_family():
+    from aanexo.report.markdown import robustness_lines
+
+    bounds = {"paper_bounds_error": 200, "paper_bounds_torque": 200}
+    tight = {"s5_1_error_j4": 70, "s5_1_torque_j4": 20}
+    text = "\n".join(robustness_lines(_robustness(200, {**bounds, **tight})))
+    assert "## Robustness: 200 random plants" in text
+    # 0.025 ** (1 / 200) = 0.98172: shown as 98.1, never rounded up past the exact lower end.
+    assert "| 200/200 (100.0 %) | 98.1–100.0 % |" in text
+    assert (
+        "The ±5e−2 rad / ±5 N·m bounds hold on 200/200 plants: at 95 % confidence they hold on "
+        "at least 98.1 % of the ±20 % family (the exact interval's lower end, 0.025^(1/200); "
+        "`--robustness-runs 1000` for a tighter one)." in text
+    )
+    assert "hold on 35 % (28–43 %) and 10 % (6–16 %) of them (error, torque)" in text
+    assert "`robustness/report.md`" in text and "(robustness/figures/envelope.png)" in text
+    full = "\n".join(robustness_lines(_robustness(1000, {k: 1000 for k in bounds})))
+    assert "at least 99.6 % of the ±20 % family" in full and "tighter" not in full
+    failing = "\n".join(robustness_lines(_robustness(200, {**bounds, "paper_bounds_torque": 198})))
+    assert "bounds fail on 2 of the 200 plants: at 95 % confidence they hold on 96.4–99.9 %" in (
+        failing
+    )
 
 
 @pytest.mark.parametrize("name", ["paper-smc-robustness", "theta-sweep", "cohort"])
@@ -374,3 +420,11 @@ def test_a_run_that_raised_keeps_the_other_rows_metrics(tmp_path):
     _write(tmp_path / "part.parquet", rows)
     back = pq.read_table(tmp_path / "part.parquet").to_pylist()
     assert back[1]["error_max_j4"] == 0.01 and back[0]["error_max_j4"] is None
+
+
+def test_make_run_draws_the_default_number_of_plants():
+    from aanexo.report import ROBUSTNESS_RUNS
+
+    makefile = (Path(__file__).parents[1] / "Makefile").read_text()
+    assert f"\nROBUSTNESS_RUNS ?= {ROBUSTNESS_RUNS}\n" in makefile
+    assert "--robustness-runs $(ROBUSTNESS_RUNS)" in makefile

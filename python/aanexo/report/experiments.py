@@ -4,7 +4,7 @@
 - :func:`run_all`: the bundled scenarios (the paper's Section 5, or the multi-joint ones);
 - :func:`heavier_plant_check`: ``paper-smc`` with the other reading of "20 % uncertainty";
 - :func:`runtime_check`: every paper scenario through the real-time runtime's tick;
-- :func:`robustness_check`: ``paper-smc`` over random plants;
+- :func:`robustness_check`: ``paper-smc`` over random plants, with exact pass-rate intervals;
 - :func:`run`: all of them, as :class:`Experiments`, and :meth:`Experiments.metrics` the
   ``metrics.json`` that holds every number of the report.
 """
@@ -23,7 +23,7 @@ from aanexo.scenario import MULTI_JOINT_SCENARIOS, PAPER_SCENARIOS, Scenario
 
 SUBJECTS = {1: "paper-aan-s1", 2: "paper-aan-s2", 3: "paper-aan-s3", 4: "paper-aan-s4"}
 RUNTIME_THETA = 2.0  # the boundary layer the 250 Hz runtime needs (docs/runtime.md)
-ROBUSTNESS_RUNS = 1000  # random plants by default
+ROBUSTNESS_RUNS = 200  # random plants by default: `make run` in about a minute on two cores
 
 
 def run_all(out: Path, progress: bool = True, names=PAPER_SCENARIOS) -> dict[str, sim.Result]:
@@ -135,7 +135,7 @@ def _max_abs(metrics: dict, name: str) -> float:
 @dataclass
 class Criterion:
     """One of the study's criteria over the random plants: the plants that met it, their share,
-    and the share's 95 % interval."""
+    and the share's exact (Clopper–Pearson) 95 % interval."""
 
     bound: str
     passed: int
@@ -152,6 +152,15 @@ class Robustness:
     criteria: dict[str, Criterion]
     summary: dict[str, Any]
     folder: Path
+
+
+def clopper_pearson(k: int, n: int) -> tuple[float, float]:
+    """The exact two-sided 95 % interval of a proportion ``k / n`` (Clopper–Pearson): with every
+    one of ``n`` runs passing, its lower end is 0.025 ** (1 / n)."""
+    from scipy.stats import binomtest
+
+    ci = binomtest(k, n).proportion_ci(confidence_level=0.95, method="exact")
+    return (float(ci.low), float(ci.high))
 
 
 def robustness_check(out: Path, runs: int = ROBUSTNESS_RUNS, progress: bool = True) -> Robustness:
@@ -174,7 +183,7 @@ def robustness_check(out: Path, runs: int = ROBUSTNESS_RUNS, progress: bool = Tr
     summary = json.loads((out / "summary.json").read_text())
     n = summary["runs"]
     criteria = {
-        name: Criterion(c["bound"], c["passed"], c["rate"], tuple(c["ci95"]))
+        name: Criterion(c["bound"], c["passed"], c["rate"], clopper_pearson(c["passed"], n))
         for name, c in summary["criteria"].items()
     }
     return Robustness(runs=n, criteria=criteria, summary=summary, folder=out)
@@ -192,7 +201,15 @@ class Experiments:
 
     def metrics(self) -> dict[str, Any]:
         """``metrics.json``: every scenario's metrics, the runtime's runs, the multi-joint
-        scenarios' metrics and the robustness study's summary."""
+        scenarios' metrics and the robustness study's summary (each criterion with its
+        Clopper–Pearson interval beside the study's Wilson ``ci95``)."""
+        rb = None
+        if self.robustness is not None:
+            rb = dict(self.robustness.summary)
+            rb["criteria"] = {
+                name: {**c, "ci95_clopper_pearson": list(self.robustness.criteria[name].ci95)}
+                for name, c in rb["criteria"].items()
+            }
         return {
             "scenarios": {name: r.metrics for name, r in self.paper.items()},
             "runtime": (
@@ -201,7 +218,7 @@ class Experiments:
                 else None
             ),
             "multi_joint": {name: r.metrics for name, r in self.multi_joint.items()},
-            "robustness": self.robustness.summary if self.robustness else None,
+            "robustness": rb,
         }
 
 

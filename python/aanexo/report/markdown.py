@@ -4,6 +4,8 @@ multi-joint scenarios, the robustness study and the figures — one function a s
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 
 from aanexo import sim
@@ -325,6 +327,19 @@ def multi_joint_lines(results: dict[str, sim.Result], fig: str | None) -> list[s
     return lines + [""]
 
 
+def _percent(x: float, digits: int = 1, up: bool = False) -> str:
+    """``x`` as a percentage, rounded down (or ``up``): an interval's ends shown outwards."""
+    f = 10**digits
+    return f"{(math.ceil if up else math.floor)(100 * x * f) / f:.{digits}f}"
+
+
+def _percent_interval(lo: float, hi: float, digits: int = 1) -> str:
+    return f"{_percent(lo, digits)}–{_percent(hi, digits, up=True)} %"
+
+
+FULL_STUDY = 1000  # plants of the bundled study paper-smc-robustness
+
+
 ROBUSTNESS_CLAIMS = {
     "paper_bounds_error": "every error within ±5e−2 rad",
     "paper_bounds_torque": "every torque within ±5 N·m",
@@ -334,8 +349,8 @@ ROBUSTNESS_CLAIMS = {
 
 
 def robustness_lines(rb: Robustness) -> list[str]:
-    """The paper's claims over random plants: how many plants meet each, with its 95 %
-    interval."""
+    """The paper's claims over random plants: how many plants meet each, with its exact 95 %
+    interval, and what that says of the whole ±20 % family."""
     n = rb.runs
     where = rb.folder.name  # beside report.md
     lines = [
@@ -346,29 +361,39 @@ def robustness_lines(rb: Robustness) -> list[str]:
         "within ±20 % (`aanexo study`, `[plant] rho = 0.2`; docs/study.md). The paper's claims, "
         "checked on every run over the whole 90 s:",
         "",
-        "| claim | bound | runs that meet it | 95 % interval |",
+        "| claim | bound | runs that meet it | 95 % interval (Clopper–Pearson) |",
         "| --- | --- | --- | --- |",
     ]
     for key, c in rb.criteria.items():
-        lo, hi = c.ci95
         lines.append(
             f"| {ROBUSTNESS_CLAIMS.get(key, key)} | {c.bound} | {c.passed}/{n} "
-            f"({100 * c.rate:.1f} %) | {100 * lo:.1f}–{100 * hi:.1f} % |"
+            f"({100 * c.rate:.1f} %) | {_percent_interval(*c.ci95)} |"
         )
     crit = rb.criteria
     bounds = [crit[k] for k in ("paper_bounds_error", "paper_bounds_torque") if k in crit]
     tight = [crit[k] for k in ("s5_1_error_j4", "s5_1_torque_j4") if k in crit]
     if bounds and all(c.passed == n for c in bounds):
-        verdict = f"The ±5e−2 rad / ±5 N·m bounds hold on every one of the {n} plants. "
+        lo = min(c.ci95[0] for c in bounds)
+        more = "" if n >= FULL_STUDY else f"; `--robustness-runs {FULL_STUDY}` for a tighter one"
+        verdict = (
+            f"The ±5e−2 rad / ±5 N·m bounds hold on {n}/{n} plants: at 95 % confidence they "
+            f"hold on at least {_percent(lo)} % of the ±20 % family (the exact interval's lower "
+            f"end, 0.025^(1/{n}){more}). "
+        )
     elif bounds:
-        worst = min(c.passed for c in bounds)
-        verdict = f"The ±5e−2 rad / ±5 N·m bounds fail on {n - worst} of the {n} plants. "
+        worst = min(bounds, key=lambda c: c.passed)
+        verdict = (
+            f"The ±5e−2 rad / ±5 N·m bounds fail on {n - worst.passed} of the {n} plants: at "
+            f"95 % confidence they hold on {_percent_interval(*worst.ci95)} of the ±20 % family. "
+        )
     else:
         verdict = ""
     if tight and min(c.rate for c in tight) < 0.95:
         verdict += (
             "Section 5.1's tight joint-4 ranges hold on "
-            + " and ".join(f"{100 * c.rate:.0f} %" for c in tight)
+            + " and ".join(
+                f"{100 * c.rate:.0f} % ({_percent_interval(*c.ci95, digits=0)})" for c in tight
+            )
             + " of them (error, torque): they describe the one plant of SPEC §4, not the "
             "controller over the 20 % family. "
         )
