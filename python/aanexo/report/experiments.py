@@ -107,7 +107,7 @@ def runtime_check() -> RuntimeCheck:
             sc = Scenario.load(name).with_overrides({"controller.theta": theta})
             p = prepare(sc, Rig.load("paper-x8"))
             log = lockstep(p)
-            r = tracking_result(sc, log)
+            r = tracking_result(p.scenario, log)
             m = r.metrics
             rate = p.rate
             runs[f"{name}@theta={theta:g}"] = RuntimeRun(
@@ -118,7 +118,7 @@ def runtime_check() -> RuntimeCheck:
                 torque_min=m["torque_min"],
                 torque_max=m["torque_max"],
                 max_torque_step=float(np.abs(np.diff(r.tau, axis=0)).max()),
-                within_paper_bounds=_max_abs(m, "error") < 5e-2 and _max_abs(m, "torque") < 5,
+                within_paper_bounds=max_abs(m, "error") < 5e-2 and max_abs(m, "torque") < 5,
                 warnings=p.warnings,
                 stop=int(log["cause"][-1]),
             )
@@ -127,8 +127,9 @@ def runtime_check() -> RuntimeCheck:
     return RuntimeCheck(rate_hz=rate, runs=runs, paper_smc=paper_smc)
 
 
-def _max_abs(metrics: dict, name: str) -> float:
-    """The largest absolute value over every joint of a metric's ``NAME_min``/``NAME_max``."""
+def max_abs(metrics: dict, name: str) -> float:
+    """The largest absolute value over every joint of a run's ``NAME_min`` and ``NAME_max``
+    (``name`` is ``error`` or ``torque``)."""
     return max(-min(metrics[f"{name}_min"]), max(metrics[f"{name}_max"]))
 
 

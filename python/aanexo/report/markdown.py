@@ -16,6 +16,7 @@ from aanexo.report.experiments import (
     HeavierPlant,
     Robustness,
     RuntimeCheck,
+    max_abs,
 )
 from aanexo.report.figures import Figures
 
@@ -80,10 +81,6 @@ def _rng(lo: float, hi: float, digits: int = 3) -> str:
     return f"[{lo:.{digits}g}, {hi:.{digits}g}]"
 
 
-def _max_abs(m: dict, name: str) -> float:
-    return max(max(abs(v) for v in m[f"{name}_min"]), max(m[f"{name}_max"]))
-
-
 def _table(rows: list[tuple[str, str, str, str]]) -> list[str]:
     out = ["| claim | paper | aanexo | agreement and explanation |", "| --- | --- | --- | --- |"]
     out += [f"| {a} | {b} | {c} | {d} |" for a, b, c, d in rows]
@@ -135,7 +132,7 @@ def smc_claims(smc: dict, heavy: HeavierPlant | None) -> list[tuple]:
         (
             "§5.1 every joint's error bounded (rad)",
             "bounded",
-            f"max abs {_max_abs(smc, 'error'):.2g}",
+            f"max abs {max_abs(smc, 'error'):.2g}",
             "Bounded; joints 1–3 only see coupling from the elbow (errors of 1e−5 to 2e−3 rad).",
         ),
     ]
@@ -146,7 +143,7 @@ def subject_claims(results: dict[str, sim.Result]) -> list[tuple]:
     rows = []
     for s, name in SUBJECTS.items():
         m = results[name].metrics
-        max_e, max_t = _max_abs(m, "error"), _max_abs(m, "torque")
+        max_e, max_t = max_abs(m, "error"), max_abs(m, "torque")
         rows.append(
             (
                 f"§5.2 subject {s}: all errors within ±5e−2 rad, torques within ±5 N·m",
