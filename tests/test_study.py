@@ -428,3 +428,16 @@ def test_make_run_draws_the_default_number_of_plants():
     makefile = (Path(__file__).parents[1] / "Makefile").read_text()
     assert f"\nROBUSTNESS_RUNS ?= {ROBUSTNESS_RUNS}\n" in makefile
     assert "--robustness-runs $(ROBUSTNESS_RUNS)" in makefile
+
+
+def test_a_label_among_the_metrics_stays_a_string():
+    from aanexo.study.execute import flatten
+
+    m = {"lambda_mean": 15, "error_max": [0.1, None], "work_share_source": "simulated", "x": None}
+    assert flatten(m) == {
+        "lambda_mean": 15.0,
+        "error_max_j1": 0.1,
+        "error_max_j2": None,
+        "work_share_source": "simulated",
+        "x": None,
+    }

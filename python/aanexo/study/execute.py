@@ -103,13 +103,14 @@ def run_batch(batch: Batch) -> list[dict[str, Any]]:
 
 
 def flatten(metrics: dict[str, Any]) -> dict[str, Any]:
-    """``simulate``'s metrics as flat columns: a per-joint list becomes ``name_j1`` …"""
+    """``simulate``'s metrics as flat columns: a per-joint list becomes ``name_j1`` …; numbers
+    become floats, a label (``work_share_source``) stays a string."""
     out: dict[str, Any] = {}
     for k, v in metrics.items():
         if isinstance(v, list):
             out.update({f"{k}_j{j + 1}": None if x is None else float(x) for j, x in enumerate(v)})
         else:
-            out[k] = None if v is None else float(v)
+            out[k] = None if v is None else v if isinstance(v, str) else float(v)
     return out
 
 
