@@ -25,12 +25,11 @@ build: $(STAMP)
 build-main: $(STAMP)
 	VIRTUAL_ENV=$(abspath $(VENV)) $(BIN)/maturin develop --release --quiet
 
-# The main job: every experiment of the paper's Section 5, its figures and the report. The
-# robustness section's random plants: aanexo.report.ROBUSTNESS_RUNS (a test keeps the two equal);
-# `make run ROBUSTNESS_RUNS=1000` for the full study (about four more minutes on two cores).
-ROBUSTNESS_RUNS ?= 200
+# The main job: every experiment of the paper's Section 5, its figures and the report.
+# `make run ROBUSTNESS_RUNS=1000`: the robustness section over the full 1000 plants (the default
+# is aanexo.report.ROBUSTNESS_RUNS, 200).
 run: build-main
-	$(BIN)/aanexo reproduce --out $(OUT) --robustness-runs $(ROBUSTNESS_RUNS)
+	$(BIN)/aanexo reproduce --out $(OUT) $(if $(ROBUSTNESS_RUNS),--robustness-runs $(ROBUSTNESS_RUNS))
 	$(BIN)/aanexo model export-urdf paper -o $(OUT)/paper.urdf
 
 rust-test:

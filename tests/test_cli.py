@@ -153,3 +153,23 @@ def test_import_and_help_load_neither_scipy_nor_matplotlib():
     )
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
     assert out.stdout.strip().splitlines()[-1] == "[]"
+
+
+def test_reproduce_draws_the_report_s_default_number_of_plants(monkeypatch, tmp_path, capsys):
+    from aanexo import report
+
+    asked = []
+
+    def reproduce(out, progress, robustness_runs):
+        asked.append(robustness_runs)
+        return tmp_path / "report.md"
+
+    monkeypatch.setattr(report, "reproduce", reproduce)
+    assert main(["reproduce", "--out", str(tmp_path), "-q"]) == 0
+    assert main(["reproduce", "--out", str(tmp_path), "-q", "--robustness-runs", "1000"]) == 0
+    assert asked == [report.ROBUSTNESS_RUNS, 1000]
+    assert main(["reproduce", "--out", str(tmp_path), "--robustness-runs", "-1"]) == 2
+    assert "--robustness-runs: expected 0 or more, got -1" in capsys.readouterr().err
+    with pytest.raises(SystemExit):
+        main(["reproduce", "--help"])
+    assert f"(default: {report.ROBUSTNESS_RUNS};" in " ".join(capsys.readouterr().out.split())

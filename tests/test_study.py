@@ -422,14 +422,6 @@ def test_a_run_that_raised_keeps_the_other_rows_metrics(tmp_path):
     assert back[1]["error_max_j4"] == 0.01 and back[0]["error_max_j4"] is None
 
 
-def test_make_run_draws_the_default_number_of_plants():
-    from aanexo.report import ROBUSTNESS_RUNS
-
-    makefile = (Path(__file__).parents[1] / "Makefile").read_text()
-    assert f"\nROBUSTNESS_RUNS ?= {ROBUSTNESS_RUNS}\n" in makefile
-    assert "--robustness-runs $(ROBUSTNESS_RUNS)" in makefile
-
-
 def test_a_label_among_the_metrics_stays_a_string():
     from aanexo.study.execute import flatten
 

@@ -10,9 +10,10 @@ from aanexo.commands._common import UsageError
 def reproduce(args: argparse.Namespace) -> int:
     from aanexo import report  # the paper's report loads only for reproduce
 
-    if args.robustness_runs < 0:
-        raise UsageError(f"--robustness-runs: expected 0 or more, got {args.robustness_runs}")
-    path = report.reproduce(args.out, progress=not args.quiet, robustness_runs=args.robustness_runs)
+    runs = report.ROBUSTNESS_RUNS if args.robustness_runs is None else args.robustness_runs
+    if runs < 0:
+        raise UsageError(f"--robustness-runs: expected 0 or more, got {runs}")
+    path = report.reproduce(args.out, progress=not args.quiet, robustness_runs=runs)
     print(f"wrote {path} (metrics.json, figures/ and runs/ beside it)")
     return 0
 
@@ -27,8 +28,9 @@ def register(sub) -> None:
     p.add_argument(
         "--robustness-runs",
         type=int,
-        default=1000,
+        default=None,  # aanexo.report.ROBUSTNESS_RUNS, which the help gives (a test checks it)
         metavar="N",
-        help="random plants for the robustness section (default: 1000; 0 leaves it out)",
+        help="random plants for the robustness section (default: 200; 1000 for the bundled "
+        "study's full set; 0 leaves it out)",
     )
     p.set_defaults(func=reproduce)
