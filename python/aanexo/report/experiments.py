@@ -23,7 +23,7 @@ from aanexo.scenario import MULTI_JOINT_SCENARIOS, PAPER_SCENARIOS, Scenario
 
 SUBJECTS = {1: "paper-aan-s1", 2: "paper-aan-s2", 3: "paper-aan-s3", 4: "paper-aan-s4"}
 RUNTIME_THETA = 2.0  # the boundary layer the 250 Hz runtime needs (docs/runtime.md)
-ROBUSTNESS_RUNS = 200  # random plants by default: `make run` in about a minute on two cores
+ROBUSTNESS_RUNS = 200  # random plants by default: `make run` in about 70 s on two idle cores
 
 
 def run_all(out: Path, progress: bool = True, names=PAPER_SCENARIOS) -> dict[str, sim.Result]:
