@@ -26,8 +26,10 @@ build-main: $(STAMP)
 	VIRTUAL_ENV=$(abspath $(VENV)) $(BIN)/maturin develop --release --quiet
 
 # The main job: every experiment of the paper's Section 5, its figures and the report.
+# `make run ROBUSTNESS_RUNS=1000`: the robustness section over the full 1000 plants (the default
+# is aanexo.report.ROBUSTNESS_RUNS, 200).
 run: build-main
-	$(BIN)/aanexo reproduce --out $(OUT)
+	$(BIN)/aanexo reproduce --out $(OUT) $(if $(ROBUSTNESS_RUNS),--robustness-runs $(ROBUSTNESS_RUNS))
 	$(BIN)/aanexo model export-urdf paper -o $(OUT)/paper.urdf
 
 rust-test:
