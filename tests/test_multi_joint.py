@@ -172,7 +172,10 @@ def test_the_runtime_takes_a_multi_joint_scenario(tmp_path):
     run = log["state"] <= 1
     t = log["t"]
     e = np.column_stack([log[f"q{j}"] - log[f"q_d{j}"] for j in range(1, 5)])[run]
-    assert np.abs(e).max() < 0.05
+    # The simulated motors carry the person's torque as the offline loop does: the session
+    # tracks as the offline run at the same rate and θ (whose shoulder peaks at 0.066 rad).
+    offline = sim.simulate(sc.with_overrides({"controller.rate_hz": 250.0}))
+    assert np.abs(e).max() < 1.1 * np.abs(offline.e).max()
     window = run & (t >= 14.0) & (t < 14.5)
     assert (log["lambda_j4"][window] == 15).all()
     assert (log["assist_j4"][window].astype(int) & _core.ASSIST_EMG_FAULT).all()

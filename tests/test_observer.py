@@ -58,3 +58,31 @@ def test_the_observer_sees_the_models_error_too():
     r = aanexo.simulate(aanexo.Scenario.load("shoulder-elbow-s1"))
     assert r.metrics["observer_error"][3] > 0.5
     assert r.metrics["work_share_source"] == "simulated"
+
+
+def test_a_session_on_simulated_motors_estimates_the_work_shares():
+    """The simulated motors carry the person's torque; the session, which does not measure it,
+    estimates who did the work from the observer, within 5 percentage points of the offline
+    run's true shares (the true model, no test disturbance: the observer would count it as the
+    person's)."""
+    from aanexo.runtime.review import tracking_result
+    from aanexo.runtime.rig import Rig
+    from aanexo.runtime.session import lockstep, prepare
+
+    sc = aanexo.Scenario.load("shoulder-elbow-s1").with_overrides(
+        {
+            "model.uncertainty": "none",
+            "controller.theta": 2.0,
+            "controller.rate_hz": 250.0,
+            "disturbance.0.amplitude": 0.0,
+        }
+    )
+    offline = aanexo.simulate(sc)
+    session = tracking_result(sc, lockstep(prepare(sc, Rig.load("paper-x8"))))
+    assert offline.metrics["work_share_source"] == "simulated"
+    assert session.metrics["work_share_source"] == "estimated"
+    for key in ("exo_work_share", "exo_impulse_share"):
+        true, est = offline.metrics[key], session.metrics[key]
+        assert est[:2] == [1.0, 1.0]  # below the observer's noise floor: not driven
+        for j in (2, 3):
+            assert abs(est[j] - true[j]) < 0.05, (key, j, est[j], true[j])
