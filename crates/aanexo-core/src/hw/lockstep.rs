@@ -151,6 +151,52 @@ mod tests {
         (rt, sim)
     }
 
+    /// An excitation of the elbow on a plant carrying `extra` kg at the wrist (a person's
+    /// forearm the design knew nothing of).
+    fn excitation_rig(extra: f64) -> (Runtime, SimMotors) {
+        use crate::control::trajectory::Fourier;
+        let model = Model::from_toml_str(PAPER_MODEL_TOML).unwrap();
+        let z = vec![0.0; 3];
+        let f = Fourier {
+            offset: vec![0.0, 0.0, 0.0, 1.2],
+            a: vec![z.clone(), z.clone(), z.clone(), vec![0.4, 0.2, 0.0]],
+            b: vec![z.clone(), z.clone(), z, vec![0.0, 0.1, 0.1]],
+            period: 8.0,
+            periods: 4,
+            ramp: 1,
+        };
+        let tr = Trajectory::fourier(f).unwrap();
+        let params = SmcParams {
+            theta: vec![2.0; 4],
+            ..SmcParams::paper()
+        };
+        let smc = SlidingMode::new(model.clone(), params).unwrap();
+        let ctrl = AanController::new(smc, tr, None, None, AanConfig::paper()).unwrap();
+        let mut rt = Runtime::new(ctrl, RuntimeConfig::paper()).unwrap();
+        let plant_model = model.with_point_mass(3, extra, [0.0, 0.0, 0.0]).unwrap();
+        let plant = Plant::new(plant_model, vec![], vec![]).unwrap();
+        let q0 = [0.0, 0.0, 0.0, 1.2];
+        let sim = SimMotors::new(plant, RuntimeConfig::paper().motors, &q0).unwrap();
+        rt.start(&q0, &[0.24; 4], &[1.0; 4], 32.0).unwrap();
+        (rt, sim)
+    }
+
+    #[test]
+    fn a_person_heavier_than_the_model_holding_still_is_no_frozen_encoder() {
+        // 1.5 kg at the wrist the controller's model does not know (a person's forearm): at the
+        // excitation's end the elbow holds still at 69° with a steady torque 4 N·m beyond the
+        // model's gravity. That is a held arm, not a stuck encoder: the session ends normally.
+        let (mut rt, mut sim) = excitation_rig(1.5);
+        run(&mut rt, &mut sim, &[], 0.0, 3e-4, 100_000);
+        assert_eq!(
+            rt.cause(),
+            Cause::EndOfTrajectory,
+            "{}",
+            rt.cause().describe()
+        );
+        assert_eq!(rt.state(), State::Off);
+    }
+
     fn col(rows: &[f64], width: usize, k: usize) -> Vec<f64> {
         rows.chunks(width).map(|r| r[k]).collect()
     }

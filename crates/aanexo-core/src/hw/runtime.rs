@@ -32,8 +32,10 @@ pub const ENCODER_AGREEMENT_DEG: f64 = 2.0;
 /// Status replies this many ticks after the brake release say whether it took.
 const BRAKE_SETTLE_TICKS: u64 = 3;
 /// A joint whose fine angle repeats to the last bit on this many fresh readings in a row, while
-/// the torque it was given exceeds gravity's by [`FROZEN_TORQUE_SHARE`] of its limit, has a
-/// stuck encoder or is jammed (a free joint under that torque moves 0.01° within milliseconds).
+/// the torque it is given has changed by [`FROZEN_TORQUE_SHARE`] of its limit since the angle
+/// last moved, has a stuck encoder or is jammed (a free joint under that change of torque moves
+/// 0.01° within milliseconds). The change, not the torque beyond the model's gravity: an arm
+/// heavier than the model (a person's) is held still by a steady torque far from the model's.
 pub const FROZEN_READINGS: u32 = 10;
 pub const FROZEN_TORQUE_SHARE: f64 = 0.25;
 /// A session's first fine angle this far from its start pose (degrees) is category 0: the arm
@@ -166,6 +168,8 @@ pub struct Runtime {
     send_by: f64,
     fine_deg: Vec<Option<f64>>,
     fine_raw: Vec<Option<i32>>,
+    /// Per motor: the joint torque when its fine angle last changed.
+    still_tau: Vec<f64>,
     frozen: Vec<u32>,
     /// Per motor: requests sent and not yet answered (each request has one reply).
     outstanding: Vec<u32>,
@@ -256,7 +260,8 @@ impl Runtime {
             cfg.safety.lower_speed,
             dt,
         );
-        let sup = Supervisor::new(cfg.safety.clone(), limits, tau_limit, slew, dt)?;
+        let mut sup = Supervisor::new(cfg.safety.clone(), limits, tau_limit, slew, dt)?;
+        sup.set_excitation(ctrl.trajectory().excitation().is_some());
         Ok(Runtime {
             ctrl,
             lookup,
@@ -286,6 +291,7 @@ impl Runtime {
             send_by: f64::INFINITY,
             fine_deg: vec![None; n],
             fine_raw: vec![None; n],
+            still_tau: vec![0.0; n],
             frozen: vec![0; n],
             outstanding: vec![0; n],
             start_pose: vec![None; n],
@@ -543,9 +549,12 @@ impl Runtime {
                     let deg = a as f64 * rmd::FINE_ANGLE_LSB_DEG;
                     self.fine_deg[m] = Some(deg);
                     self.fresh[m] = Some(mc.joint_angle(deg));
-                    // Pushed hard, yet not a single 0.01° step since the last reading.
+                    // Pushed ever harder, yet not a single 0.01° step since the angle last moved.
                     let j = mc.joint;
-                    let pushed = (self.tau[j] - self.g[j]).abs()
+                    if self.fine_raw[m] != Some(a) {
+                        self.still_tau[m] = self.tau[j];
+                    }
+                    let pushed = (self.tau[j] - self.still_tau[m]).abs()
                         > FROZEN_TORQUE_SHARE * self.sup.torque_limits()[j];
                     self.frozen[m] = if pushed && self.fine_raw[m] == Some(a) {
                         self.frozen[m] + 1

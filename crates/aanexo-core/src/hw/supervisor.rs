@@ -151,6 +151,9 @@ pub enum Cause {
     /// Some motor owed a reply at the start of this many ticks in a row: the feedback is older
     /// than the rate check assumed.
     LateReplies,
+    /// During an excitation, joint `j` needed more than [`EXCITATION_TORQUE_SHARE`] of its
+    /// torque limit: the arm is heavier than the design assumed; stopped before the limit.
+    ExcitationTorque(usize),
     // Category 0.
     LostFeedback(usize),
     MotorError(usize, u16),
@@ -182,6 +185,10 @@ pub enum Cause {
     PoseMoved(usize),
 }
 
+/// During an excitation the controller may use this share of a joint's torque limit; more is a
+/// category-1 stop ([`Cause::ExcitationTorque`]).
+pub const EXCITATION_TORQUE_SHARE: f64 = 0.8;
+
 pub const SIGHUP: u8 = 1;
 pub const SIGQUIT: u8 = 3;
 pub const SIGTERM: u8 = 15;
@@ -193,7 +200,7 @@ impl Cause {
         match self {
             None => 255,
             EndOfTrajectory | UserStop | Terminate(_) | SoftLimit(_) | VelocityLimit(_)
-            | OverrunStreak | LogFailure | LateReplies => 1,
+            | OverrunStreak | LogFailure | LateReplies | ExcitationTorque(_) => 1,
             _ => 0,
         }
     }
@@ -211,6 +218,7 @@ impl Cause {
             OverrunStreak => (6, -1),
             LogFailure => (7, -1),
             LateReplies => (8, -1),
+            ExcitationTorque(j) => (9, j as i64),
             LostFeedback(m) => (10, m as i64),
             MotorError(m, bits) => (11, ((bits as i64) << 8) | m as i64),
             HardLimit(j) => (12, j as i64),
@@ -243,6 +251,7 @@ impl Cause {
             6 => OverrunStreak,
             7 => LogFailure,
             8 => LateReplies,
+            9 => ExcitationTorque(i),
             10 => LostFeedback(i),
             11 => MotorError(i & 0xFF, (index >> 8) as u16),
             12 => HardLimit(i),
@@ -279,6 +288,12 @@ impl Cause {
             LogFailure => {
                 "the session can no longer be recorded (the log cannot be written)".into()
             }
+            ExcitationTorque(j) => format!(
+                "joint {} needed more than {:.0} % of its torque limit during the excitation (the \
+                 arm is heavier than designed for): stopped before the limit",
+                j + 1,
+                100.0 * EXCITATION_TORQUE_SHARE
+            ),
             LostFeedback(m) => format!("motor {} silent (lost feedback)", m + 1),
             MotorError(m, bits) => format!(
                 "motor {} reports an error: {}",
@@ -564,6 +579,7 @@ pub struct Supervisor {
     last_tau: Vec<f64>,
     last_t: f64,
     slew_bits: u32,
+    excitation: bool,
 }
 
 impl Supervisor {
@@ -636,6 +652,7 @@ impl Supervisor {
             rd: vec![0.0; n],
             integral: vec![0.0; n],
             seed_integral: false,
+            excitation: false,
             tau_mean: vec![0.0; n],
             last_tau: vec![0.0; n],
             last_t: f64::NAN,
@@ -794,6 +811,12 @@ impl Supervisor {
         None
     }
 
+    /// The trajectory is an excitation for identification: the controller's torque must stay
+    /// within [`EXCITATION_TORQUE_SHARE`] of each joint's limit.
+    pub fn set_excitation(&mut self, on: bool) {
+        self.excitation = on;
+    }
+
     /// The category-1 condition of this tick, if any.
     fn category1(&mut self, o: &Observation) -> Option<Cause> {
         self.overruns = if o.late { self.overruns + 1 } else { 0 };
@@ -812,6 +835,9 @@ impl Supervisor {
             }
             if o.qd[j].abs() > l.velocity {
                 return Some(Cause::VelocityLimit(j));
+            }
+            if self.excitation && o.tau[j].abs() > EXCITATION_TORQUE_SHARE * self.tau_limit[j] {
+                return Some(Cause::ExcitationTorque(j));
             }
         }
         o.end.then_some(Cause::EndOfTrajectory)
@@ -1035,6 +1061,32 @@ mod tests {
 
     fn step(s: &mut Supervisor, t: f64, o: &Obs) -> ([f64; 2], State) {
         step_g(s, t, o, [0.0; 2])
+    }
+
+    #[test]
+    fn an_excitation_stops_before_the_torque_limit() {
+        // 7.5 N·m on a 9 N·m joint: fine in a session, a controlled stop in an excitation.
+        let o = Obs {
+            tau: [0.5, 7.5],
+            ..obs()
+        };
+        let mut plain = sup();
+        assert_eq!(step(&mut plain, 0.0, &o).1, State::Enable);
+        let mut exc = sup();
+        exc.set_excitation(true);
+        assert_eq!(step(&mut exc, 0.0, &obs()).1, State::Enable); // 0.6 N·m: fine
+        assert_eq!(step(&mut exc, DT, &o).1, State::Stopping);
+        assert_eq!(exc.cause(), Cause::ExcitationTorque(1));
+        assert_eq!(exc.cause().category(), 1);
+        let (code, index) = exc.cause().code();
+        assert_eq!(
+            Cause::from_code(code, index),
+            Some(Cause::ExcitationTorque(1))
+        );
+        assert!(exc
+            .cause()
+            .describe()
+            .contains("joint 2 needed more than 80 %"));
     }
 
     #[test]
