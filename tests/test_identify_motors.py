@@ -38,11 +38,12 @@ def result(tmp_path_factory):
         {**plant, "controller.theta": 2.0, "disturbance.0.amplitude": 0.0, "scenario.duration": 40}
     )
     ident = identify([fitting], aanexo.Model.paper())
-    return truth, ident, ident.prepare([on_motors(held, rig, "held out")])
+    ident.model.to_toml(d / "model.toml")
+    return truth, ident, ident.prepare([on_motors(held, rig, "held out")]), d
 
 
 def test_the_identified_model_predicts_the_held_out_elbow(result):
-    _, ident, s = result
+    _, ident, s, _ = result
     moving = np.sqrt((s.qd**2).mean(0)) > 0.05
     assert moving.tolist() == [False, False, False, True]
 
@@ -55,10 +56,47 @@ def test_the_identified_model_predicts_the_held_out_elbow(result):
 
 
 def test_bodies_are_physical_and_friction_is_near_the_truth(result):
-    truth, ident, _ = result
+    truth, ident, _, _ = result
     assert all(fit.is_physical(ident.phi[10 * i : 10 * i + 10]) for i in range(4))
     assert ident.model.validate() == []
     got = ident.model.joint_parameters().reshape(4, 3)
     want = truth.joint_parameters().reshape(4, 3)
     want[:, 0] += SIM_MOTOR_VISCOUS
     np.testing.assert_allclose(got[:, :2], want[:, :2], rtol=0.25)
+
+
+def test_the_loop_closes_the_session_runs_with_the_identified_model(result, tmp_path):
+    """``--set model.controller=DIR/model.toml``: the runtime's checks now see the real arm. The
+    rig's default stop law is too soft for it and is refused, saying what passes; with that, the
+    session on the true arm tracks far closer than with the prior."""
+    import re
+
+    from aanexo.runtime.errors import RigError
+
+    *_, d = result
+    base = {
+        "model.plant": str(d / "truth.toml"),
+        "model.uncertainty": "none",
+        "controller.theta": 2.0,
+        "scenario.duration": 30,
+    }
+    sc = aanexo.Scenario.load("paper-smc").with_overrides(
+        {**base, "model.controller": str(d / "model.toml")}
+    )
+    with pytest.raises(RigError, match=r"hold_kd = [\d.]+ passes") as e:
+        prepare(sc, Rig.load("paper-x8"))
+    kd = re.search(r"hold_kd = ([\d.]+) passes", str(e.value)).group(1)
+    from importlib import resources
+
+    text = (resources.files("aanexo") / "data/rigs/paper-x8.toml").read_text()
+    (tmp_path / "rig.toml").write_text(
+        re.sub(r"^hold_kd = [\d.]+", f"hold_kd = {kd}", text, flags=re.M)
+    )
+    rig = Rig.load(tmp_path / "rig.toml")
+    errors = {}
+    for which, model in (("identified", str(d / "model.toml")), ("prior", "paper")):
+        log = lockstep(prepare(sc.with_overrides({"model.controller": model}), rig))
+        run = log["state"] <= 1
+        assert log["cause"][-1] == 1  # the end of the trajectory
+        errors[which] = np.abs(log["q4"] - log["q_d4"])[run].max()
+    assert errors["identified"] < 0.5 * errors["prior"], errors

@@ -293,11 +293,24 @@ def _check_limb(sc, rig, model, limits, safety, runtime, qs, qds, rate, bandwidt
     if bad:
         j, radius, zeta = bad[0]
         state = "unstable" if radius >= 1 else f"damped only {zeta:.2f}"
+        # The smallest damping that passes at this stiffness (a heavier limb needs more).
+        kds = np.arange(np.ceil(safety["hold_kd"] * 2) / 2 + 0.5, 50.01, 0.5)
+        fix = next(
+            (
+                kd
+                for kd in kds
+                if not stability.stop_law_check(
+                    model, safety["hold_kp"], kd, poses, rate, bandwidth, fine
+                )
+            ),
+            None,
+        )
+        hint = f"; hold_kd = {fix:g} passes" if fix is not None else ""
         raise RigError(
             f"{rig.source}: safety.hold_kp = {safety['hold_kp']:g}, hold_kd = "
             f"{safety['hold_kd']:g}: the controlled stop's law is {state} at {rate:g} Hz on "
             f"joint {j} (needs a damping ratio of {stability.MIN_DAMPING}): the stop would drop "
-            "the limb"
+            f"the limb{hint}"
         )
     load = np.abs(model.gravity(rest))
     heavy = [j for j in range(model.dof) if load[j] > REST_GRAVITY_NM]
