@@ -19,7 +19,7 @@ from __future__ import annotations
 
 import argparse
 import json
-import tomllib
+import warnings
 from pathlib import Path
 
 import numpy as np
@@ -28,23 +28,11 @@ import aanexo
 from aanexo.cli import main as cli
 from aanexo.identify import fit, identify
 from aanexo.identify.data import from_ticks
+from aanexo.identify.example import example_arm
 from aanexo.runtime.rig import Rig
 from aanexo.runtime.session import lockstep, prepare
-from aanexo.scenario import to_toml
 
-FV, FC, ARMATURE = [0.15, 0.12, 0.10, 0.08], [0.30, 0.25, 0.20, 0.15], 0.004
 SIM_MOTOR_VISCOUS = 0.05  # the simulated motors' own friction (hw/sim_motor.rs)
-
-
-def true_arm() -> aanexo.Model:
-    data = tomllib.loads(aanexo.Model.paper().to_toml_string())
-    for k, link in enumerate(data["links"]):
-        for key in ("ixx", "iyy", "izz"):
-            link["inertia"][key] += 0.004
-        link["friction"] = {"viscous": FV[k], "coulomb": FC[k]}
-        link["armature"] = ARMATURE
-    m = aanexo.Model(to_toml(data), "toml")
-    return m.with_point_mass(3, 1.5, [0.169, 0.0, 0.0]).with_point_mass(2, 2.0, [0.233, 0.0, 0.0])
 
 
 def on_sim_motors(sc: aanexo.Scenario, rig: Rig, name: str):
@@ -64,7 +52,7 @@ def main() -> None:
     args = ap.parse_args()
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
-    truth = true_arm()
+    truth = example_arm()
     truth.to_toml(out / "true_arm.toml")
     rig = Rig.load("paper-x8")
     plant = {"model.plant": str(out / "true_arm.toml"), "model.uncertainty": "none"}
@@ -92,7 +80,9 @@ def main() -> None:
     for w in ("prior", "identified"):
         e = np.where(samples.use, ident.predict(w, samples) - samples.tau, np.nan)
         m = np.where(samples.use, samples.tau, np.nan)
-        err_moving[w] = (np.sqrt(np.nanmean(e**2, 0)) / np.sqrt(np.nanmean(m**2, 0))).tolist()
+        with warnings.catch_warnings():  # a joint that never moves: NaN, no samples
+            warnings.simplefilter("ignore", RuntimeWarning)
+            err_moving[w] = (np.sqrt(np.nanmean(e**2, 0)) / np.sqrt(np.nanmean(m**2, 0))).tolist()
     got = ident.model.joint_parameters().reshape(-1, 3)
     want = truth.joint_parameters().reshape(-1, 3)
     want[:, 0] += SIM_MOTOR_VISCOUS
@@ -120,9 +110,7 @@ def main() -> None:
         observer[which] = aanexo.simulate(sc).metrics["observer_error"]
 
     summary = {
-        "condition_number": float(ident.base.condition)
-        if hasattr(ident.base, "condition")
-        else None,
+        "condition_number": float(ident.ls.condition),
         "moving_joints": (np.flatnonzero(moving) + 1).tolist(),
         "held_out_rel_rms": {k: v.tolist() for k, v in err.items()},
         "held_out_rel_rms_moving": err_moving,

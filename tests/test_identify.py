@@ -35,27 +35,19 @@ from aanexo.identify import (
 )
 from aanexo.identify import base as basemod
 from aanexo.identify import fit as fitmod
+from aanexo.identify.example import COULOMB, VISCOUS, example_arm
 from aanexo.scenario import to_toml
 
 KT = 2.09  # N·m/A at the output, RMD-X8 1:9 V2
 LSB_A = 0.01
 RATE = 250.0
-FV = [0.15, 0.12, 0.10, 0.08]
-FC = [0.30, 0.25, 0.20, 0.15]
-ARMATURE = 0.004
+FV, FC = VISCOUS, COULOMB
 
 
 def true_plant() -> aanexo.Model:
-    data = tomllib.loads(aanexo.Model.paper().to_toml_string())
-    for k, link in enumerate(data["links"]):
-        for key in ("ixx", "iyy", "izz"):
-            link["inertia"][key] += 0.004
-        link["friction"] = {"viscous": FV[k], "coulomb": FC[k]}
-        link["armature"] = ARMATURE
-    m = aanexo.Model(to_toml(data), "toml")
-    # 0-based links: 2 is the upper arm, 3 the forearm (frames at the elbow and the wrist).
+    m = example_arm()
     assert m.link_names[2:] == ["upper_arm", "forearm"]
-    return m.with_point_mass(3, 1.5, [0.169, 0.0, 0.0]).with_point_mass(2, 2.0, [0.233, 0.0, 0.0])
+    return m
 
 
 def sines(amp, freq, phase, centre):

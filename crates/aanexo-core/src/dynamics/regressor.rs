@@ -75,22 +75,9 @@ pub fn regressor<'a>(
 mod tests {
     use super::*;
     use crate::dynamics::rnea;
-    use crate::dynamics::tests::{seven_dof, seven_dof_with_friction};
+    use crate::dynamics::tests::{seven_dof, seven_dof_with_friction, Rng};
     use crate::model::JointDynamics;
     use crate::PAPER_MODEL_TOML;
-
-    struct Rng(u64);
-    impl Rng {
-        fn uniform(&mut self, lo: f64, hi: f64) -> f64 {
-            self.0 ^= self.0 << 13;
-            self.0 ^= self.0 >> 7;
-            self.0 ^= self.0 << 17;
-            lo + (hi - lo) * ((self.0 >> 11) as f64 / (1u64 << 53) as f64)
-        }
-        fn vec(&mut self, n: usize, s: f64) -> Vec<f64> {
-            (0..n).map(|_| self.uniform(-s, s)).collect()
-        }
-    }
 
     /// `Y π + Y_joint π_joint` against RNEA on random states.
     fn check(model: &Model, seed: u64) {

@@ -6,15 +6,15 @@ use super::*;
 use crate::{Model, PAPER_MODEL_TOML};
 
 /// A small deterministic generator (xorshift) so the tests need no dependency.
-struct Rng(u64);
+pub(crate) struct Rng(pub(crate) u64);
 impl Rng {
-    fn uniform(&mut self, lo: f64, hi: f64) -> f64 {
+    pub(crate) fn uniform(&mut self, lo: f64, hi: f64) -> f64 {
         self.0 ^= self.0 << 13;
         self.0 ^= self.0 >> 7;
         self.0 ^= self.0 << 17;
         lo + (hi - lo) * ((self.0 >> 11) as f64 / (1u64 << 53) as f64)
     }
-    fn vec(&mut self, n: usize, s: f64) -> Vec<f64> {
+    pub(crate) fn vec(&mut self, n: usize, s: f64) -> Vec<f64> {
         (0..n).map(|_| self.uniform(-s, s)).collect()
     }
 }
