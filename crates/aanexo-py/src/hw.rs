@@ -460,7 +460,7 @@ impl PySimMotors {
     /// The person pushes on these motors as the offline loop's does: each human torque follows
     /// the effort `rt`'s controller estimated at its last tick.
     fn drive_human(&mut self, rt: &PyRuntime) {
-        lockstep::drive_human(&rt.inner, &mut self.inner);
+        self.inner.follow_efforts(rt.inner.controller());
     }
 
     /// The human torque now, per joint (N·m).

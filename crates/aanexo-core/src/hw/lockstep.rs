@@ -7,7 +7,6 @@ use super::runtime::Runtime;
 use super::sim_motor::SimMotors;
 use super::supervisor::State;
 use super::Frame;
-use crate::sim::Plant;
 
 /// Write the comm-loss timeout to the simulated motors at time 0 and confirm their echoes, as a
 /// session does before its first tick; the motors still unconfirmed (empty: all are).
@@ -18,18 +17,6 @@ pub fn arm(rt: &mut Runtime, sim: &mut SimMotors) -> Vec<String> {
         .filter_map(|f| sim.handle(0.0, f))
         .collect();
     rt.confirm_comm_loss(&echoes)
-}
-
-/// The simulated person pushes as the offline loop's does: each of the plant's human torques
-/// follows the effort the controller just estimated (its adapted joint's, else channel 0's).
-pub fn drive_human(rt: &Runtime, sim: &mut SimMotors) {
-    if sim.human_count() == 0 {
-        return;
-    }
-    let units = sim.plant().human_units(&rt.controller().adapted_joints());
-    let mut alpha = vec![0.0; units.len()];
-    Plant::human_efforts(&units, &rt.controller().out, &mut alpha);
-    sim.set_human_effort(&alpha);
 }
 
 /// Run ticks at the schedule's rate until the supervisor is off or `max_ticks` have run. Each
@@ -74,7 +61,7 @@ pub fn run(
         let tx = rt
             .tick(t, &rx, &emg[from * width_emg..upto * width_emg], &[], false)
             .to_vec();
-        drive_human(rt, sim);
+        sim.follow_efforts(rt.controller());
         let arrive = t + latency;
         for f in &tx {
             if let Some(r) = sim.handle(arrive, f) {

@@ -14,6 +14,7 @@
 
 use super::rmd::{self, Feedback, Reply, Status1};
 use super::{Frame, MotorConfig};
+use crate::control::AanController;
 use crate::sim::integrate::Rk4;
 use crate::sim::Plant;
 
@@ -67,6 +68,9 @@ pub struct SimMotors {
     motors: Vec<Motor>,
     /// The effort driving each of the plant's human torques ([`SimMotors::set_human_effort`]).
     human_alpha: Vec<f64>,
+    /// Per human torque, the adapted joint whose effort drives it (found at the first
+    /// [`SimMotors::follow_efforts`]).
+    human_units: Option<Vec<Option<usize>>>,
 }
 
 const H_MAX: f64 = 5e-4;
@@ -88,6 +92,7 @@ impl SimMotors {
         }
         Ok(SimMotors {
             human_alpha: vec![0.0; plant.human.len()],
+            human_units: None,
             plant,
             rk: Rk4::new(n),
             q: q0.to_vec(),
@@ -122,6 +127,18 @@ impl SimMotors {
 
     pub fn plant(&self) -> &Plant {
         &self.plant
+    }
+
+    /// The simulated person pushes as the offline loop's does: each human torque follows the
+    /// effort `ctrl` estimated at its last tick (its adapted joint's, else channel 0's).
+    pub fn follow_efforts(&mut self, ctrl: &AanController) {
+        if self.human_alpha.is_empty() {
+            return;
+        }
+        let units = self
+            .human_units
+            .get_or_insert_with(|| self.plant.human_units(&ctrl.adapted_joints()));
+        Plant::human_efforts(units, &ctrl.out, &mut self.human_alpha);
     }
 
     /// How many human torques the plant has.
