@@ -62,7 +62,7 @@ def main() -> None:
     one = Scenario.load("paper-aan-s2")
     four = four_joints()
     r = sim.simulate(four)
-    assert r.adapted_joints == [0, 1, 2, 3] and assemble.build(four).emg_all.shape[1] == 8
+    assert r.adapted_joints == [0, 1, 2, 3] and assemble.build(four).emg.shape[1] == 8
     l1, w1 = best(one)
     l4, w4 = best(four)
     print("90 s at 1 kHz, best of 5")

@@ -16,12 +16,14 @@ def short(name: str, **over) -> Scenario:
     return Scenario.load(name).with_overrides({"scenario.duration": SHORT, **over})
 
 
-def test_one_adapted_joint_through_the_multi_joint_controller_is_bit_identical():
+def test_one_adapted_joint_is_the_case_of_several():
+    """``[aan]`` and a one-table ``[[aan]]`` naming its channel wire the same controller."""
     base = short("paper-aan-s2")
     raw = dict(base.raw)
     raw["aan"] = [{**base.raw["aan"], "channels": [0]}]  # [[aan]], its channel named
     multi = Scenario.from_text(to_toml(raw), "multi.toml")
-    assert assemble.multi_channel(multi) and not assemble.multi_channel(base)
+    wa, wb = assemble.build(base).wiring, assemble.build(multi).wiring
+    assert (wa.columns, wb.columns) == ([0], [0]) and wa.units[0]["channels"] == [0]
     a, b = sim.simulate(base), sim.simulate(multi)
     for k in ("q", "tau", "lam", "alpha", "flags", "emg_filtered"):
         assert np.array_equal(a.arrays()[k], b.arrays()[k], equal_nan=True), k

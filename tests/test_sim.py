@@ -268,16 +268,21 @@ def test_settings_cross_into_the_engine_by_name():
     b = assemble.build(sc)
     n = b.model.dof
     smc = assemble.smc_settings(sc, n)
-    aan = {"lambda": np.full(n, 15.0), "joint": 3, "output": 0, "stale_s": 0.05}
+    rest = {"units": [], "efforts": [], "lambda_": np.full(n, 15.0), "stale_s": 0.05}
+    _core.Controller(b.model, b.trajectory, smc=smc, **rest)
     with pytest.raises(TypeError):
-        _core.Controller(b.model, b.trajectory, smc, aan)  # positional
+        _core.Controller(b.model, b.trajectory, smc, *rest.values())  # positional
     with pytest.raises(TypeError):
-        _core.Controller(b.model, b.trajectory, smc=tuple(smc.values()), aan=aan)
+        _core.Controller(b.model, b.trajectory, smc=tuple(smc.values()), **rest)
     no_theta = {k: v for k, v in smc.items() if k != "theta"}
     with pytest.raises(KeyError, match="theta"):
-        _core.Controller(b.model, b.trajectory, smc=no_theta, aan=aan)
+        _core.Controller(b.model, b.trajectory, smc=no_theta, **rest)
     with pytest.raises(TypeError, match="eta"):
-        _core.Controller(b.model, b.trajectory, smc={**smc, "eta": [4.0] * n}, aan=aan)
+        _core.Controller(b.model, b.trajectory, smc={**smc, "eta": [4.0] * n}, **rest)
+    unit = {**b.wiring.units[0]}
+    del unit["blend"]
+    with pytest.raises(KeyError, match="blend"):
+        _core.Controller(b.model, b.trajectory, smc=smc, **{**rest, "units": [unit]})
     with pytest.raises(TypeError):
         _core.Simulation(
             b.controller,
@@ -306,13 +311,13 @@ def test_settings_cross_into_the_engine_by_name():
         s.advance(s.ticks)
         return s.log()
 
-    assert b.emg_all.shape[1] == 4
+    assert b.emg.shape[1] == 4
     ref = sim.simulate(sc)
     for layout in (np.ascontiguousarray, np.asfortranarray):
-        log = run(layout(b.emg_all))
+        log = run(layout(b.emg))
         assert np.array_equal(log["lambdas"], ref.lambdas) and np.array_equal(log["tau"], ref.tau)
     with pytest.raises(ValueError, match=r"emg: expected shape \(samples, 4\)"):
-        run(b.emg_all[:, :2])
+        run(b.emg[:, :2])
 
 
 def test_a_result_is_built_by_keyword_from_its_log():
@@ -325,7 +330,7 @@ def test_a_result_is_built_by_keyword_from_its_log():
         sc,
         log,
         emg_fs=b.emg_fs,
-        emg_raw=b.emg[: len(log["emg_filtered"])],
+        emg_raw=b.emg[: len(log["emg_filtered"]), 0],
         wall_time_s=ref.wall_time_s,
         aan_joint=b.aan_joint,
         adapted_joints=b.controller.adapted_joints,

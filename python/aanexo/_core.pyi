@@ -230,12 +230,6 @@ class _SmcSettings(TypedDict):
     rho: float
     disturbance_bound: _F64
 
-# The paper's single adapted joint by name (aanexo-core ``AanConfig``); ``lambda`` is a Python
-# keyword, hence the functional form.
-_AanSettings = TypedDict(
-    "_AanSettings", {"lambda": _F64, "joint": int, "output": int, "stale_s": float}
-)
-
 class _UnitSettings(TypedDict):
     """One adapted joint by name (aanexo-core ``AanUnit`` and its ``Combine``), 0-based."""
 
@@ -271,21 +265,11 @@ class Controller:
         trajectory: Trajectory,
         *,
         smc: _SmcSettings,
-        aan: _AanSettings,
-        fis: FuzzySystem | None = None,
-        effort: EffortPipeline | None = None,
-    ) -> Self: ...
-    @staticmethod
-    def multi(
-        model: Model,
-        trajectory: Trajectory,
-        *,
-        smc: _SmcSettings,
         units: Sequence[_UnitSettings],
         efforts: Sequence[EffortPipeline],
         lambda_: _F64,
         stale_s: float,
-    ) -> Controller: ...
+    ) -> Self: ...
     @property
     def channels(self) -> int: ...
     def set_observer_gain(self, gain: _F64) -> None: ...

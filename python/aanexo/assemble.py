@@ -30,8 +30,6 @@ from aanexo.model import Model, load_model
 from aanexo.scenario import Scenario, ScenarioError, synthetic_subject
 from aanexo.trajectory import Trajectory
 
-#: The adapted joint (0-based) a scenario without ``[aan]`` reports: the paper's elbow.
-DEFAULT_AAN_JOINT = 3
 #: How long without an sEMG sample counts as lost when the scenario has no ``[emg]``, s.
 DEFAULT_STALE_S = 0.05
 
@@ -41,7 +39,7 @@ class Wiring:
     """Which recording channels feed the pipelines, and each adapted joint's channels in them."""
 
     columns: list[int]  # recording column of each pipeline
-    units: list[dict[str, Any]]  # the adapted joints by name (``_core.Controller.multi``)
+    units: list[dict[str, Any]]  # the adapted joints by name (``_core.Controller``'s ``units``)
     specs: list  # the channel (label or index) each pipeline was first named by
 
 
@@ -56,18 +54,23 @@ class Built:
     disturbances: list[dict[str, Any]]
     #: The human's torque by name: ``{"joint": 0-based, "gain": N·m}`` each.
     human: list[dict[str, Any]]
-    #: Channel 0's sEMG (``emg_all`` has every pipeline's channel).
+    #: The sEMG the pipelines replay, ``(samples, pipelines)`` (no rows without ``[emg]``).
     emg: np.ndarray
     emg_fs: float
-    aan_joint: int
     dt: float
     trajectory: Trajectory
     model: Model
-    emg_rails: tuple[float, float] | None = None
-    #: Every pipeline's sEMG, ``(samples, channels)``.
-    emg_all: np.ndarray | None = None
-    #: The multi-joint wiring (None for the paper's one channel).
-    wiring: Wiring | None = None
+    #: The adapted joints wired to the recording's channels (none without ``[aan]``).
+    wiring: Wiring
+    #: Per pipeline, the rails the recording's format states (None where it states none).
+    emg_rails: list[tuple[float, float] | None]
+
+    @property
+    def aan_joint(self) -> int:
+        """The joint the logs' summary columns (``lambda``, ``assist``) follow, 0-based: the
+        first adapted joint, else the last joint (as the engine's ``AanController::lead``)."""
+        units = self.wiring.units
+        return units[0]["joint"] if units else self.model.dof - 1
 
 
 def build(sc: Scenario, plant: Model | None = None) -> Built:
@@ -78,63 +81,32 @@ def build(sc: Scenario, plant: Model | None = None) -> Built:
     if plant is None:
         plant = plant_model(sc, model)
     traj = trajectory(sc, n)
-    smc = smc_settings(sc, n)
-    lam = sc.vector("controller", "lambda", n)
-    units = sc.aan_units
-    fises = [load_fis(sc.path(u["fis"])) for u in units]
-    multi = multi_channel(sc)
-    emg = np.zeros((0, 1))
-    emg_fs = 0.0
-    efforts: list = []
-    file_rails: list = [None]
-    wired = None
-    if sc.has_emg:
-        rec = emg_recording(sc, sc.duration, traj, whole=multi)
-        emg_fs = rec.fs
-        if multi:
-            wired = wiring(sc, rec, fises, n)
-            columns = wired.columns or [0]
-        else:
-            columns = [0]
-        emg = rec.samples[:, columns].astype(float)
-        file_rails = [rec.rails_of(c) for c in columns]
+    fises = [load_fis(sc.path(u["fis"])) for u in sc.aan_units]
+    rec = emg_recording(sc, sc.duration, traj) if sc.has_emg else None
+    wired = wiring(sc, rec, fises, n)
+    if rec is None:
+        emg, emg_fs, rails, efforts = np.zeros((0, 1)), 0.0, [], []
+    else:
+        emg, emg_fs = rec.samples[:, wired.columns].astype(float), rec.fs
+        rails = [rec.rails_of(c) for c in wired.columns]
         try:
-            efforts = [muscle_effort(sc, emg_fs, r).pipeline() for r in file_rails]
+            efforts = [muscle_effort(sc, emg_fs, r).pipeline() for r in rails]
         except ValueError as err:
             raise ScenarioError(f"{sc.source}: emg: {err}") from None
-    joint = units[0]["joint"] - 1 if units else DEFAULT_AAN_JOINT
-    if not 0 <= joint < n:
-        raise ScenarioError(f"{sc.source}: aan.joint: must be in 1..{n}, got {joint + 1}")
     stale = float(sc.raw["emg"]["stale_s"]) if sc.has_emg else DEFAULT_STALE_S
     dist = disturbances(sc)
     human = human_torques(sc)
     dt = 1.0 / float(sc.raw["controller"]["rate_hz"])
     try:
-        if multi:
-            ctrl = _core.Controller.multi(
-                model,
-                traj,
-                smc=smc,
-                units=wired.units,
-                efforts=efforts,
-                lambda_=lam,
-                stale_s=stale,
-            )
-        else:
-            aan = {
-                "lambda": lam,
-                "joint": joint,
-                "output": units[0]["output"] - 1 if units else 0,
-                "stale_s": stale,
-            }
-            ctrl = _core.Controller(
-                model,
-                traj,
-                smc=smc,
-                aan=aan,
-                fis=fises[0] if fises else None,
-                effort=efforts[0] if efforts else None,
-            )
+        ctrl = _core.Controller(
+            model,
+            traj,
+            smc=smc_settings(sc, n),
+            units=wired.units,
+            efforts=efforts,
+            lambda_=sc.vector("controller", "lambda", n),
+            stale_s=stale,
+        )
         ctrl.set_observer_gain(sc.vector("observer", "gain", n))
         simulation = _core.Simulation(
             ctrl,
@@ -155,15 +127,13 @@ def build(sc: Scenario, plant: Model | None = None) -> Built:
         plant=plant,
         disturbances=dist,
         human=human,
-        emg=emg[:, 0] if len(emg) else np.zeros(0),
+        emg=emg,
         emg_fs=emg_fs,
-        aan_joint=joint,
         dt=dt,
         trajectory=traj,
         model=model,
-        emg_rails=file_rails[0],
-        emg_all=emg,
         wiring=wired,
+        emg_rails=rails,
     )
 
 
@@ -296,9 +266,9 @@ def muscle_effort(sc: Scenario, fs: float, rails=None) -> MuscleEffort:
     )
 
 
-def emg_recording(sc: Scenario, duration: float, trajectory: Trajectory, whole: bool = False):
-    """The scenario's sEMG: a synthetic subject (``emg.muscles``: one channel per muscle) or
-    a recording — its ``emg.channel`` alone, or every channel with ``whole``."""
+def emg_recording(sc: Scenario, duration: float, trajectory: Trajectory):
+    """The scenario's sEMG, every channel: a synthetic subject (``emg.muscles``: one channel per
+    muscle) or a recording."""
     e = sc.raw["emg"]
     subject = synthetic_subject(e["source"], sc.source)
     if subject is not None:
@@ -314,21 +284,16 @@ def emg_recording(sc: Scenario, duration: float, trajectory: Trajectory, whole: 
         except ValueError as err:
             raise ScenarioError(f"{sc.source}: emg: {err}") from None
     try:
-        return load(sc.path(e["source"]), channel=None if whole else e["channel"])
+        return load(sc.path(e["source"]))
     except RecordingError as err:
         raise ScenarioError(f"{sc.source}: emg.source: {err}") from None
 
 
-def multi_channel(sc: Scenario) -> bool:
-    """Whether the scenario needs the multi-joint controller: several ``[[aan]]``, or a joint's
-    own channel list, or a synthetic subject with several muscles."""
-    units = sc.aan_units
-    named = any(u["channels"] or u["agonist"] or u["antagonist"] for u in units)
-    return len(units) > 1 or named or bool(sc.has_emg and sc.raw["emg"]["muscles"])
-
-
 def wiring(sc: Scenario, rec, fises: list, n: int) -> Wiring:
-    """The scenario's adapted joints wired to the recording's channels (labels or indices)."""
+    """The scenario's adapted joints wired to the recording's channels (labels or indices):
+    one pipeline per channel any joint names, ``emg.channel`` (the first by default) for a
+    joint that names none, and for the effort of a scenario that adapts no joint. Without
+    ``rec`` (no ``[emg]``, hence no ``[aan]``) there is no pipeline."""
     columns: list[int] = []
     specs: list = []
 
@@ -342,10 +307,14 @@ def wiring(sc: Scenario, rec, fises: list, n: int) -> Wiring:
             specs.append(spec)
         return columns.index(col)
 
+    if rec is None:
+        return Wiring([], [], [])
     default = sc.raw["emg"]["channel"]
+    default = 0 if default is None else default
     units = []
+    one = isinstance(sc.raw.get("aan"), dict)
     for k, (u, fis) in enumerate(zip(sc.aan_units, fises, strict=True)):
-        where = f"aan[{k}]"
+        where = "aan" if one else f"aan[{k}]"
         j = u["joint"] - 1
         if not 0 <= j < n:
             raise ScenarioError(f"{sc.source}: {where}.joint: must be in 1..{n}, got {u['joint']}")
@@ -356,7 +325,7 @@ def wiring(sc: Scenario, rec, fises: list, n: int) -> Wiring:
             if c not in chans:
                 chans.append(c)
         if not chans:
-            chans = [pipe(0 if default is None else default, f"{where} (emg.channel)")]
+            chans = [pipe(default, "emg.channel")]
         local = {c: i for i, c in enumerate(chans)}
         weights = [float(w) for w in u["weights"]]
         if u["combine"] == "weighted" and len(weights) != len(chans):
@@ -377,4 +346,6 @@ def wiring(sc: Scenario, rec, fises: list, n: int) -> Wiring:
                 "blend": float(u["blend"]),
             }
         )
+    if not columns:
+        pipe(default, "emg.channel")
     return Wiring(columns, units, specs)

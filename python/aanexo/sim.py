@@ -342,11 +342,11 @@ def simulate(scenario: Scenario | str, progress: Callable[[float], None] | None 
         sc,
         log,
         emg_fs=b.emg_fs,
-        emg_raw=b.emg[: len(log["emg_filtered"])],
+        emg_raw=b.emg[: len(log["emg_filtered"]), 0] if len(b.emg) else np.zeros(0),
         wall_time_s=wall,
         aan_joint=b.aan_joint,
         adapted_joints=b.controller.adapted_joints,
-        emg_rails=b.emg_rails,
+        emg_rails=b.emg_rails[0] if b.emg_rails else None,
     )
 
 

@@ -2,7 +2,7 @@
 //! sliding-mode law, limits) plus one RK4 step of the plant (four forward dynamics).
 //! Run: `cargo bench -p aanexo-core --bench closed_loop`.
 
-use aanexo_core::control::{AanConfig, AanController, SlidingMode, SmcParams, Trajectory};
+use aanexo_core::control::{AanController, SlidingMode, SmcParams, Trajectory};
 use aanexo_core::sim::{ClosedLoop, Disturbance, Plant};
 use aanexo_core::{Model, PAPER_MODEL_TOML};
 use criterion::{criterion_group, criterion_main, Criterion, Throughput};
@@ -14,15 +14,8 @@ fn paper_smc(duration: f64) -> ClosedLoop {
     let z = vec![0.0; 4];
     let up = vec![0.0, 0.0, 0.0, 120f64.to_radians()];
     let traj = Trajectory::new(&[z.clone(), up, z], &[0.24; 4], &[1.0; 4], 0.0, 5).unwrap();
-    let aan = AanConfig::paper();
-    let ctrl = AanController::new(
-        SlidingMode::new(model, params).unwrap(),
-        traj,
-        None,
-        None,
-        aan,
-    )
-    .unwrap();
+    let law = SlidingMode::new(model, params).unwrap();
+    let ctrl = AanController::new(law, traj, vec![], vec![], vec![15.0; 4], 0.05).unwrap();
     let dist = Disturbance {
         joint: 3,
         amplitude: 0.5,

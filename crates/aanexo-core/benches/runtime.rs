@@ -2,7 +2,7 @@
 //! supervisor ▸ encode the commands ▸ output guard ▸ log row) for the paper's four motors at 250 Hz, with the
 //! replies of simulated motors, on a moving arm. Run: `cargo bench -p aanexo-core --bench runtime`.
 
-use aanexo_core::control::{AanConfig, AanController, SlidingMode, SmcParams, Trajectory};
+use aanexo_core::control::{AanController, SlidingMode, SmcParams, Trajectory};
 use aanexo_core::hw::{Frame, Runtime, RuntimeConfig, SimMotors};
 use aanexo_core::sim::Plant;
 use aanexo_core::{Model, PAPER_MODEL_TOML};
@@ -18,7 +18,7 @@ fn bench(c: &mut Criterion) {
     let up = vec![0.0, 0.0, 0.0, 120f64.to_radians()];
     let traj = Trajectory::new(&[z.clone(), up, z], &[0.24; 4], &[1.0; 4], 0.0, 50).unwrap();
     let law = SlidingMode::new(model.clone(), params).unwrap();
-    let ctrl = AanController::new(law, traj, None, None, AanConfig::paper()).unwrap();
+    let ctrl = AanController::new(law, traj, vec![], vec![], vec![15.0; 4], 0.05).unwrap();
     let cfg = RuntimeConfig::paper();
     let motors = cfg.motors.clone();
     let mut rt = Runtime::new(ctrl, cfg).unwrap();

@@ -99,7 +99,7 @@ fn fuzzy_evaluation_allocates_nothing() {
 
 #[test]
 fn controller_tick_allocates_nothing_after_warm_up() {
-    use aanexo_core::control::{AanConfig, AanController, SlidingMode, SmcParams, Trajectory};
+    use aanexo_core::control::{AanController, AanUnit, SlidingMode, SmcParams, Trajectory};
     use aanexo_core::emg::{EffortConfig, MuscleEffort};
 
     let model = Model::from_toml_str(PAPER_MODEL_TOML).unwrap();
@@ -112,8 +112,8 @@ fn controller_tick_allocates_nothing_after_warm_up() {
     let mut cfg = EffortConfig::new(2000.0);
     cfg.calibration = 100;
     let effort = MuscleEffort::new(cfg, &[[1.0, -2.0, 1.0, 1.0, -1.9, 0.9]]).unwrap();
-    let aan = AanConfig::paper();
-    let mut ctrl = AanController::new(law, traj, Some(fis), Some(effort), aan).unwrap();
+    let elbow = vec![AanUnit::one_channel(3, 0, fis)];
+    let mut ctrl = AanController::new(law, traj, elbow, vec![effort], vec![15.0; 4], 0.05).unwrap();
     let q = [0.0, 0.0, 0.0, 0.3];
     let qd = [0.0, 0.0, 0.0, 0.2];
     let mut k = 0usize;
@@ -134,9 +134,9 @@ fn controller_tick_allocates_nothing_after_warm_up() {
     });
     assert_eq!(n, 0, "a controller tick allocated {n} times");
     assert!(
-        ctrl.out.lambda < 15.0,
+        ctrl.lead().lambda < 15.0,
         "the fuzzy layer was in use: {}",
-        ctrl.out.lambda
+        ctrl.lead().lambda
     );
 }
 
@@ -177,8 +177,7 @@ fn a_multi_joint_tick_allocates_nothing_after_warm_up() {
         },
     ];
     let efforts = (0..4).map(|_| effort()).collect();
-    let mut ctrl =
-        AanController::with_units(law, traj, units, efforts, vec![15.0; 4], 0.05).unwrap();
+    let mut ctrl = AanController::new(law, traj, units, efforts, vec![15.0; 4], 0.05).unwrap();
     let q = [0.0, 0.0, 0.2, 0.3];
     let qd = [0.0, 0.0, 0.1, 0.2];
     let mut k = 0usize;
@@ -214,7 +213,7 @@ fn a_multi_joint_tick_allocates_nothing_after_warm_up() {
 
 #[test]
 fn a_runtime_tick_allocates_nothing() {
-    use aanexo_core::control::{AanConfig, AanController, SlidingMode, SmcParams, Trajectory};
+    use aanexo_core::control::{AanController, SlidingMode, SmcParams, Trajectory};
     use aanexo_core::hw::{Frame, Runtime, RuntimeConfig, SimMotors};
     use aanexo_core::sim::Plant;
     let model = Model::from_toml_str(PAPER_MODEL_TOML).unwrap();
@@ -222,7 +221,7 @@ fn a_runtime_tick_allocates_nothing() {
     let z = vec![0.0; 4];
     let up = vec![0.0, 0.0, 0.0, 2.0];
     let traj = Trajectory::new(&[z.clone(), up, z], &[0.24; 4], &[1.0; 4], 0.0, 1).unwrap();
-    let ctrl = AanController::new(law, traj, None, None, AanConfig::paper()).unwrap();
+    let ctrl = AanController::new(law, traj, vec![], vec![], vec![15.0; 4], 0.05).unwrap();
     let cfg = RuntimeConfig::paper();
     let motors = cfg.motors.clone();
     let mut rt = Runtime::new(ctrl, cfg).unwrap();

@@ -2,9 +2,7 @@
 
 use super::{f64_slice, vector, PyEffort, PyFis, PyModel, Triple};
 use aanexo_core::control::trajectory::Fourier;
-use aanexo_core::control::{
-    AanConfig, AanController, AanUnit, Combine, SlidingMode, SmcParams, Trajectory,
-};
+use aanexo_core::control::{AanController, AanUnit, Combine, SlidingMode, SmcParams, Trajectory};
 use aanexo_core::sim::{ClosedLoop, Disturbance, HumanTorque, Plant};
 use numpy::ndarray::Array2;
 use numpy::{IntoPyArray, PyArray1, PyReadonlyArray1, PyReadonlyArray2, PyUntypedArrayMethods};
@@ -125,28 +123,6 @@ impl From<SmcArgs<'_>> for SmcParams {
     }
 }
 
-/// The paper's single adapted joint by name, the fields of [`AanConfig`]: `lambda` per joint (a
-/// numpy array), `joint` and `output` 0-based, `stale_s`.
-#[derive(FromPyObject)]
-#[pyo3(from_item_all)]
-struct AanArgs<'py> {
-    lambda: PyReadonlyArray1<'py, f64>,
-    joint: usize,
-    output: usize,
-    stale_s: f64,
-}
-
-impl From<AanArgs<'_>> for AanConfig {
-    fn from(a: AanArgs<'_>) -> AanConfig {
-        AanConfig {
-            lambda: a.lambda.as_array().to_vec(),
-            joint: a.joint,
-            output: a.output,
-            stale_s: a.stale_s,
-        }
-    }
-}
-
 /// One adapted joint by name, the fields of [`AanUnit`] and of its [`Combine`]: `joint` and
 /// `output` 0-based, `channels` (indices of the controller's pipelines), `combine` one of `max`,
 /// `mean`, `weighted` (with `weights`, one per channel) or `direction` (with `agonist` and
@@ -202,38 +178,14 @@ pub(crate) struct PyController {
 
 #[pymethods]
 impl PyController {
-    /// The paper's controller: `smc` a mapping of [`SmcParams`]' fields, `aan` of
-    /// [`AanConfig`]'s; `fis = None` is the plain sliding-mode controller, `effort = None` no
-    /// sEMG (full assistance).
+    /// The controller: `smc` a mapping of [`SmcParams`]' fields; `units` the adapted joints,
+    /// one mapping each (joint, output, fis, channels, combine, weights, agonist, antagonist,
+    /// blend; none: the plain sliding-mode controller); `efforts` one pipeline per sEMG
+    /// channel (may be empty: full assistance); `lambda_` per joint, also the full-assistance
+    /// value; the sEMG counts as lost after `stale_s` without a sample.
     #[new]
-    #[pyo3(signature = (model, trajectory, *, smc, aan, fis = None, effort = None))]
-    fn new(
-        model: PyRef<'_, PyModel>,
-        trajectory: PyRef<'_, PyTrajectory>,
-        smc: SmcArgs<'_>,
-        aan: AanArgs<'_>,
-        fis: Option<PyRef<'_, PyFis>>,
-        effort: Option<PyRef<'_, PyEffort>>,
-    ) -> PyResult<Self> {
-        let law = law(&model, smc)?;
-        let inner = AanController::new(
-            law,
-            trajectory.inner.clone(),
-            fis.map(|f| f.fis.clone()),
-            effort.map(|e| e.inner.clone()),
-            aan.into(),
-        )
-        .map_err(PyValueError::new_err)?;
-        Ok(PyController { inner })
-    }
-
-    /// Several adapted joints: `units` one mapping each (joint, output, fis, channels,
-    /// combine, weights, agonist, antagonist, blend); `efforts` one pipeline per sEMG channel
-    /// (may be empty: full assistance); `lambda_` per joint, also the full-assistance value; the
-    /// sEMG counts as lost after `stale_s` without a sample.
-    #[staticmethod]
     #[pyo3(signature = (model, trajectory, *, smc, units, efforts, lambda_, stale_s))]
-    fn multi(
+    fn new(
         model: PyRef<'_, PyModel>,
         trajectory: PyRef<'_, PyTrajectory>,
         smc: SmcArgs<'_>,
@@ -249,7 +201,7 @@ impl PyController {
             .map(|(k, u)| u.unit(k))
             .collect::<PyResult<Vec<_>>>()?;
         let efforts = efforts.iter().map(|e| e.inner.clone()).collect();
-        let inner = AanController::with_units(
+        let inner = AanController::new(
             law,
             trajectory.inner.clone(),
             list,
@@ -304,8 +256,9 @@ impl PyController {
                 self.inner.channels()
             )));
         }
-        let out = self.inner.tick(t, q.slice(), qd.slice(), &emg);
-        Ok((PyArray1::from_slice(py, &out.tau), out.lambda, out.assist))
+        let tau = PyArray1::from_slice(py, &self.inner.tick(t, q.slice(), qd.slice(), &emg).tau);
+        let lead = self.inner.lead();
+        Ok((tau, lead.lambda, lead.assist))
     }
 }
 

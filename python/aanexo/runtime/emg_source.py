@@ -36,7 +36,9 @@ class Played(EmgSource):
     """A recording played in real time: sample ``i`` arrives at ``i / fs`` s."""
 
     def __init__(self, samples: np.ndarray, fs: float, name: str):
-        self.x = np.ascontiguousarray(samples, dtype=float)
+        x = np.asarray(samples, dtype=float)
+        # One channel plays one value a sample, as a live stream of one channel does.
+        self.x = np.ascontiguousarray(x[:, 0] if x.ndim == 2 and x.shape[1] == 1 else x)
         self.fs = float(fs)
         self.name = name
         self.pos = 0
@@ -102,8 +104,7 @@ def open_source(spec: str | None, sc: Scenario, built, duration: float, channel=
     if spec is None:
         if not sc.has_emg:
             return EmgSource()
-        x = built.emg_all if several else built.emg
-        return Played(x, built.emg_fs, sc.raw["emg"]["source"])
+        return Played(built.emg, built.emg_fs, sc.raw["emg"]["source"])
     if spec == "none":
         return EmgSource()
     if spec.startswith("synthetic:") or spec.startswith("file:"):
@@ -115,17 +116,15 @@ def open_source(spec: str | None, sc: Scenario, built, duration: float, channel=
         raw = dict(sc.raw)
         raw["emg"] = {**sc.raw["emg"], "source": value}
         other = Scenario(sc.name, raw, sc.source, sc.base_dir)
-        rec = emg_recording(other, duration, built.trajectory, whole=several)
+        rec = emg_recording(other, duration, built.trajectory)
         if abs(rec.fs - built.emg_fs) > 1e-9 * rec.fs:
             raise ScenarioError(
                 f"--emg {spec}: recorded at {rec.fs:g} Hz but the scenario's pipeline runs at "
                 f"{built.emg_fs:g} Hz (set emg.fs to match)"
             )
-        if several:
-            try:
-                cols = [rec.channel_index(c) for c in wired.specs]
-            except RecordingError as e:
-                raise ScenarioError(f"--emg {spec}: {e}") from None
-            return Played(rec.samples[:, cols].astype(float), rec.fs, spec)
-        return Played(rec.samples[:, 0].astype(float), rec.fs, spec)
+        try:
+            cols = [rec.channel_index(c) for c in wired.specs]
+        except RecordingError as e:
+            raise ScenarioError(f"--emg {spec}: {e}") from None
+        return Played(rec.samples[:, cols].astype(float), rec.fs, spec)
     raise ScenarioError(f"--emg: expected none, synthetic:N, file:PATH or lsl:NAME, got '{spec}'")

@@ -357,10 +357,7 @@ def replay(path: str | Path) -> dict:
     if len(rec.emg):
         # The logged samples from session time 0 on, as the loop received them.
         logged = rec.emg[rec.emg_times >= -1e-9]
-        if logged.ndim == 2:
-            prep.built.emg_all, prep.built.emg = logged, logged[:, 0]
-        else:
-            prep.built.emg = logged
+        prep.built.emg = logged if logged.ndim == 2 else logged[:, None]
     q0 = rec.joint("q")[0]
     sim = lockstep(prep, q0=q0)
     run = rec.ticks["state"] <= 1

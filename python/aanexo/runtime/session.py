@@ -1160,6 +1160,5 @@ def lockstep(prep: Prepared, latency: float = 3e-4, q0=None, faults=()) -> dict[
     )
     # The controlled stop: lowering to the rest pose within its budget, then the ramp.
     ticks = int((rt.end_time + 60.0) * prep.rate) + 2
-    emg = b.emg_all if b.emg_all is not None and len(b.emg_all) else b.emg
-    rows = _core.lockstep_run(rt, sim, np.ravel(emg).tolist(), b.emg_fs, latency, ticks)
+    rows = _core.lockstep_run(rt, sim, np.ravel(b.emg).tolist(), b.emg_fs, latency, ticks)
     return {name: rows[:, i] for i, name in enumerate(prep.names)}

@@ -7,7 +7,7 @@
 //! Several joints may be adapted ([`AanUnit`], the paper's future work): each has its own fuzzy
 //! system and its effort from one or more sEMG channels, each channel its own pipeline (its own
 //! `β`), combined by a [`Combine`] rule. The paper's controller is one unit on the elbow fed by
-//! one channel ([`AanController::new`]).
+//! one channel ([`AanUnit::one_channel`]); the plain sliding-mode controller has none.
 //!
 //! Safety, per adapted joint: `Λ_jj` is the full-assistance value (the paper's 15) whenever that
 //! joint's effort cannot be trusted — no sEMG at all, the calibration, any signal-quality flag on
@@ -30,33 +30,6 @@ pub const ASSIST_NO_EMG: u32 = 1;
 pub const ASSIST_CALIBRATING: u32 = 2;
 pub const ASSIST_EMG_FAULT: u32 = 4;
 pub const ASSIST_FIS_FLAG: u32 = 8;
-
-/// How the fuzzy layer is attached (one adapted joint fed by one channel: the paper's layout).
-#[derive(Clone, Debug)]
-pub struct AanConfig {
-    /// `Λ` when the fuzzy layer is off or cannot be trusted (the paper: 15 on every joint).
-    pub lambda: Vec<f64>,
-    /// The joint whose `Λ` entry the fuzzy system sets (0-based; the paper: the elbow, 3).
-    pub joint: usize,
-    /// Which fuzzy output is `λ`, and the inputs: the fuzzy system takes `(e_joint, 100·α)`.
-    pub output: usize,
-    /// The effort counts as lost (full assistance) when no sEMG sample has arrived for this
-    /// long, s.
-    pub stale_s: f64,
-}
-
-impl AanConfig {
-    /// The paper's layout (SPEC §3, §7): Λ = 15·I, the fuzzy system's first output sets the
-    /// elbow's entry, and the sEMG counts as lost after 50 ms of silence.
-    pub fn paper() -> AanConfig {
-        AanConfig {
-            lambda: vec![15.0; 4],
-            joint: 3,
-            output: 0,
-            stale_s: 0.05,
-        }
-    }
-}
 
 /// How an adapted joint's effort comes from its channels' efforts `α_c`.
 #[derive(Clone, Debug, PartialEq)]
@@ -100,6 +73,20 @@ pub struct AanUnit {
     pub fis: FuzzySystem,
 }
 
+impl AanUnit {
+    /// A joint fed by the controller's first sEMG channel alone (the paper's elbow: joint 3,
+    /// output 0).
+    pub fn one_channel(joint: usize, output: usize, fis: FuzzySystem) -> AanUnit {
+        AanUnit {
+            joint,
+            output,
+            channels: vec![0],
+            combine: Combine::Max,
+            fis,
+        }
+    }
+}
+
 #[derive(Clone, Debug)]
 struct Unit {
     cfg: AanUnit,
@@ -115,16 +102,8 @@ pub struct TickOutput {
     pub q_des: Vec<f64>,
     pub qd_des: Vec<f64>,
     pub qdd_des: Vec<f64>,
-    /// `λ` used on the first adapted joint (the paper's elbow).
-    pub lambda: f64,
-    /// The latest effort sample of channel 0 (α in [0, 1]; quality bits; calibrating).
-    pub effort: Option<EffortSample>,
-    /// The first adapted joint's fuzzy flag word at this tick (0 if it was not evaluated).
-    pub fis_flags: u32,
-    /// Why the first adapted joint used full assistance (0 if the fuzzy `λ` was).
-    pub assist: u32,
     /// The quality bits of every sEMG sample of this tick, on every channel, or-ed
-    /// (`effort.quality` is channel 0's last sample's only).
+    /// (a sample's `quality` is its own only).
     pub emg_quality_seen: u32,
     /// Per adapted joint (in the order of the units): `λ`, why full assistance (0: the fuzzy
     /// `λ`), the fuzzy flags, and the combined effort `α` (NaN until every channel it uses has
@@ -140,6 +119,20 @@ pub struct TickOutput {
     pub tau_ext: Vec<f64>,
 }
 
+/// The first adapted joint's decision at a tick, with channel 0's effort: the logs' summary
+/// columns (`lambda`, `alpha`, `assist`, `fis_flags`), the paper's elbow.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Lead {
+    /// Its `λ` (with no adapted joint: `Λ` of the last joint).
+    pub lambda: f64,
+    /// Why it used full assistance (0: the fuzzy `λ`; 0 with no adapted joint).
+    pub assist: u32,
+    /// Its fuzzy flag word (0 if it was not evaluated).
+    pub fis_flags: u32,
+    /// Channel 0's latest effort sample (α in [0, 1]; quality bits; calibrating).
+    pub effort: Option<EffortSample>,
+}
+
 /// The controller.
 #[derive(Clone, Debug)]
 pub struct AanController {
@@ -149,7 +142,6 @@ pub struct AanController {
     efforts: Vec<MuscleEffort>,
     lambda: Vec<f64>,
     stale_s: f64,
-    primary: usize,
     limits: Vec<f64>,
     lambda_now: Vec<f64>,
     last_emg_t: f64,
@@ -163,46 +155,12 @@ pub struct AanController {
 }
 
 impl AanController {
-    /// The paper's controller: `fis = None` is the plain sliding-mode controller (Section 5.1);
-    /// `effort = None` means no sEMG, hence full assistance throughout.
+    /// The adapted joints `units` (each joint at most once; none: the plain sliding-mode
+    /// controller of Section 5.1) fed by the sEMG channels whose pipelines are `efforts`;
+    /// `lambda` is `Λ` (also the full-assistance value). With no `efforts` every unit runs at
+    /// full assistance ([`ASSIST_NO_EMG`]). The paper's controller is one unit
+    /// ([`AanUnit::one_channel`]) on the elbow.
     pub fn new(
-        smc: SlidingMode,
-        trajectory: Trajectory,
-        fis: Option<FuzzySystem>,
-        effort: Option<MuscleEffort>,
-        cfg: AanConfig,
-    ) -> Result<AanController, String> {
-        let units = match fis {
-            Some(fis) => vec![AanUnit {
-                joint: cfg.joint,
-                output: cfg.output,
-                channels: vec![0],
-                combine: Combine::Max,
-                fis,
-            }],
-            None => Vec::new(),
-        };
-        let n = smc.model().dof();
-        if cfg.joint >= n {
-            return Err(format!("aan.joint: must be a joint of the model (1..{n})"));
-        }
-        let mut c = Self::with_units(
-            smc,
-            trajectory,
-            units,
-            effort.into_iter().collect(),
-            cfg.lambda,
-            cfg.stale_s,
-        )?;
-        c.primary = cfg.joint;
-        c.out.lambda = c.lambda[cfg.joint];
-        Ok(c)
-    }
-
-    /// Several adapted joints (`units`, each joint at most once) fed by the sEMG channels whose
-    /// pipelines are `efforts`; `lambda` is `Λ` (also the full-assistance value). With no
-    /// `efforts` every unit runs at full assistance ([`ASSIST_NO_EMG`]).
-    pub fn with_units(
         smc: SlidingMode,
         trajectory: Trajectory,
         units: Vec<AanUnit>,
@@ -244,7 +202,6 @@ impl AanController {
             built.push(Unit { cfg: u, ws, y });
         }
         let m = built.len();
-        let primary = built.first().map_or(n - 1, |u| u.cfg.joint);
         let limits = smc.model().effort_limits();
         Ok(AanController {
             lambda_now: lambda.clone(),
@@ -256,7 +213,6 @@ impl AanController {
                 q_des: vec![0.0; n],
                 qd_des: vec![0.0; n],
                 qdd_des: vec![0.0; n],
-                lambda: lambda[primary],
                 lambdas: built.iter().map(|u| lambda[u.cfg.joint]).collect(),
                 assists: vec![0; m],
                 unit_fis_flags: vec![0; m],
@@ -271,7 +227,6 @@ impl AanController {
             efforts,
             lambda,
             stale_s,
-            primary,
             limits,
             emg_filtered: Vec::new(),
         })
@@ -384,7 +339,6 @@ impl AanController {
             }
             if rows > 0 {
                 self.last_emg_t = t;
-                self.out.effort = self.out.channel_effort[0];
             }
         }
         let stale = t - self.last_emg_t > self.stale_s;
@@ -423,11 +377,26 @@ impl AanController {
             .update(t, qd, m, c, &self.smc.gravity, friction, &self.applied);
         self.out.tau_ext.copy_from_slice(r);
         self.applied.copy_from_slice(&self.out.tau);
-        let first = !self.units.is_empty() && self.units[0].cfg.joint == self.primary;
-        self.out.lambda = self.lambda_now[self.primary];
-        self.out.fis_flags = if first { self.out.unit_fis_flags[0] } else { 0 };
-        self.out.assist = if first { self.out.assists[0] } else { 0 };
         &self.out
+    }
+
+    /// The last tick's [`Lead`]: the first adapted joint's decision and channel 0's effort.
+    pub fn lead(&self) -> Lead {
+        let effort = self.out.channel_effort.first().copied().flatten();
+        match self.units.first() {
+            Some(u) => Lead {
+                lambda: self.lambda_now[u.cfg.joint],
+                assist: self.out.assists[0],
+                fis_flags: self.out.unit_fis_flags[0],
+                effort,
+            },
+            None => Lead {
+                lambda: self.lambda_now[self.dof() - 1],
+                assist: 0,
+                fis_flags: 0,
+                effort,
+            },
+        }
     }
 }
 
@@ -573,14 +542,14 @@ mod tests {
         let params = SmcParams::paper();
         let z = vec![0.0; 4];
         let traj = Trajectory::new(&[z.clone(), z], &[1.0; 4], &[1.0; 4], 0.0, 1).unwrap();
-        let aan = AanConfig::paper();
         let fis = FuzzySystem::from_fis_str(PAPER_FIS).unwrap();
         AanController::new(
             SlidingMode::new(model, params).unwrap(),
             traj,
-            Some(fis),
-            Some(effort()),
-            aan,
+            vec![AanUnit::one_channel(3, 0, fis)],
+            vec![effort()],
+            vec![15.0; 4],
+            0.05,
         )
         .unwrap()
     }
@@ -596,7 +565,8 @@ mod tests {
         for k in from..to {
             c.tick(k as f64 * 1e-3, &z, &z, &[sample(k)]);
         }
-        (c.out.lambda, c.out.assist)
+        let lead = c.lead();
+        (lead.lambda, lead.assist)
     }
 
     fn noisy(k: usize) -> f64 {
@@ -626,7 +596,7 @@ mod tests {
         for k in 1200..1300 {
             c.tick(k as f64 * 1e-3, &z, &z, &[]);
         }
-        assert_eq!((c.out.lambda, c.out.assist), (15.0, ASSIST_EMG_FAULT));
+        assert_eq!((c.lead().lambda, c.lead().assist), (15.0, ASSIST_EMG_FAULT));
     }
 
     #[test]
@@ -671,7 +641,7 @@ mod tests {
             },
         ];
         let smc = SlidingMode::new(model, SmcParams::paper()).unwrap();
-        AanController::with_units(
+        AanController::new(
             smc,
             traj,
             units,
@@ -689,38 +659,6 @@ mod tests {
             let sign = if k % 2 == 0 { 1.0 } else { -1.0 };
             let row = [sign * amp(k, 0), sign * amp(k, 1), sign * amp(k, 2)];
             c.tick(k as f64 * 1e-3, &z, &z, &row);
-        }
-    }
-
-    #[test]
-    fn one_unit_on_one_channel_is_the_paper_controller() {
-        let mut a = controller();
-        let model = Model::from_toml_str(PAPER_MODEL_TOML).unwrap();
-        let z = vec![0.0; 4];
-        let traj = Trajectory::new(&[z.clone(), z], &[1.0; 4], &[1.0; 4], 0.0, 1).unwrap();
-        let unit = AanUnit {
-            joint: 3,
-            output: 0,
-            channels: vec![0],
-            combine: Combine::Max,
-            fis: FuzzySystem::from_fis_str(PAPER_FIS).unwrap(),
-        };
-        let smc = SlidingMode::new(model, SmcParams::paper()).unwrap();
-        let mut b =
-            AanController::with_units(smc, traj, vec![unit], vec![effort()], vec![15.0; 4], 0.05)
-                .unwrap();
-        let q = [0.0, 0.0, 0.0, 0.01];
-        for k in 0..1500 {
-            let x = [noisy(k) * (1.0 + (k as f64 * 1e-3).sin())];
-            let (ta, tb) = (
-                a.tick(k as f64 * 1e-3, &q, &q, &x),
-                b.tick(k as f64 * 1e-3, &q, &q, &x),
-            );
-            assert_eq!(ta.tau, tb.tau);
-            assert_eq!(
-                (ta.lambda.to_bits(), ta.assist),
-                (tb.lambda.to_bits(), tb.assist)
-            );
         }
     }
 
@@ -843,7 +781,7 @@ mod tests {
         };
         let try_units = |units| {
             let smc = SlidingMode::new(model.clone(), SmcParams::paper()).unwrap();
-            AanController::with_units(
+            AanController::new(
                 smc,
                 traj.clone(),
                 units,

@@ -6,7 +6,7 @@ pub mod observer;
 pub mod smc;
 pub mod trajectory;
 
-pub use aan::{AanConfig, AanController, AanUnit, Combine, TickOutput};
+pub use aan::{AanController, AanUnit, Combine, Lead, TickOutput};
 pub use observer::MomentumObserver;
 pub use smc::{SlidingMode, SmcParams};
 pub use trajectory::Trajectory;

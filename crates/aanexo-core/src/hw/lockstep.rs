@@ -85,7 +85,7 @@ mod tests {
     use super::super::supervisor::Cause;
     use super::super::MotorConfig;
     use super::*;
-    use crate::control::{AanConfig, AanController, SlidingMode, SmcParams, Trajectory};
+    use crate::control::{AanController, SlidingMode, SmcParams, Trajectory};
     use crate::model::Model;
     use crate::sim::{Disturbance, Plant};
     use crate::PAPER_MODEL_TOML;
@@ -117,7 +117,7 @@ mod tests {
             ..SmcParams::paper()
         };
         let smc = SlidingMode::new(model.clone(), params).unwrap();
-        let ctrl = AanController::new(smc, tr, None, None, AanConfig::paper()).unwrap();
+        let ctrl = AanController::new(smc, tr, vec![], vec![], vec![15.0; 4], 0.05).unwrap();
         let cfg = RuntimeConfig {
             motors: motors(),
             ..RuntimeConfig::paper()
@@ -158,7 +158,7 @@ mod tests {
             ..SmcParams::paper()
         };
         let smc = SlidingMode::new(model.clone(), params).unwrap();
-        let ctrl = AanController::new(smc, tr, None, None, AanConfig::paper()).unwrap();
+        let ctrl = AanController::new(smc, tr, vec![], vec![], vec![15.0; 4], 0.05).unwrap();
         let mut rt = Runtime::new(ctrl, RuntimeConfig::paper()).unwrap();
         let plant_model = model.with_point_mass(3, extra, [0.0, 0.0, 0.0]).unwrap();
         let plant = Plant::new(plant_model, vec![], vec![]).unwrap();

@@ -784,8 +784,9 @@ impl Runtime {
         let n = self.dof();
         let (cause, index) = self.sup.cause().code();
         let out = &self.ctrl.out;
+        let lead = self.ctrl.lead();
         // The row's quality word: every sample of this tick's bits (a gap flags one sample).
-        let (alpha, beta, quality, cal) = match out.effort {
+        let (alpha, beta, quality, cal) = match lead.effort {
             Some(s) => (
                 s.alpha,
                 s.beta,
@@ -804,12 +805,12 @@ impl Runtime {
             self.sup.slew_bits() as f64,
             cause as f64,
             index as f64,
-            out.lambda,
+            lead.lambda,
             alpha,
             beta,
-            out.assist as f64,
+            lead.assist as f64,
             quality,
-            out.fis_flags as f64,
+            lead.fis_flags as f64,
             cal,
             late as u8 as f64,
             late_replies as f64,

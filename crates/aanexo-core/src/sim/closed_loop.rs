@@ -170,9 +170,9 @@ impl ClosedLoop {
             };
             let from = self.emg_pos.min(upto);
             self.emg_pos = upto;
-            let out =
-                self.controller
-                    .tick(t, &self.q, &self.qd, &self.emg[from * width..upto * width]);
+            self.controller
+                .tick(t, &self.q, &self.qd, &self.emg[from * width..upto * width]);
+            let (out, lead) = (&self.controller.out, self.controller.lead());
             let log = &mut self.log;
             log.t.push(t);
             log.q.extend_from_slice(&self.q);
@@ -181,16 +181,16 @@ impl ClosedLoop {
             log.qd_des.extend_from_slice(&out.qd_des);
             log.tau.extend_from_slice(&out.tau);
             log.tau_ext.extend_from_slice(&out.tau_ext);
-            log.lambda.push(out.lambda);
-            let (alpha, quality, cal) = match out.effort {
+            log.lambda.push(lead.lambda);
+            let (alpha, quality, cal) = match lead.effort {
                 Some(s) => (s.alpha, s.quality, s.calibrating),
                 None => (f64::NAN, 0, false),
             };
             log.alpha.push(alpha);
             log.emg_quality.push(quality);
             log.calibrating.push(cal);
-            log.assist.push(out.assist);
-            log.fis_flags.push(out.fis_flags);
+            log.assist.push(lead.assist);
+            log.fis_flags.push(lead.fis_flags);
             log.lambdas.extend_from_slice(&out.lambdas);
             log.assists.extend_from_slice(&out.assists);
             log.alphas.extend_from_slice(&out.alphas);

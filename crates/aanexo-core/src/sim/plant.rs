@@ -95,7 +95,12 @@ impl Plant {
     /// [`Plant::human_units`]): its adapted joint's combined effort, else channel 0's; 0 until
     /// there is one.
     pub fn human_efforts(units: &[Option<usize>], out: &TickOutput, alpha: &mut [f64]) {
-        let first = out.effort.map_or(f64::NAN, |s| s.alpha);
+        let first = out
+            .channel_effort
+            .first()
+            .copied()
+            .flatten()
+            .map_or(f64::NAN, |s| s.alpha);
         for (a, unit) in alpha.iter_mut().zip(units) {
             let v = unit.map_or(first, |k| out.alphas[k]);
             *a = if v.is_finite() { v } else { 0.0 };
