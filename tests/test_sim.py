@@ -468,3 +468,34 @@ def test_reproduce_writes_the_report_metrics_and_figures(tmp_path):
         assert (tmp_path / rel).is_file(), rel
     assert (tmp_path / "runs" / "paper-smc.npz").is_file()
     assert (tmp_path / "robustness" / "report.md").is_file()
+
+
+@pytest.mark.parametrize(
+    ("over", "message"),
+    [
+        ({"disturbance.0.joint": 7}, r"disturbance\[0\]\.joint: must be in 1\.\.4, got 7"),
+        ({"aan.joint": 5}, r"aan\.joint: must be in 1\.\.4, got 5"),
+        ({"controller.eta": [4.0, 4.0]}, r"controller\.eta: expected 4 numbers"),
+        ({"observer.gain": [20.0] * 5}, r"observer\.gain: expected 4 numbers"),
+        (
+            {"trajectory.waypoints_deg": [[0, 0, 0], [0, 0, 90]]},
+            r"trajectory\.waypoints_deg: expected rows of 4 angles",
+        ),
+    ],
+)
+def test_what_needs_the_model_is_checked_before_anything_is_built(over, message):
+    """The joints a scenario names and its per-joint settings are checked against the
+    controller's model (``Scenario.check_joints``) by ``build``, one line naming the file."""
+    sc = Scenario.load("paper-aan-s2").with_overrides(over)
+    with pytest.raises(ScenarioError, match=message):
+        sc.check_joints(4)
+    with pytest.raises(ScenarioError, match=r"^paper-aan-s2: " + message):
+        assemble.build(sc)
+
+
+def test_a_human_joint_outside_the_model_is_refused():
+    sc = Scenario.load("shoulder-elbow-s1")
+    sc.check_joints(4)
+    sc = sc.with_overrides({"human.joints": [3, 6]})
+    with pytest.raises(ScenarioError, match=r"human\.joints\[1\]: must be in 1\.\.4, got 6"):
+        sc.check_joints(4)

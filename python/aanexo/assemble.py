@@ -6,10 +6,12 @@ trajectory, the sEMG and its pipelines wired to the adapted joints, the Rust con
 closed-loop simulation. The simulator (:func:`aanexo.sim.simulate`), the runtime
 (:func:`aanexo.runtime.session.prepare`), studies and reports all take their objects from here.
 
-What the scenario file alone decides was checked when it was read (:mod:`aanexo.scenario`).
-What is refused here needs the files the scenario names, or the engine: the model's number of
-joints (per-joint settings, the adapted joints, the waypoints, the limbs' links), the
-recording's channels and rate, and what the engine's constructors refuse. Each is a
+What the scenario file alone decides was checked when it was read (:mod:`aanexo.scenario`);
+what needs the controller's model (its number of joints: per-joint settings, the trajectory,
+the joints the tables name) is checked by :meth:`~aanexo.scenario.Scenario.check_joints` before
+anything is built. Assembly itself checks nothing; what it passes on is what only the named
+files can refuse (a recording's channel names, a FIS file) and what the engine's constructors
+refuse (a limb on a link the plant lacks, a trajectory it cannot follow). Each is a
 :class:`~aanexo.scenario.ScenarioError` of one line naming the scenario file.
 
 Settings cross into the engine by name: mappings keyed by the Rust fields' names, per-joint
@@ -78,12 +80,13 @@ def build(sc: Scenario, plant: Model | None = None) -> Built:
     is the simulated robot instead of the one ``[model]`` describes."""
     model = controller_model(sc)
     n = model.dof
+    sc.check_joints(n)
     if plant is None:
         plant = plant_model(sc, model)
     traj = trajectory(sc, n)
     fises = [load_fis(sc.path(u["fis"])) for u in sc.aan_units]
     rec = emg_recording(sc, sc.duration, traj) if sc.has_emg else None
-    wired = wiring(sc, rec, fises, n)
+    wired = wiring(sc, rec, fises)
     if rec is None:
         emg, emg_fs, rails, efforts = np.zeros((0, 1)), 0.0, [], []
     else:
@@ -181,32 +184,20 @@ def trajectory(sc: Scenario, n: int) -> Trajectory:
     """``[trajectory]`` for a model of ``n`` joints."""
     tr = sc.raw["trajectory"]
     if tr["kind"] == "fourier":
-        a, b = np.asarray(tr["a"], dtype=float), np.asarray(tr["b"], dtype=float)
-        if len(tr["offset_deg"]) != n or a.ndim != 2 or a.shape[0] != n or b.shape != a.shape:
-            raise ScenarioError(
-                f"{sc.source}: trajectory: offset_deg, a and b need {n} rows (one per joint) "
-                f"of as many harmonics, got {len(tr['offset_deg'])}, {a.shape} and {b.shape}"
-            )
         try:
             return Trajectory.fourier(
                 np.deg2rad(tr["offset_deg"]),
-                a,
-                b,
+                np.asarray(tr["a"], dtype=float),
+                np.asarray(tr["b"], dtype=float),
                 tr["period_s"],
                 tr["periods"],
                 tr["ramp_periods"],
             )
         except ValueError as err:
             raise ScenarioError(f"{sc.source}: trajectory: {err}") from None
-    way = np.deg2rad(np.asarray(tr["waypoints_deg"], dtype=float))
-    if way.ndim != 2 or way.shape[1] != n:
-        raise ScenarioError(
-            f"{sc.source}: trajectory.waypoints_deg: expected rows of {n} angles, "
-            f"got {tr['waypoints_deg']}"
-        )
     try:
         return Trajectory(
-            way,
+            np.deg2rad(np.asarray(tr["waypoints_deg"], dtype=float)),
             sc.vector("trajectory", "v_max", n),
             sc.vector("trajectory", "a_max", n),
             tr["dwell"],
@@ -289,7 +280,7 @@ def emg_recording(sc: Scenario, duration: float, trajectory: Trajectory):
         raise ScenarioError(f"{sc.source}: emg.source: {err}") from None
 
 
-def wiring(sc: Scenario, rec, fises: list, n: int) -> Wiring:
+def wiring(sc: Scenario, rec, fises: list) -> Wiring:
     """The scenario's adapted joints wired to the recording's channels (labels or indices):
     one pipeline per channel any joint names, ``emg.channel`` (the first by default) for a
     joint that names none, and for the effort of a scenario that adapts no joint. Without
@@ -315,9 +306,6 @@ def wiring(sc: Scenario, rec, fises: list, n: int) -> Wiring:
     one = isinstance(sc.raw.get("aan"), dict)
     for k, (u, fis) in enumerate(zip(sc.aan_units, fises, strict=True)):
         where = "aan" if one else f"aan[{k}]"
-        j = u["joint"] - 1
-        if not 0 <= j < n:
-            raise ScenarioError(f"{sc.source}: {where}.joint: must be in 1..{n}, got {u['joint']}")
         ag = [pipe(c, f"{where}.agonist") for c in u["agonist"]]
         an = [pipe(c, f"{where}.antagonist") for c in u["antagonist"]]
         chans = [pipe(c, f"{where}.channels") for c in u["channels"]]
@@ -335,7 +323,7 @@ def wiring(sc: Scenario, rec, fises: list, n: int) -> Wiring:
             )
         units.append(
             {
-                "joint": j,
+                "joint": u["joint"] - 1,
                 "output": u["output"] - 1,
                 "fis": fis,
                 "channels": chans,

@@ -182,6 +182,16 @@ class ScenarioFile(Table):
     observer: ObserverTable = msgspec.field(default_factory=ObserverTable)
 
 
+#: The per-joint settings (a number for every joint, or one per joint), by table and key.
+PER_JOINT = [
+    ("controller", "lambda"),
+    ("controller", "eta"),
+    ("controller", "theta"),
+    ("controller", "disturbance_bound"),
+    ("observer", "gain"),
+]
+
+
 def synthetic_subject(value: str, source: str) -> int | None:
     """The subject N of an ``emg.source`` of ``synthetic:N`` (None for a recording's path)."""
     if not value.startswith("synthetic:"):
@@ -326,6 +336,53 @@ class Scenario:
                     del row[k]  # defaults of "not given"
         raw = self._validate(data, f"{self.source} (with --set)")
         return Scenario(raw["scenario"]["name"], raw, self.source, self.base_dir)
+
+    def check_joints(self, n: int) -> None:
+        """What needs the controller's model, of ``n`` joints (the file alone cannot say): every
+        per-joint setting has ``n`` values, the trajectory ``n`` joints, and every joint a table
+        names (``[aan]``, ``[[disturbance]]``, ``[human]``) is one of the model's. (A limb's
+        link is the plant's to refuse, which may be another model.)
+        :func:`aanexo.assemble.build` calls it before it builds anything."""
+        for table, key in PER_JOINT:
+            if table in self.raw:
+                self.vector(table, key, n)
+        tr = self.raw["trajectory"]
+        if tr["kind"] == "fourier":
+            a, b = np.asarray(tr["a"], dtype=float), np.asarray(tr["b"], dtype=float)
+            if len(tr["offset_deg"]) != n or a.ndim != 2 or a.shape[0] != n or b.shape != a.shape:
+                raise ScenarioError(
+                    f"{self.source}: trajectory: offset_deg, a and b need {n} rows (one per "
+                    f"joint) of as many harmonics, got {len(tr['offset_deg'])}, {a.shape} and "
+                    f"{b.shape}"
+                )
+        else:
+            for key in ("v_max", "a_max"):
+                self.vector("trajectory", key, n)
+            way = np.asarray(tr["waypoints_deg"], dtype=object)
+            if way.ndim != 2 or way.shape[1] != n:
+                raise ScenarioError(
+                    f"{self.source}: trajectory.waypoints_deg: expected rows of {n} angles, "
+                    f"got {tr['waypoints_deg']}"
+                )
+        named = [
+            (
+                ("aan" if isinstance(self.raw.get("aan"), dict) else f"aan[{k}]") + ".joint",
+                u["joint"],
+            )
+            for k, u in enumerate(self.aan_units)
+        ]
+        named += [
+            (f"disturbance[{k}].joint", d["joint"])
+            for k, d in enumerate(self.raw.get("disturbance", []))
+        ]
+        h = self.raw.get("human", {})
+        if h.get("joints"):
+            named += [(f"human.joints[{k}]", j) for k, j in enumerate(h["joints"])]
+        elif h.get("gain", 0.0) != 0:
+            named.append(("human.joint", h.get("joint", 4)))
+        for where, j in named:
+            if not 1 <= j <= n:
+                raise ScenarioError(f"{self.source}: {where}: must be in 1..{n}, got {j}")
 
     def vector(self, table: str, key: str, n: int) -> np.ndarray:
         """A per-joint setting: an array of ``n`` numbers, or one number for all joints."""
