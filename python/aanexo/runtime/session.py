@@ -900,60 +900,18 @@ class Session:
             gc.enable()
 
     def _loop(self, frames: Frames, summary: Summary, n: int, t_start: float, q0, lead) -> None:
-        """The pacer and the tick-time recorder around one call into Rust a tick."""
-        p, rt = self.p, self.p.runtime
+        """The pacer and the tick-time recorder around one tick (:class:`_Tick`)."""
+        p = self.p
         period = 1.0 / p.rate
-        row = np.zeros(rt.width)
         pacer = Pacer(self.clock, t_start, period)
-        times = TickTimes(int((rt.end_time + 60.0) * p.rate) + 16, period)
-        col = {name: i for i, name in enumerate(p.names)}
-        ie = [col[f"q{j + 1}"] for j in range(n)], [col[f"q_d{j + 1}"] for j in range(n)]
-        it = [col[f"tau{j + 1}"] for j in range(n)]
-        max_err, max_tau = np.zeros(n), np.zeros(n)
-        humans = bool(p.built.human)
-        exception_at = min((f.at for f in self.faults if f.kind == "exception"), default=math.inf)
-        miss = 0
-        last_status = -1.0
-        state_prev = "enable"
+        times = TickTimes(int((p.runtime.end_time + 60.0) * p.rate) + 16, period)
+        step = _Tick(self, frames, summary, n, t_start)
         self.loop_start = t_start
         self.emg.start(self.t0 + t_start)
-        watch = _EmgWatch(self, p)
-        log_failed = False
         try:
             while True:
                 begin = pacer.wait()
-                t = pacer.t
-                if self.stop_requests:
-                    for code, index in self.stop_requests:
-                        rt.request_stop(code, index)
-                    self.stop_requests.clear()
-                if self.logw is not None and self.logw.error and not log_failed:
-                    log_failed = True
-                    rt.request_stop(CAUSE_LOG)
-                    self.event(t, "log", f"{self.logw.error}: stopping (category 1)")
-                if t >= exception_at:
-                    exception_at = math.inf
-                    raise InjectedFault(f"fault injected at t = {t:.3f} s")
-                n_rx = frames.drain()
-                samples, stamps_t, stamps = self.emg.take(t)
-                watch.saw(t, len(samples))
-                # A live stream's session times (on its sample count) let the pipeline flag
-                # lost samples; a recording's are regular and need no check.
-                timed = stamps_t if len(stamps) else stamps
-                tx = rt.tick(
-                    t, begin - t_start, frames.buf, n_rx, np.ravel(samples), timed, miss > 0, row
-                )
-                if self.sim is not None and humans:  # simulated motors: the person pushes too
-                    with self.server.lock:
-                        self.sim.drive_human(rt)
-                # A stall after the tick began (draining, computing, sending): what is not out
-                # by then must not go; the shutdown goes instead.
-                if not frames.send(tx, not_after=self.t0 + t_start + rt.send_by):
-                    frames.send(rt.host_stalled(self.clock() - t_start))
-                    row[col["state"]], row[col["cause"]] = 3, rt.cause[0]
-                    row[col["cause_index"]] = rt.cause[1]
-                    for j in range(1, n + 1):
-                        row[col[f"tau{j}"]] = row[col[f"current{j}"]] = 0.0
+                step.run(pacer.t, begin)
                 end = self.clock()
                 if times.n == 0:
                     self.event(
@@ -963,55 +921,15 @@ class Session:
                         f"lead-in {lead:.2f} s, {p.rate:g} Hz, {self.motors} motors",
                     )
                 timing = times.record(pacer.k, pacer.deadline, begin, end)
-                miss = timing[3]
-                summary.misses += miss
-                summary.late_replies += int(row[col["late_replies"]])
-                if row[col["state"]] <= 1:  # tracking: enable and run, not the stop
-                    np.maximum(max_err, np.abs(row[ie[0]] - row[ie[1]]), out=max_err)
-                    np.maximum(max_tau, np.abs(row[it]), out=max_tau)
-                if self.live is not None:
-                    self.live.publish(row)
-                if self.logw is not None:
-                    self.logw.tick(row.copy(), timing)
-                    if len(samples):
-                        self.logw.emg(t, stamps_t, stamps, samples)
-                state = rt.state
-                if state != state_prev:
-                    code, index, cat, text = rt.cause
-                    kind = "stop" if state in ("stopping", "off") else "state"
-                    self.event(
-                        t,
-                        kind,
-                        f"{state_prev} -> {state}" + (f": {text} (category {cat})" if code else ""),
-                    )
-                    state_prev = state
-                if t - last_status >= 0.25:
-                    last_status = t
-                    self._status_line(t, row, col, summary, state, n)
+                done = step.record(pacer.t, timing)
                 summary.misses += pacer.advance()
-                if state == "off":
+                if done:
                     break
         except Exception as e:
-            # Category 0: the tick that follows sends 0x80 to every motor (and run() again).
-            rt.request_stop(CAUSE_EXCEPTION)
-            summary.exception = f"{type(e).__name__}: {e}"
-            try:
-                tx = rt.tick(
-                    pacer.t,
-                    self.clock() - t_start,
-                    frames.buf,
-                    0,
-                    np.zeros(0),
-                    np.zeros(0),
-                    False,
-                    row,
-                )
-                frames.send(tx)
-            finally:
-                self.event(pacer.t, "exception", summary.exception)
+            step.fail(pacer.t, e)
         times.summarize(summary)
         summary.duration_s = pacer.t
-        summary.max_error, summary.max_torque = max_err.tolist(), max_tau.tolist()
+        summary.max_error, summary.max_torque = step.max_err.tolist(), step.max_tau.tolist()
         if self._tty():
             self.say("\r\033[K")
 
@@ -1097,6 +1015,126 @@ class _Writer:
         except self.full:
             return
         self.thread.join(timeout)
+
+
+class _Tick:
+    """One tick of a session's loop, around its one call into Rust (``Runtime.tick``: read ▸
+    update ▸ write ▸ log row): the stop requests, the injected faults and the log's health
+    before it; the sends, the stall guard and the simulated person's push with it
+    (:meth:`run`); the log, the live view, the events and the status line after it
+    (:meth:`record`); the category-0 stop when the loop raises (:meth:`fail`)."""
+
+    def __init__(self, s: Session, frames: Frames, summary: Summary, n: int, t_start: float):
+        p = s.p
+        self.s, self.frames, self.summary, self.n, self.t_start = s, frames, summary, n, t_start
+        self.rt = p.runtime
+        self.row = np.zeros(self.rt.width)
+        self.col = col = {name: i for i, name in enumerate(p.names)}
+        self.ie = [col[f"q{j + 1}"] for j in range(n)], [col[f"q_d{j + 1}"] for j in range(n)]
+        self.it = [col[f"tau{j + 1}"] for j in range(n)]
+        self.max_err, self.max_tau = np.zeros(n), np.zeros(n)
+        self.humans = bool(p.built.human)
+        self.exception_at = min((f.at for f in s.faults if f.kind == "exception"), default=math.inf)
+        self.miss = 0
+        self.last_status = -1.0
+        self.state_prev = "enable"
+        self.watch = _EmgWatch(s, p)
+        self.log_failed = False
+        self.samples = self.stamps_t = self.stamps = np.zeros(0)
+
+    def run(self, t: float, begin: float) -> None:
+        """The tick itself: its inputs, the call into Rust, and its frames out."""
+        s, rt, row, col = self.s, self.rt, self.row, self.col
+        if s.stop_requests:
+            for code, index in s.stop_requests:
+                rt.request_stop(code, index)
+            s.stop_requests.clear()
+        if s.logw is not None and s.logw.error and not self.log_failed:
+            self.log_failed = True
+            rt.request_stop(CAUSE_LOG)
+            s.event(t, "log", f"{s.logw.error}: stopping (category 1)")
+        if t >= self.exception_at:
+            self.exception_at = math.inf
+            raise InjectedFault(f"fault injected at t = {t:.3f} s")
+        n_rx = self.frames.drain()
+        samples, stamps_t, stamps = s.emg.take(t)
+        self.samples, self.stamps_t, self.stamps = samples, stamps_t, stamps
+        self.watch.saw(t, len(samples))
+        # A live stream's session times (on its sample count) let the pipeline flag
+        # lost samples; a recording's are regular and need no check.
+        timed = stamps_t if len(stamps) else stamps
+        tx = rt.tick(
+            t,
+            begin - self.t_start,
+            self.frames.buf,
+            n_rx,
+            np.ravel(samples),
+            timed,
+            self.miss > 0,
+            row,
+        )
+        if s.sim is not None and self.humans:  # simulated motors: the person pushes too
+            with s.server.lock:
+                s.sim.drive_human(rt)
+        # A stall after the tick began (draining, computing, sending): what is not out
+        # by then must not go; the shutdown goes instead.
+        if not self.frames.send(tx, not_after=s.t0 + self.t_start + rt.send_by):
+            self.frames.send(rt.host_stalled(s.clock() - self.t_start))
+            row[col["state"]], row[col["cause"]] = 3, rt.cause[0]
+            row[col["cause_index"]] = rt.cause[1]
+            for j in range(1, self.n + 1):
+                row[col[f"tau{j}"]] = row[col[f"current{j}"]] = 0.0
+
+    def record(self, t: float, timing) -> bool:
+        """What the tick did, to the summary, the live view, the log, the events and the
+        status line; True once the motors are off (the session is over)."""
+        s, rt, row, col, summary = self.s, self.rt, self.row, self.col, self.summary
+        self.miss = timing[3]
+        summary.misses += self.miss
+        summary.late_replies += int(row[col["late_replies"]])
+        if row[col["state"]] <= 1:  # tracking: enable and run, not the stop
+            np.maximum(self.max_err, np.abs(row[self.ie[0]] - row[self.ie[1]]), out=self.max_err)
+            np.maximum(self.max_tau, np.abs(row[self.it]), out=self.max_tau)
+        if s.live is not None:
+            s.live.publish(row)
+        if s.logw is not None:
+            s.logw.tick(row.copy(), timing)
+            if len(self.samples):
+                s.logw.emg(t, self.stamps_t, self.stamps, self.samples)
+        state = rt.state
+        if state != self.state_prev:
+            code, index, cat, text = rt.cause
+            kind = "stop" if state in ("stopping", "off") else "state"
+            s.event(
+                t,
+                kind,
+                f"{self.state_prev} -> {state}" + (f": {text} (category {cat})" if code else ""),
+            )
+            self.state_prev = state
+        if t - self.last_status >= 0.25:
+            self.last_status = t
+            s._status_line(t, row, col, summary, state, self.n)
+        return state == "off"
+
+    def fail(self, t: float, e: Exception) -> None:
+        """Category 0: the tick that follows sends 0x80 to every motor (and run() again)."""
+        s, rt = self.s, self.rt
+        rt.request_stop(CAUSE_EXCEPTION)
+        self.summary.exception = f"{type(e).__name__}: {e}"
+        try:
+            tx = rt.tick(
+                t,
+                s.clock() - self.t_start,
+                self.frames.buf,
+                0,
+                np.zeros(0),
+                np.zeros(0),
+                False,
+                self.row,
+            )
+            self.frames.send(tx)
+        finally:
+            s.event(t, "exception", self.summary.exception)
 
 
 class _EmgWatch:
