@@ -184,6 +184,55 @@ mod tests {
         assert_eq!(rt.state(), State::Off);
     }
 
+    #[test]
+    fn an_arm_heavier_than_the_controller_can_hold_is_lowered_not_dropped() {
+        // 2 kg and 2.5 kg at the wrist the model does not know: the sliding mode cannot hold
+        // the raised forearm and it sags past the following bound (during the excitation, and
+        // at once from the start). That is a sag, not a runaway: a category-1 stop lowers the
+        // arm to rest with the support it had; the torque never falls away before the rest pose.
+        for extra in [2.0, 2.5] {
+            let (mut rt, mut sim) = excitation_rig(extra);
+            let width = rt.row().len();
+            let rows = run(&mut rt, &mut sim, &[], 0.0, 3e-4, 100_000);
+            assert_eq!(
+                rt.cause(),
+                Cause::Sagging(3),
+                "{extra} kg: {}",
+                rt.cause().describe()
+            );
+            assert_eq!((rt.cause().category(), rt.state()), (1, State::Off));
+            let (n, base) = (4, ROW_SCALARS.len());
+            let state = col(&rows, width, 3);
+            let phase = col(&rows, width, 4);
+            let stop = state.iter().position(|&s| s == 2.0).unwrap();
+            let ramp = phase
+                .iter()
+                .position(|&p| p == 2.0)
+                .expect("the torque ramp");
+            let q4 = col(&rows, width, base + 3);
+            let tau4 = col(&rows, width, base + 4 * n + 3);
+            assert!(
+                q4[stop] > 0.5,
+                "{extra} kg: the stop began raised: {}",
+                q4[stop]
+            );
+            let raised = 20f64.to_radians();
+            assert!(
+                (stop..ramp).all(|k| q4[k] < raised || tau4[k] > 1.0),
+                "{extra} kg: the raised elbow's support fell away"
+            );
+            assert!(q4[ramp..].iter().all(|q| q.abs() < 3f64.to_radians()));
+            assert_eq!(*tau4.last().unwrap(), 0.0);
+            let fastest = col(&rows, width, base + n + 3)[stop..]
+                .iter()
+                .fold(0.0f64, |m, v| m.max(v.abs()));
+            assert!(
+                fastest < 1.6,
+                "{extra} kg: lowered at up to {fastest} rad/s"
+            );
+        }
+    }
+
     fn col(rows: &[f64], width: usize, k: usize) -> Vec<f64> {
         rows.chunks(width).map(|r| r[k]).collect()
     }

@@ -698,6 +698,7 @@ impl Runtime {
             qd: &self.qd,
             q_des: &out.q_des,
             tau: &self.tau_ctrl,
+            gravity: &self.g,
             silent_s: &self.silent,
             errors: &self.errors,
             late,
@@ -705,7 +706,7 @@ impl Runtime {
             end: t >= self.end_s,
         };
         self.sup.update(&obs);
-        self.sup.command(&obs, &self.g, &mut self.tau)
+        self.sup.command(&obs, &mut self.tau)
     }
 
     /// The frames of this tick (the torque commands and the schedule's reads, or the shutdown),

@@ -14,17 +14,19 @@
 //!  a motor error bit (0x9A)                 Ctrl-C or q (a second one: category 0)
 //!  a joint beyond its hard position limit   SIGTERM, SIGHUP, SIGQUIT
 //!  a non-finite torque or joint state       a joint past its soft position limit
-//!  a following error beyond its bound       a joint faster than its velocity limit
-//!  an exception or internal error           overrun_streak missed deadlines in a row
-//!  the host stalled (no frame for           the session log cannot be written
-//!    comm_loss_ms minus a tick)             replies late overrun_streak ticks in a row
-//!  no fine angle for the schedule's period
+//!  a following error beyond its bound,      a joint faster than its velocity limit
+//!    away from the rest pose or past it     overrun_streak missed deadlines in a row
+//!  an exception or internal error           the session log cannot be written
+//!  the host stalled (no frame for           replies late overrun_streak ticks in a row
+//!    comm_loss_ms minus a tick)             a following error beyond its bound toward
+//!  no fine angle for the schedule's period    the rest pose (a sag: lowered, not dropped)
 //!    plus the watchdog
 //!  an angle frozen under a torque far
 //!    beyond gravity
 //!  0x92 and 0xA1 angles disagree by > 2°
 //!  a brake locked while driving
 //!  the controlled stop cannot be followed
+//!    (away from the rest pose or past it)
 //!    or overruns its time budget
 //!  a frame the output guard refuses
 //! ```
@@ -71,6 +73,9 @@ pub const INTEGRAL_SHARE: f64 = 0.3;
 /// …and starts from at most this share (the controller's torque beyond gravity also drove the
 /// motion being stopped, not only the support).
 pub const SEED_SHARE: f64 = 0.1;
+/// A joint carries weight when the model's gravity torque on it exceeds this share of its torque
+/// limit: a following error the way gravity pulls it is then a sag ([`Cause::Sagging`]).
+pub const SAG_GRAVITY_SHARE: f64 = 0.05;
 /// The controlled stop's time budget beyond moving and ramping, s.
 pub const STOP_SLACK_S: f64 = 2.0;
 /// The time constant of the commanded torque's running mean, s: the controlled stop's integral
@@ -154,6 +159,10 @@ pub enum Cause {
     /// During an excitation, joint `j` needed more than [`EXCITATION_TORQUE_SHARE`] of its
     /// torque limit: the arm is heavier than the design assumed; stopped before the limit.
     ExcitationTorque(usize),
+    /// Joint `j`'s following error is beyond its bound and a sag (toward the rest pose, or the
+    /// way gravity pulls it): the arm is heavier than the controller can hold, or the person
+    /// pushes it down. Cutting the torque would drop it; it is lowered instead.
+    Sagging(usize),
     // Category 0.
     LostFeedback(usize),
     MotorError(usize, u16),
@@ -200,7 +209,7 @@ impl Cause {
         match self {
             None => 255,
             EndOfTrajectory | UserStop | Terminate(_) | SoftLimit(_) | VelocityLimit(_)
-            | OverrunStreak | LogFailure | LateReplies | ExcitationTorque(_) => 1,
+            | OverrunStreak | LogFailure | LateReplies | ExcitationTorque(_) | Sagging(_) => 1,
             _ => 0,
         }
     }
@@ -235,6 +244,7 @@ impl Cause {
             EncoderFrozen(m) => (23, m as i64),
             NoFineAngle(m) => (24, m as i64),
             PoseMoved(j) => (25, j as i64),
+            Sagging(j) => (26, j as i64),
         }
     }
 
@@ -268,6 +278,7 @@ impl Cause {
             23 => EncoderFrozen(i),
             24 => NoFineAngle(i),
             25 => PoseMoved(i),
+            26 => Sagging(i),
             _ => return Option::None,
         })
     }
@@ -293,6 +304,11 @@ impl Cause {
                  arm is heavier than designed for): stopped before the limit",
                 j + 1,
                 100.0 * EXCITATION_TORQUE_SHARE
+            ),
+            Sagging(j) => format!(
+                "joint {} sagged beyond its following bound (the arm is heavier than the \
+                 controller can hold, or pushed down): lowered",
+                j + 1
             ),
             LostFeedback(m) => format!("motor {} silent (lost feedback)", m + 1),
             MotorError(m, bits) => format!(
@@ -538,6 +554,9 @@ pub struct Observation<'a> {
     pub q_des: &'a [f64],
     /// The controller's torque (after its own limits).
     pub tau: &'a [f64],
+    /// The controller model's gravity torque `g(q)` at the measured pose (the controlled
+    /// stop's compensation, and which way a joint sags).
+    pub gravity: &'a [f64],
     /// Per motor: how long its oldest unanswered request has waited (s; 0 if none).
     pub silent_s: &'a [f64],
     /// Per motor: the latest errorState bits.
@@ -797,11 +816,15 @@ impl Supervisor {
             if o.q[j] < self.limits[j].lower || o.q[j] > self.limits[j].upper {
                 return Some(Cause::HardLimit(j));
             }
+            // Beyond the bound toward the rest pose is a sag: lowered (category 1), not dropped.
             if stopping {
-                if (o.q[j] - self.r[j]).abs() > self.cfg.max_following_error {
+                let off = (o.q[j] - self.r[j]).abs() > self.cfg.max_following_error;
+                if off && !self.sagging(j, o, self.r[j]) {
                     return Some(Cause::StopNotFollowing(j));
                 }
-            } else if (o.q[j] - o.q_des[j]).abs() > self.cfg.max_following_error {
+            } else if (o.q[j] - o.q_des[j]).abs() > self.cfg.max_following_error
+                && !self.sagging(j, o, o.q_des[j])
+            {
                 return Some(Cause::FollowingError(j));
             }
         }
@@ -815,6 +838,17 @@ impl Supervisor {
     /// within [`EXCITATION_TORQUE_SHARE`] of each joint's limit.
     pub fn set_excitation(&mut self, on: bool) {
         self.excitation = on;
+    }
+
+    /// Whether joint `j`'s deviation from its reference `r` is a sag: it lies between `r` and
+    /// the rest pose, or it went the way the model's gravity pulls it on a joint that carries
+    /// weight ([`SAG_GRAVITY_SHARE`]). A joint held or jammed (the reference leaves it toward
+    /// rest), pushed up, or driven away from the rest pose against gravity is not sagging.
+    fn sagging(&self, j: usize, o: &Observation, r: f64) -> bool {
+        let (q, rest, g) = (o.q[j], self.rest[j], o.gravity[j]);
+        let toward_rest = (q - r) * (rest - r) > 0.0 && (q - rest) * (r - rest) >= 0.0;
+        let weighted = g.abs() > SAG_GRAVITY_SHARE * self.tau_limit[j];
+        toward_rest || (weighted && (q - r) * g < 0.0)
     }
 
     /// The category-1 condition of this tick, if any.
@@ -839,15 +873,17 @@ impl Supervisor {
             if self.excitation && o.tau[j].abs() > EXCITATION_TORQUE_SHARE * self.tau_limit[j] {
                 return Some(Cause::ExcitationTorque(j));
             }
+            if (o.q[j] - o.q_des[j]).abs() > self.cfg.max_following_error {
+                return Some(Cause::Sagging(j)); // a sag (category 0 otherwise)
+            }
         }
         o.end.then_some(Cause::EndOfTrajectory)
     }
 
-    /// Check this tick and write the torque the motors get into `out`. `gravity` is the
-    /// controller model's `g(q)` (for the controlled stop).
-    pub fn step(&mut self, o: &Observation, gravity: &[f64], out: &mut [f64]) -> State {
+    /// Check this tick and write the torque the motors get into `out`.
+    pub fn step(&mut self, o: &Observation, out: &mut [f64]) -> State {
         self.update(o);
-        self.command(o, gravity, out)
+        self.command(o, out)
     }
 
     /// The state transitions of this tick (the first half of [`Supervisor::step`]).
@@ -893,8 +929,9 @@ impl Supervisor {
     }
 
     /// The torque the motors get in the present state (the second half of
-    /// [`Supervisor::step`]); `gravity` is used only while stopping.
-    pub fn command(&mut self, o: &Observation, gravity: &[f64], out: &mut [f64]) -> State {
+    /// [`Supervisor::step`]).
+    pub fn command(&mut self, o: &Observation, out: &mut [f64]) -> State {
+        let gravity = o.gravity;
         let n = out.len();
         let dt = if self.last_t.is_finite() {
             (o.t - self.last_t).max(0.0)
@@ -928,6 +965,10 @@ impl Supervisor {
                 };
                 let (kp, kd) = (self.cfg.hold_kp, self.cfg.hold_kd);
                 let seed = std::mem::take(&mut self.seed_integral);
+                // A stop for an arm heavier than the model starts from all the support the
+                // integral may give: what the controller gave was needed, not spent on motion.
+                let heavy = matches!(self.cause, Cause::Sagging(_) | Cause::ExcitationTorque(_));
+                let share = if heavy { INTEGRAL_SHARE } else { SEED_SHARE };
                 for j in 0..n {
                     let lim = self.tau_limit[j];
                     let e = self.r[j] - o.q[j];
@@ -936,7 +977,7 @@ impl Supervisor {
                         // Bumpless: the support the controller gave beyond the model's gravity
                         // (the model's error, a disturbance, the person) carries on.
                         let pd = kp * e + kd * (self.rd[j] - o.qd[j]);
-                        let seed = SEED_SHARE * lim;
+                        let seed = share * lim;
                         self.integral[j] = (self.tau_mean[j] - gravity[j] - pd).clamp(-seed, seed);
                     }
                     if self.phase == StopPhase::Lower {
@@ -1049,13 +1090,14 @@ mod tests {
             qd: &o.qd,
             q_des: &o.q,
             tau: &o.tau,
+            gravity: &g,
             silent_s: &o.silent,
             errors: &o.errors,
             late: o.late,
             stale: false,
             end: o.end,
         };
-        let st = s.step(&ob, &g, &mut out);
+        let st = s.step(&ob, &mut out);
         (out, st)
     }
 
@@ -1129,6 +1171,7 @@ mod tests {
             Cause::EncoderFrozen(2),
             Cause::NoFineAngle(1),
             Cause::PoseMoved(3),
+            Cause::Sagging(2),
         ] {
             let (code, i) = c.code();
             assert_eq!(Cause::from_code(code, i), Some(c));
@@ -1267,6 +1310,75 @@ mod tests {
             let took = last.0 - rows[first_stop].0;
             assert!(took < 5.35 + 1.0 + 2.0, "{took}");
         }
+    }
+
+    /// One tracking tick of joint 0 at `q` against `q_des` (joint 1 on its reference), the
+    /// model's gravity `g` on joint 0; the cause and state after it.
+    fn track(q: f64, q_des: f64, g: f64) -> (Cause, State) {
+        let mut s = sup();
+        s.enabled();
+        let (q, q_des, z) = ([q, 0.5], [q_des, 0.5], [0.0; 2]);
+        let ob = Observation {
+            t: 0.0,
+            q: &q,
+            qd: &z,
+            q_des: &q_des,
+            tau: &[0.5, 0.6],
+            gravity: &[g, 0.0],
+            silent_s: &z,
+            errors: &[0; 2],
+            late: false,
+            stale: false,
+            end: false,
+        };
+        let st = s.step(&ob, &mut [0.0; 2]);
+        (s.cause(), st)
+    }
+
+    #[test]
+    fn a_following_error_that_is_a_sag_is_lowered_not_dropped() {
+        // The rest pose is 0 and the bound 0.3 rad. Below the reference, toward rest: a sag
+        // (a category-1 stop lowers the arm), with or without the model's gravity.
+        for g in [0.0, 2.0] {
+            assert_eq!(track(0.5, 0.9, g), (Cause::Sagging(0), State::Stopping));
+        }
+        // Past the rest pose: a sag only the way the model's gravity pulls the joint (g > 0
+        // holds it up, so gravity pulls q down), and only on a joint that carries weight.
+        assert_eq!(track(-0.2, 0.2, 2.0), (Cause::Sagging(0), State::Stopping));
+        assert_eq!(
+            track(-0.2, 0.2, -2.0),
+            (Cause::FollowingError(0), State::Off)
+        );
+        assert_eq!(
+            track(-0.2, 0.2, 0.3),
+            (Cause::FollowingError(0), State::Off)
+        );
+        // Above the reference, away from rest (pushed up, or driven away): category 0.
+        assert_eq!(track(0.9, 0.5, 0.0), (Cause::FollowingError(0), State::Off));
+        assert_eq!(track(0.9, 0.5, -2.0), (Cause::Sagging(0), State::Stopping));
+        assert_eq!(Cause::Sagging(1).category(), 1);
+    }
+
+    #[test]
+    fn a_stop_whose_arm_sags_ahead_of_its_reference_goes_on() {
+        // The stop begins at 1.5 rad; the arm then falls 0.5 rad ahead of the reference, toward
+        // rest: the stop goes on (it is lowering), where a held arm would be category 0.
+        let mut s = sup();
+        s.enabled();
+        let mut o = obs();
+        o.q = [1.5, 0.0];
+        step(&mut s, 0.0, &o);
+        o.end = true;
+        step(&mut s, DT, &o);
+        assert_eq!(s.state(), State::Stopping);
+        o.q = [1.0, 0.0];
+        for k in 2..50 {
+            step(&mut s, k as f64 * DT, &o);
+        }
+        assert_eq!(
+            (s.state(), s.cause()),
+            (State::Stopping, Cause::EndOfTrajectory)
+        );
     }
 
     #[test]
