@@ -648,3 +648,26 @@ def test_a_lowering_speed_that_makes_the_stop_last_hours_is_refused():
             f"accepted; {c['t'][-1] - 6.0:.0f} s after the stop the forearm is still at "
             f"{np.rad2deg(c['q4'][-1]):.0f} deg (state {c['state'][-1]:.0f})"
         )
+
+
+def test_an_arm_heavier_than_the_controller_can_hold_is_lowered_not_dropped():
+    """H51: a person's forearm the model does not know, 2.5 kg at the wrist. The sliding mode
+    cannot lift it to the paper's 120 deg: the elbow sags past the following bound. That used
+    to be a following error (category 0): the torque cut, the arm dropped. It is a sag now:
+    a category-1 stop lowers the elbow to rest with its support on, then lets go."""
+    from aanexo.scenario import Scenario, to_toml
+
+    raw = scenario().raw
+    raw["human"] = {"limbs": [{"link": 4, "mass": 2.5, "com": [0.0, 0.0, 0.0]}]}
+    p = prepare(Scenario.from_text(to_toml(raw), "heavy.toml"), PAPER_RIG, duration=20.0)
+    c = lockstep(p)
+    stop = int(np.flatnonzero(c["state"] >= 2)[0])
+    assert c["cause"][-1] == 26 and c["cause_index"][-1] == 3, (
+        f"ended by cause {c['cause'][-1]:.0f} (26: joint 4 sagged, 14: following error)"
+    )
+    q4, tau4 = np.rad2deg(c["q4"]), c["tau4"]
+    assert q4[stop] > 30.0, f"the stop began with the forearm at {q4[stop]:.0f} deg"
+    lowering = np.arange(stop, len(q4))[c["stop_phase"][stop:] == 1]
+    assert np.all(tau4[lowering][q4[lowering] > 20.0] > 1.0), "the raised elbow lost its support"
+    # At rest (the torque ramp lets go of an arm moved 3 deg from the rest pose).
+    assert abs(q4[-1]) < 5.0 and tau4[-1] == 0.0 and c["state"][-1] == 3
