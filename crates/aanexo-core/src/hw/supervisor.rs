@@ -39,13 +39,16 @@
 //!    `τ = g(q) + k_p (r − q) + k_d (ṙ − q̇) + I`, `İ = k_p (r − q)`, within the torque limits.
 //!    `I` starts from the support the controller gave beyond `g(q)` (its torque's mean over
 //!    [`TORQUE_MEAN_S`]: a bumpless switch, and the model's gravity error or the person's weight
-//!    stays compensated), bounded to [`INTEGRAL_SHARE`] of the torque limit;
+//!    stays compensated), from at most [`SEED_SHARE`] of the torque limit (all of
+//!    [`INTEGRAL_SHARE`] when the stop is for an arm heavier than the model: a sag or the
+//!    excitation's torque), bounded to [`INTEGRAL_SHARE`];
 //! 3. only with every joint within [`REST_TOLERANCE_DEG`] of the rest pose and at rest does the
 //!    torque ramp to zero over `stop_ramp_s`; then Off. A joint moved more than
 //!    [`RAMP_RELEASE_DEG`] from the rest pose meanwhile (the person moving the resting arm, which
 //!    the fading law no longer holds) ends the ramp at once: Off, still category 1.
 //!
-//! A joint whose error from the stop's reference exceeds `max_following_error_deg`, or a stop
+//! A joint whose error from the stop's reference exceeds `max_following_error_deg` (unless it is
+//! a sag ahead of the reference: toward the rest pose, or the way gravity pulls it), or a stop
 //! that takes longer than its budget (the largest `distance / lower_speed` plus the time to
 //! decelerate, plus `stop_ramp_s`, plus 2 s), becomes category 0. A stop asked for before any
 //! torque was sent sends none: Off at once.
@@ -71,7 +74,8 @@ pub const RAMP_RELEASE_DEG: f64 = 3.0;
 /// The controlled stop's integral term is bounded to this share of the torque limit…
 pub const INTEGRAL_SHARE: f64 = 0.3;
 /// …and starts from at most this share (the controller's torque beyond gravity also drove the
-/// motion being stopped, not only the support).
+/// motion being stopped, not only the support), but for a stop for a heavy arm
+/// ([`Cause::Sagging`], [`Cause::ExcitationTorque`]), which starts from up to [`INTEGRAL_SHARE`].
 pub const SEED_SHARE: f64 = 0.1;
 /// A joint carries weight when the model's gravity torque on it exceeds this share of its torque
 /// limit: a following error the way gravity pulls it is then a sag ([`Cause::Sagging`]).
