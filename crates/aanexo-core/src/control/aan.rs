@@ -25,7 +25,7 @@ use crate::fuzzy::Workspace;
 /// The momentum observer's default gain (1/s): `τ_ext` through a 3.2 Hz first-order low-pass.
 pub const OBSERVER_GAIN: f64 = 20.0;
 
-/// Why a tick used full assistance (bits of [`TickOutput::assist`]).
+/// Why a tick used full assistance (bits of [`TickOutput::assists`] and [`Lead::assist`]).
 pub const ASSIST_NO_EMG: u32 = 1;
 pub const ASSIST_CALIBRATING: u32 = 2;
 pub const ASSIST_EMG_FAULT: u32 = 4;
