@@ -66,13 +66,8 @@ class Built:
     wiring: Wiring
     #: Per pipeline, the rails the recording's format states (None where it states none).
     emg_rails: list[tuple[float, float] | None]
-
-    @property
-    def aan_joint(self) -> int:
-        """The joint the logs' summary columns (``lambda``, ``assist``) follow, 0-based: the
-        first adapted joint, else the last joint (as the engine's ``AanController::lead``)."""
-        units = self.wiring.units
-        return units[0]["joint"] if units else self.model.dof - 1
+    #: The joint the logs' summary columns follow (:meth:`Scenario.lead_joint`), 0-based.
+    aan_joint: int
 
 
 def build(sc: Scenario, plant: Model | None = None) -> Built:
@@ -137,6 +132,7 @@ def build(sc: Scenario, plant: Model | None = None) -> Built:
         model=model,
         wiring=wired,
         emg_rails=rails,
+        aan_joint=sc.lead_joint(n),
     )
 
 

@@ -268,6 +268,13 @@ class Scenario:
         a = self.raw.get("aan", [])
         return [u for u in (a if isinstance(a, list) else [a]) if u["enabled"]]
 
+    def lead_joint(self, n: int) -> int:
+        """The joint the logs' summary columns (``lambda``, ``assist``) follow, 0-based, on a
+        model of ``n`` joints: the first adapted joint, else the last joint (as the engine's
+        ``AanController::lead``)."""
+        units = self.aan_units
+        return units[0]["joint"] - 1 if units else n - 1
+
     @property
     def has_emg(self) -> bool:
         return "emg" in self.raw

@@ -159,7 +159,7 @@ def tracking_result(
         emg_fs=emg_fs,
         emg_raw=first,
         wall_time_s=float(t[-1] - t[0]) if len(t) > 1 else 0.0,
-        aan_joint=scenario.aan_units[0]["joint"] - 1 if scenario.aan else n - 1,
+        aan_joint=scenario.lead_joint(n),
         adapted_joints=adapted,
     )
 
