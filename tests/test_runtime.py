@@ -421,3 +421,21 @@ def test_a_live_view_that_cannot_start_is_exit_2_before_any_torque(tmp_path, cap
     assert "Traceback" not in err
     last = err.strip().splitlines()[-1]
     assert f"127.0.0.1:{port}" in last and "no torque was sent" in last
+
+
+def test_the_runtime_takes_its_arrays_as_numpy():
+    """The lock-step run takes the sEMG as a ``(samples, channels)`` array, as the simulation
+    does; the start pose and the lead-in's limits go in as arrays (or any sequence), checked."""
+    p = prepare(scenario("paper-aan-s2"), rig(), duration=2.0)
+    b, rt = p.built, p.runtime
+    motors = [m.as_config() for m in sorted(p.rig.motors, key=lambda m: m.joint)]
+    sim = _core.SimMotors(b.plant, b.disturbances, motors, np.zeros(4))
+    with pytest.raises(ValueError, match=r"emg: expected shape \(samples, 1\)"):
+        _core.lockstep_run(rt, sim, np.zeros((10, 3)), b.emg_fs, 3e-4, 10)
+    with pytest.raises(TypeError):
+        _core.lockstep_run(rt, sim, np.ravel(b.emg).tolist(), b.emg_fs, 3e-4, 10)  # a list
+    with pytest.raises(ValueError, match=r"v_max: expected shape \(4,\), got \(3,\)"):
+        rt.start(np.zeros(4), np.full(3, 0.24), np.ones(4), 2.0)
+    assert rt.start(np.zeros(4), np.full(4, 0.24), [1.0] * 4, 2.0) >= 0.0
+    rows = _core.lockstep_run(rt, sim, b.emg, b.emg_fs, 3e-4, 50)
+    assert rows.shape == (50, rt.width)

@@ -357,7 +357,9 @@ class Runtime:
         velocity_bandwidth_hz: float,
         limits: Sequence[_LimitTuple] | None = None,
     ) -> Self: ...
-    def start(self, q0: _Floats, v_max: _Floats, a_max: _Floats, duration: float) -> float: ...
+    def start(
+        self, q0: ArrayLike, v_max: ArrayLike, a_max: ArrayLike, duration: float
+    ) -> float: ...
     def tick(
         self,
         t: float,
@@ -405,7 +407,7 @@ class SimMotors:
         plant: Model,
         disturbances: Sequence[_DisturbanceSettings],
         motors: Sequence[_MotorConfig],
-        q0: _Floats,
+        q0: ArrayLike,
         *,
         human: Sequence[_HumanSettings] = ...,
     ) -> Self: ...
@@ -424,7 +426,7 @@ class SimMotors:
         stuck_at: float = ...,
         frozen_at: float = ...,
     ) -> None: ...
-    def set_state(self, q: _Floats, qd: _Floats) -> None: ...
+    def set_state(self, q: ArrayLike, qd: ArrayLike) -> None: ...
     @property
     def time(self) -> float: ...
     def state(self) -> tuple[_F64, _F64]: ...
@@ -432,7 +434,7 @@ class SimMotors:
     def motor_on(self, m: int) -> tuple[bool, bool]: ...
 
 def lockstep_run(
-    rt: Runtime, sim: SimMotors, emg: _Floats, emg_fs: float, latency: float, max_ticks: int
+    rt: Runtime, sim: SimMotors, emg: _F64, emg_fs: float, latency: float, max_ticks: int
 ) -> _F64: ...
 
 # ``adapted`` defaults to no adapted joints (``[]``).

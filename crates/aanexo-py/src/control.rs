@@ -262,6 +262,15 @@ impl PyController {
     }
 }
 
+/// A `(samples, channels)` array's values row by row, whatever its memory layout (a column
+/// selection is often Fortran-ordered).
+pub(crate) fn rows_of(x: &PyReadonlyArray2<'_, f64>) -> Vec<f64> {
+    match x.as_slice() {
+        Ok(s) if x.is_c_contiguous() => s.to_vec(),
+        _ => x.as_array().iter().copied().collect(),
+    }
+}
+
 /// The sliding-mode law on `model`.
 fn law(model: &PyModel, smc: SmcArgs<'_>) -> PyResult<SlidingMode> {
     SlidingMode::new(model.model.clone(), smc.into()).map_err(PyValueError::new_err)
@@ -341,11 +350,7 @@ impl PySimulation {
                  ({rows}, {cols})"
             )));
         }
-        // Row-major whatever the array's layout (a column selection is often Fortran-ordered).
-        let samples = match emg.as_slice() {
-            Ok(s) if emg.is_c_contiguous() => s.to_vec(),
-            _ => emg.as_array().iter().copied().collect(),
-        };
+        let samples = rows_of(&emg);
         let plant = Plant::new(
             plant.model.clone(),
             disturbances.into_iter().map(Disturbance::from).collect(),

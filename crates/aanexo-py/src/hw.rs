@@ -6,7 +6,8 @@
 //! settings and the schedule are each a mapping whose keys are the Rust fields' names (a key
 //! missing or of the wrong type is a `TypeError`/`KeyError` naming it).
 
-use super::control::HumanArgs;
+use super::control::{rows_of, HumanArgs};
+use super::vector;
 use super::{DisturbanceArgs, PyController, PyModel};
 use aanexo_core::hw::rmd::{self, Reply};
 use aanexo_core::hw::runtime::row_names;
@@ -18,7 +19,9 @@ use aanexo_core::hw::{
 use aanexo_core::model::Limits;
 use aanexo_core::sim::Plant;
 use numpy::ndarray::Array2;
-use numpy::{IntoPyArray, PyArray1, PyArray2, PyArrayMethods, PyUntypedArrayMethods};
+use numpy::{
+    IntoPyArray, PyArray1, PyArray2, PyArrayMethods, PyReadonlyArray2, PyUntypedArrayMethods,
+};
 use pyo3::exceptions::PyValueError;
 use pyo3::prelude::*;
 use pyo3::types::{PyByteArray, PyBytes, PyDict};
@@ -202,16 +205,23 @@ impl PyRuntime {
         })
     }
 
-    /// Begin at the measured pose; returns the lead-in's duration (s).
+    /// Begin at the measured pose `q0` with the lead-in's `v_max` and `a_max` (per joint,
+    /// arrays); returns the lead-in's duration (s).
     fn start(
         &mut self,
-        q0: Vec<f64>,
-        v_max: Vec<f64>,
-        a_max: Vec<f64>,
+        q0: &Bound<'_, PyAny>,
+        v_max: &Bound<'_, PyAny>,
+        a_max: &Bound<'_, PyAny>,
         duration: f64,
     ) -> PyResult<f64> {
+        let n = self.inner.dof();
+        let (q0, v, a) = (
+            vector(q0, "q0", n)?,
+            vector(v_max, "v_max", n)?,
+            vector(a_max, "a_max", n)?,
+        );
         self.inner
-            .start(&q0, &v_max, &a_max, duration)
+            .start(q0.slice(), v.slice(), a.slice(), duration)
             .map_err(PyValueError::new_err)
     }
 
@@ -432,15 +442,16 @@ impl PySimMotors {
         plant: PyRef<'_, PyModel>,
         disturbances: Vec<DisturbanceArgs>,
         motors: Vec<MotorArgs>,
-        q0: Vec<f64>,
+        q0: &Bound<'_, PyAny>,
         human: Vec<HumanArgs>,
     ) -> PyResult<Self> {
+        let q0 = vector(q0, "q0", plant.model.dof())?;
         let disturbances = disturbances.into_iter().map(Into::into).collect();
         let human = human.into_iter().map(Into::into).collect();
         let plant =
             Plant::new(plant.model.clone(), disturbances, human).map_err(PyValueError::new_err)?;
-        let inner =
-            SimMotors::new(plant, motor_configs(motors), &q0).map_err(PyValueError::new_err)?;
+        let inner = SimMotors::new(plant, motor_configs(motors), q0.slice())
+            .map_err(PyValueError::new_err)?;
         Ok(PySimMotors { inner })
     }
 
@@ -539,14 +550,10 @@ impl PySimMotors {
     }
 
     /// Move the arm (as the person would): the joint state `(q, qd)` from now on.
-    fn set_state(&mut self, q: Vec<f64>, qd: Vec<f64>) -> PyResult<()> {
+    fn set_state(&mut self, q: &Bound<'_, PyAny>, qd: &Bound<'_, PyAny>) -> PyResult<()> {
         let n = self.inner.state().0.len();
-        if q.len() != n || qd.len() != n {
-            return Err(PyValueError::new_err(format!(
-                "set_state: expected {n} joints"
-            )));
-        }
-        self.inner.set_state(&q, &qd);
+        let (q, qd) = (vector(q, "q", n)?, vector(qd, "qd", n)?);
+        self.inner.set_state(q.slice(), qd.slice());
         Ok(())
     }
 
@@ -562,23 +569,33 @@ impl PySimMotors {
 }
 
 /// Run the runtime against the simulated motors in lock-step (no wall clock); the log rows.
+/// `emg` is the sEMG as a `(samples, channels)` array at `emg_fs`, the runtime's channels.
 #[pyfunction]
 fn lockstep_run<'py>(
     py: Python<'py>,
     rt: &mut PyRuntime,
     sim: &mut PySimMotors,
-    emg: Vec<f64>,
+    emg: PyReadonlyArray2<'py, f64>,
     emg_fs: f64,
     latency: f64,
     max_ticks: usize,
-) -> Bound<'py, PyArray2<f64>> {
+) -> PyResult<Bound<'py, PyArray2<f64>>> {
+    let (rows, cols) = (emg.shape()[0], emg.shape()[1]);
+    let width = rt.inner.emg_channels();
+    if rows > 0 && cols != width {
+        return Err(PyValueError::new_err(format!(
+            "emg: expected shape (samples, {width}) for the runtime's channels, got ({rows}, \
+             {cols})"
+        )));
+    }
+    let emg = rows_of(&emg);
     let (r, s) = (&mut rt.inner, &mut sim.inner);
     let width = r.row().len();
     let rows = py.detach(|| lockstep::run(r, s, &emg, emg_fs, latency, max_ticks));
     let m = rows.len() / width;
-    Array2::from_shape_vec((m, width), rows)
+    Ok(Array2::from_shape_vec((m, width), rows)
         .expect("ticks × width")
-        .into_pyarray(py)
+        .into_pyarray(py))
 }
 
 /// The log row's column names for `n` joints and the adapted joints (0-based).

@@ -50,7 +50,7 @@ pub(crate) struct Arg {
 }
 
 impl Arg {
-    fn slice(&self) -> &[f64] {
+    pub(crate) fn slice(&self) -> &[f64] {
         &self.buf[..self.n]
     }
 }

@@ -616,7 +616,7 @@ class Session:
         b = self.p.built
         q0 = np.zeros(b.model.dof)
         sim = _core.SimMotors(
-            b.plant, b.disturbances, [m.as_config() for m in motors], q0.tolist(), human=b.human
+            b.plant, b.disturbances, [m.as_config() for m in motors], q0, human=b.human
         )
         for f in self.faults:
             f.apply(sim, len(motors))
@@ -835,8 +835,8 @@ class Session:
             sc = p.scenario
             lead = rt.start(
                 q0,
-                sc.vector("trajectory", "v_max", n).tolist(),
-                sc.vector("trajectory", "a_max", n).tolist(),
+                sc.vector("trajectory", "v_max", n),
+                sc.vector("trajectory", "a_max", n),
                 p.duration,
             )
             summary.lead_in_s = lead
@@ -1184,19 +1184,19 @@ def lockstep(prep: Prepared, latency: float = 3e-4, q0=None, faults=()) -> dict[
     motors = sorted(prep.rig.motors, key=lambda m: m.joint)
     start = np.zeros(b.model.dof) if q0 is None else np.asarray(q0, dtype=float)
     sim = _core.SimMotors(
-        b.plant, b.disturbances, [m.as_config() for m in motors], start.tolist(), human=b.human
+        b.plant, b.disturbances, [m.as_config() for m in motors], start, human=b.human
     )
     for f in faults:
         f.apply(sim, len(motors))
     sc = prep.scenario
     n = b.model.dof
     rt.start(
-        start.tolist(),
-        sc.vector("trajectory", "v_max", n).tolist(),
-        sc.vector("trajectory", "a_max", n).tolist(),
+        start,
+        sc.vector("trajectory", "v_max", n),
+        sc.vector("trajectory", "a_max", n),
         prep.duration,
     )
     # The controlled stop: lowering to the rest pose within its budget, then the ramp.
     ticks = int((rt.end_time + 60.0) * prep.rate) + 2
-    rows = _core.lockstep_run(rt, sim, np.ravel(b.emg).tolist(), b.emg_fs, latency, ticks)
+    rows = _core.lockstep_run(rt, sim, b.emg, b.emg_fs, latency, ticks)
     return {name: rows[:, i] for i, name in enumerate(prep.names)}
