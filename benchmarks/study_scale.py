@@ -11,22 +11,31 @@ Reports the wall time of each, the speed-up over one-by-one, and the overhead pe
 (simulation, metrics, envelope) — so the overhead is everything else: starting the workers,
 scheduling, serialising, writing the Parquet results.
 
-Run: ``python benchmarks/study_scale.py [--runs 1000]``. Results go in benchmarks/RESULTS.md.
+``--overhead`` measures instead, in one process, what a study costs per run beside a plain
+``simulate()`` of the same scenario (same plant draw; pairs taken in alternating order, median),
+and the study's fixed cost: the wall of ``aanexo study``'s three steps (check, run, report) for
+``--runs`` runs on two workers, less the runs' share (runs × a study's run / workers).
+
+Run: ``python benchmarks/study_scale.py [--runs 1000]`` or
+``python benchmarks/study_scale.py --overhead [--runs 40] [--pairs 12]``. Results go in
+benchmarks/RESULTS.md.
 """
 
 from __future__ import annotations
 
 import argparse
 import os
+import pickle
 import tempfile
 import time
 from pathlib import Path
 
 import numpy as np
 
-from aanexo.study import parse, run_study
+from aanexo.sim import simulate
+from aanexo.study import parse, report, run_study
 from aanexo.study.cluster import local_cluster
-from aanexo.study.execute import Task, run_one
+from aanexo.study.execute import Task, _commit, run_one
 from aanexo.study.report import load_results
 
 STUDY = """
@@ -47,10 +56,102 @@ def overhead(out: Path, wall: float, workers: int) -> tuple[float, float]:
     return (workers * wall - busy) / busy, busy / len(runs["run_id"])
 
 
+def per_run(study, pairs: int) -> tuple[float, float, float, float]:
+    """Median ``simulate()`` time, median time of a study's run, the median of their ratios
+    (each pair on the same plant), and a run's share of a batch's Parquet writes."""
+
+    def sim_time(i: int) -> float:
+        sc = study.scenario_for(study.overrides(i))  # the study builds it: on its side
+        t0 = time.perf_counter()
+        simulate(sc)
+        return time.perf_counter() - t0
+
+    def study_time(i: int) -> tuple[float, dict]:
+        # What a worker does for a run, and the trip of its result to the study's process.
+        t0 = time.perf_counter()
+        res = pickle.loads(pickle.dumps(run_one(study, Task(i, study.overrides(i), False))))
+        return time.perf_counter() - t0, res
+
+    sim_time(0), study_time(0)  # imports and first calls out of the way
+    sims, ones, results = [], [], []
+    for k in range(pairs):
+        i = k % study.n_runs
+        if k % 2:  # alternate the order: the machine's drift falls on both sides
+            a = sim_time(i)
+            b, res = study_time(i)
+        else:
+            b, res = study_time(i)
+            a = sim_time(i)
+        sims.append(a)
+        ones.append(b)
+        results.append(res)
+    # The study's process writes a batch's rows and envelopes (20 runs a batch at scale).
+    batch = [{**r, "row": {**r["row"], "run_id": k}} for k, r in enumerate((results * 20)[:20])]
+    writes = []
+    for _ in range(3):  # the first imports pyarrow
+        with tempfile.TemporaryDirectory() as d:
+            for sub in ("runs", "envelope", "series"):
+                (Path(d) / sub).mkdir()
+            t0 = time.perf_counter()
+            _commit(Path(d), batch)
+            writes.append((time.perf_counter() - t0) / len(batch))
+    write = min(writes[1:])
+    sim_s, one_s = float(np.median(sims)), float(np.median(ones)) + write
+    ratio = float(np.median(np.array(ones) / np.array(sims))) + write / sim_s
+    return sim_s, one_s, ratio, write
+
+
+def overhead_mode(runs: int, pairs: int, workers: int = 2) -> None:
+    study = parse(STUDY.format(runs=runs), "scale.toml")
+    print(f"paper-smc (90 s) with random plants; {os.cpu_count()} CPUs")
+    sim_s, one_s, ratio, write = per_run(study, pairs)
+    print(f"simulate(), one process: {sim_s * 1e3:6.1f} ms a run (median of {pairs})")
+    print(
+        f"a study's run, same plant: {one_s * 1e3:6.1f} ms (run_one and its pickling "
+        f"{(one_s - write) * 1e3:.1f}, its share of the Parquet writes {write * 1e3:.2f})"
+    )
+    print(f"ratio (median of the pairs): {ratio:.3f}  (target ≤ 1.05)")
+
+    # The fixed cost: `aanexo study`'s steps for `runs` runs on `workers` processes, less the
+    # time the workers spent on the runs themselves (runs × the median run in a worker /
+    # workers; the median, so a worker's first run, which imports what a run needs, counts as
+    # start-up). Taken from the workers' own times, it holds when the two workers do not get
+    # two whole cores (this VM, when the host is busy).
+    with tempfile.TemporaryDirectory() as d:
+        out = Path(d) / "out"
+        t0 = time.perf_counter()
+        study.check()
+        t1 = time.perf_counter()
+        run_study(study, out, workers=workers, check=False)
+        t2 = time.perf_counter()
+        report(out)
+        t3 = time.perf_counter()
+        _, table, _ = load_results(out)
+    task = float(np.median(table["task_time_s"]))
+    wall = t3 - t0
+    busy = runs * task / workers
+    print(
+        f"{runs} runs on {workers} workers: {wall:.2f} s (check {t1 - t0:.2f}, run "
+        f"{t2 - t1:.2f}, report {t3 - t2:.2f}); a run in a worker {task * 1e3:.0f} ms "
+        f"(median; {task / sim_s:.2f}x simulate() alone in one process)"
+    )
+    print(
+        f"fixed cost: {wall:.2f} - {runs} x {task:.3f} / {workers} = {wall - busy:.2f} s, "
+        f"of which starting the workers and the last batches {t2 - t1 - busy:.2f} s "
+        "(target ≤ 1 s)"
+    )
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--runs", type=int, default=1000)
+    ap.add_argument("--runs", type=int, default=None, help="1000; 40 with --overhead")
+    ap.add_argument("--overhead", action="store_true", help="per-run and fixed cost only")
+    ap.add_argument("--pairs", type=int, default=12, help="with --overhead")
     args = ap.parse_args()
+    if args.overhead:
+        overhead_mode(args.runs or 40, args.pairs)
+        return
+    args.runs = args.runs or 1000
     study = parse(STUDY.format(runs=args.runs), "scale.toml")
     study.check()
     print(f"{args.runs} runs of paper-smc, 90 s each, random plants; {os.cpu_count()} CPUs")
