@@ -211,9 +211,8 @@ def _fmt(v) -> str:
 
 
 def sensitivity(study: Study, runs: dict, metrics: list[str]) -> dict[str, dict]:
-    """Spearman's ρ of each metric with each numeric parameter that varies."""
-    from scipy.stats import spearmanr
-
+    """Spearman's ρ of each metric with each numeric parameter that varies (scipy.stats, a
+    second to import, is loaded only then: a study of plants alone has none)."""
     ok = runs["error"] == ""
     out: dict[str, dict] = {}
     for key in study.parameter_keys:
@@ -222,6 +221,8 @@ def sensitivity(study: Study, runs: dict, metrics: list[str]) -> dict[str, dict]
         x = runs[key][ok]
         if x.dtype.kind not in "fiu" or len(np.unique(x)) < 3:
             continue
+        from scipy.stats import spearmanr
+
         row = {}
         for m in metrics:
             y = runs[m][ok].astype(float)
