@@ -228,19 +228,29 @@ def _commit(out: Path, results: list[dict[str, Any]]) -> None:
 # --- execution ---------------------------------------------------------------------------
 
 
-def batches(study: Study, ids: list[int], size: int) -> list[Batch]:
+def batches(study: Study, ids: list[int], workers: int) -> list[Batch]:
+    """``ids`` in batches of :func:`batch_sizes`, in order."""
     keep = set(study.series_ids)
     base_dir = str(study.base_dir)
     tasks = [Task(i, study.overrides(i), i in keep) for i in ids]
-    return [
-        Batch(study.text, study.source, base_dir, tasks[k : k + size])
-        for k in range(0, len(tasks), size)
-    ]
+    out, k = [], 0
+    for size in batch_sizes(len(tasks), workers):
+        out.append(Batch(study.text, study.source, base_dir, tasks[k : k + size]))
+        k += size
+    return out
 
 
-def batch_size(n: int, workers: int) -> int:
-    """About eight batches a worker (the last ones balance the load), at most 20 runs each."""
-    return max(1, min(20, math.ceil(n / (8 * max(1, workers)))))
+def batch_sizes(n: int, workers: int) -> list[int]:
+    """How ``n`` runs go to ``workers``: batches of at most 20 runs (per-batch costs stay small),
+    each at most half a worker's share of the runs left, so the batches shrink to single runs at
+    the end and the workers finish together (guided scheduling; equal batches left a worker idle
+    for up to a whole batch)."""
+    sizes = []
+    while n > 0:
+        size = max(1, min(20, math.ceil(n / (2 * max(1, workers)))))
+        sizes.append(size)
+        n -= size
+    return sizes
 
 
 def run_study(
@@ -265,7 +275,7 @@ def run_study(
     failed = 0
     finished = 0
     if todo:
-        jobs = batches(study, todo, batch_size(len(todo), workers))
+        jobs = batches(study, todo, workers)
         for results in _execute(jobs, workers, dask):
             _commit(out, results)
             finished += len(results)
