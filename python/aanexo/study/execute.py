@@ -301,7 +301,16 @@ def _execute(jobs: list[Batch], workers: int, dask: str | None) -> Iterable[list
         for job in jobs:
             yield run_batch(job)
     else:
+        import multiprocessing
         from concurrent.futures import ProcessPoolExecutor, as_completed
+
+        if multiprocessing.get_start_method() == "fork":
+            # What a run loads, loaded once before the workers fork rather than in each
+            # worker's first run: the simulator, and scipy.signal for its chattering index (a
+            # second to import; the report's scipy.stats comes with it).
+            import scipy.signal  # noqa: F401
+
+            import aanexo.sim  # noqa: F401
 
         with ProcessPoolExecutor(max_workers=workers) as pool:
             futures = [pool.submit(run_batch, job) for job in jobs]
