@@ -234,39 +234,73 @@ def sensitivity(study: Study, runs: dict, metrics: list[str]) -> dict[str, dict]
 
 
 def figures(study: Study, runs: dict, env, fig_dir: Path) -> dict[str, str]:
-    from aanexo.plots import plt, save_figure
+    """Draw the envelopes and the distributions into ``fig_dir``. Where processes fork, the
+    envelopes (the larger figure: half a second) are drawn in a child process while this one
+    draws the distributions."""
+    import multiprocessing
 
-    figs: dict[str, str] = {}
+    import aanexo.plots  # noqa: F401 - matplotlib, loaded once before the fork
+
+    draw = {}
     if env is not None and env.num_rows:
         ev = envelope_over_runs(env)
-        nj = len(ev["joints"])
-        fig, axes = plt.subplots(2, nj, figsize=(3.6 * nj, 5.4), sharex=True, squeeze=False)
-        for j in range(nj):
-            for row, (key, unit, bound) in enumerate((("e", "rad", 0.05), ("tau", "N·m", 5.0))):
-                ax = axes[row][j]
-                low, high = ev[f"{key}_min"][:, j], ev[f"{key}_max"][:, j]
-                ax.fill_between(ev["t"], low, high, alpha=0.4, label="all runs")
-                for b in (-bound, bound):
-                    ax.axhline(b, color="r", lw=0.8, ls="--")
-                ax.set_title(f"{'error' if key == 'e' else 'torque'}, joint {j + 1}", fontsize=9)
-                ax.set_ylabel(unit)
-                ax.grid(alpha=0.3)
-                if row == 1:
-                    ax.set_xlabel("t (s)")
         n = len(runs["run_id"])
-        fig.suptitle(f"{study.name}: min/max over {n} runs (dashed: the paper's bounds)")
-        fig.tight_layout()
-        save_figure(fig, fig_dir / "envelope.png")
-        figs["envelope"] = "figures/envelope.png"
+        title = f"{study.name}: min/max over {n} runs (dashed: the paper's bounds)"
+        draw["envelope"] = lambda path: envelope_figure(ev, title, path)
     ok = runs["error"] == ""
     metrics = [m for m in HEADLINE if m in runs]
     if ok.any() and metrics:
-        fig, axes = plt.subplots(1, len(metrics), figsize=(3.6 * len(metrics), 3.2), squeeze=False)
-        for ax, m in zip(axes[0], metrics, strict=True):
-            ax.hist(runs[m][ok].astype(float), bins=min(40, max(5, int(ok.sum()) // 5)))
-            ax.set_title(m, fontsize=9)
+        values = {m: runs[m][ok].astype(float) for m in metrics}
+        draw["distributions"] = lambda path: distributions_figure(values, path)
+    child = None
+    if len(draw) == 2 and "fork" in multiprocessing.get_all_start_methods():
+        target = draw["envelope"]
+        child = multiprocessing.get_context("fork").Process(
+            target=target, args=(fig_dir / "envelope.png",)
+        )
+        child.start()
+    for name, f in draw.items():
+        if not (child and name == "envelope"):
+            f(fig_dir / f"{name}.png")
+    if child:
+        child.join()
+        if child.exitcode != 0:  # the child failed: draw it here
+            draw["envelope"](fig_dir / "envelope.png")
+    return {name: f"figures/{name}.png" for name in draw}
+
+
+def envelope_figure(ev: dict[str, np.ndarray], title: str, path: Path) -> None:
+    """Per joint, the error and torque envelopes over all runs (:func:`envelope_over_runs`)
+    beside the paper's bounds."""
+    from aanexo.plots import plt, save_figure
+
+    nj = len(ev["joints"])
+    fig, axes = plt.subplots(2, nj, figsize=(3.6 * nj, 5.4), sharex=True, squeeze=False)
+    for j in range(nj):
+        for row, (key, unit, bound) in enumerate((("e", "rad", 0.05), ("tau", "N·m", 5.0))):
+            ax = axes[row][j]
+            low, high = ev[f"{key}_min"][:, j], ev[f"{key}_max"][:, j]
+            ax.fill_between(ev["t"], low, high, alpha=0.4, label="all runs")
+            for b in (-bound, bound):
+                ax.axhline(b, color="r", lw=0.8, ls="--")
+            ax.set_title(f"{'error' if key == 'e' else 'torque'}, joint {j + 1}", fontsize=9)
+            ax.set_ylabel(unit)
             ax.grid(alpha=0.3)
-        fig.tight_layout()
-        save_figure(fig, fig_dir / "distributions.png")
-        figs["distributions"] = "figures/distributions.png"
-    return figs
+            if row == 1:
+                ax.set_xlabel("t (s)")
+    fig.suptitle(title)
+    fig.tight_layout()
+    save_figure(fig, path)
+
+
+def distributions_figure(values: dict[str, np.ndarray], path: Path) -> None:
+    """A histogram per metric over the runs that finished."""
+    from aanexo.plots import plt, save_figure
+
+    fig, axes = plt.subplots(1, len(values), figsize=(3.6 * len(values), 3.2), squeeze=False)
+    for ax, (m, v) in zip(axes[0], values.items(), strict=True):
+        ax.hist(v, bins=min(40, max(5, len(v) // 5)))
+        ax.set_title(m, fontsize=9)
+        ax.grid(alpha=0.3)
+    fig.tight_layout()
+    save_figure(fig, path)
