@@ -11,21 +11,31 @@ Reports the wall time of each, the speed-up over one-by-one, and the overhead pe
 (simulation, metrics, envelope) — so the overhead is everything else: starting the workers,
 scheduling, serialising, writing the Parquet results.
 
-``--overhead`` measures instead, in one process, what a study costs per run beside a plain
-``simulate()`` of the same scenario (same plant draw; pairs taken in alternating order, median),
-and the study's fixed cost: the wall of ``aanexo study``'s three steps (check, run, report) for
-``--runs`` runs on two workers, less the runs' share (runs × a study's run / workers).
+``--overhead`` measures instead the issue's two costs of a study:
+
+- per run: a plain ``simulate()`` of a run's scenario beside everything a study does for that run
+  (``run_one``: the scenario with its plant, ``simulate``, the criteria, the row, the envelope;
+  its result pickled and unpickled, as it crosses from a worker; its share of a 20-run batch's
+  Parquet writes), in one process, in pairs on the same plant taken in alternating order; the
+  median of the pairs' ratios;
+- fixed: ``aanexo study``'s steps (check, run, report) in a fresh process for ``--runs`` runs of
+  one simulated second on two workers, less the runs themselves (runs × the median run in a
+  worker / workers): checking, starting the workers (what they load), the last batches, the
+  report. Best of ``--repeats``.
 
 Run: ``python benchmarks/study_scale.py [--runs 1000]`` or
-``python benchmarks/study_scale.py --overhead [--runs 40] [--pairs 12]``. Results go in
-benchmarks/RESULTS.md.
+``python benchmarks/study_scale.py --overhead [--runs 40] [--pairs 12] [--repeats 3]``.
+Results go in benchmarks/RESULTS.md.
 """
 
 from __future__ import annotations
 
 import argparse
+import json
 import os
 import pickle
+import subprocess
+import sys
 import tempfile
 import time
 from pathlib import Path
@@ -33,7 +43,7 @@ from pathlib import Path
 import numpy as np
 
 from aanexo.sim import simulate
-from aanexo.study import parse, report, run_study
+from aanexo.study import parse, run_study
 from aanexo.study.cluster import local_cluster
 from aanexo.study.execute import Task, _commit, run_one
 from aanexo.study.report import load_results
@@ -47,6 +57,10 @@ seed = 1
 
 [plant]
 rho = 0.2
+"""
+SHORT = """
+[study.set]
+"scenario.duration" = 1.0
 """
 
 
@@ -101,7 +115,42 @@ def per_run(study, pairs: int) -> tuple[float, float, float, float]:
     return sim_s, one_s, ratio, write
 
 
-def overhead_mode(runs: int, pairs: int, workers: int = 2) -> None:
+#: ``aanexo study``'s steps (``aanexo.commands.study``) in a fresh process, timed.
+PHASES = """
+import json, sys, time
+t0 = time.perf_counter()
+from aanexo.study import parse, report, run_study
+t1 = time.perf_counter()
+s = parse(sys.argv[1], "scale.toml")
+s.check()
+t2 = time.perf_counter()
+run_study(s, sys.argv[2], workers=int(sys.argv[3]), check=False)
+t3 = time.perf_counter()
+report(sys.argv[2])
+t4 = time.perf_counter()
+print(json.dumps({"import": t1 - t0, "check": t2 - t1, "run": t3 - t2, "report": t4 - t3}))
+"""
+
+
+def fixed_cost(runs: int, workers: int) -> dict[str, float]:
+    """``aanexo study`` of ``runs`` one-second runs in a fresh process: its steps' times, the
+    median run in a worker, and the start-up: the run step less ``runs`` × that median /
+    ``workers`` (the median, so a worker's first run, which loads what a run needs, counts as
+    start-up). Short runs, so what is left is what a study costs whatever its runs: the host
+    slowing the workers (this VM's, at times, by 2x) barely shows in it."""
+    with tempfile.TemporaryDirectory() as d:
+        out = Path(d) / "out"
+        text = STUDY.format(runs=runs) + SHORT
+        cmd = [sys.executable, "-c", PHASES, text, str(out), str(workers)]
+        t = json.loads(subprocess.run(cmd, check=True, capture_output=True, text=True).stdout)
+        _, table, _ = load_results(out)
+    t["task"] = float(np.median(table["task_time_s"]))
+    t["start"] = t["run"] - runs * t["task"] / workers
+    t["fixed"] = t["check"] + t["start"] + t["report"]
+    return t
+
+
+def overhead_mode(runs: int, pairs: int, repeats: int, workers: int = 2) -> None:
     study = parse(STUDY.format(runs=runs), "scale.toml")
     print(f"paper-smc (90 s) with random plants; {os.cpu_count()} CPUs")
     sim_s, one_s, ratio, write = per_run(study, pairs)
@@ -111,34 +160,15 @@ def overhead_mode(runs: int, pairs: int, workers: int = 2) -> None:
         f"{(one_s - write) * 1e3:.1f}, its share of the Parquet writes {write * 1e3:.2f})"
     )
     print(f"ratio (median of the pairs): {ratio:.3f}  (target ≤ 1.05)")
-
-    # The fixed cost: `aanexo study`'s steps for `runs` runs on `workers` processes, less the
-    # time the workers spent on the runs themselves (runs × the median run in a worker /
-    # workers; the median, so a worker's first run, which imports what a run needs, counts as
-    # start-up). Taken from the workers' own times, it holds when the two workers do not get
-    # two whole cores (this VM, when the host is busy).
-    with tempfile.TemporaryDirectory() as d:
-        out = Path(d) / "out"
-        t0 = time.perf_counter()
-        study.check()
-        t1 = time.perf_counter()
-        run_study(study, out, workers=workers, check=False)
-        t2 = time.perf_counter()
-        report(out)
-        t3 = time.perf_counter()
-        _, table, _ = load_results(out)
-    task = float(np.median(table["task_time_s"]))
-    wall = t3 - t0
-    busy = runs * task / workers
+    t = min((fixed_cost(runs, workers) for _ in range(repeats)), key=lambda t: t["fixed"])
     print(
-        f"{runs} runs on {workers} workers: {wall:.2f} s (check {t1 - t0:.2f}, run "
-        f"{t2 - t1:.2f}, report {t3 - t2:.2f}); a run in a worker {task * 1e3:.0f} ms "
-        f"(median; {task / sim_s:.2f}x simulate() alone in one process)"
+        f"aanexo study of {runs} 1-s runs on {workers} workers, fresh process (best of "
+        f"{repeats}): import {t['import']:.2f} s, check {t['check']:.2f}, run {t['run']:.2f} "
+        f"(a run {t['task'] * 1e3:.1f} ms), report {t['report']:.2f}"
     )
     print(
-        f"fixed cost: {wall:.2f} - {runs} x {task:.3f} / {workers} = {wall - busy:.2f} s, "
-        f"of which starting the workers and the last batches {t2 - t1 - busy:.2f} s "
-        "(target ≤ 1 s)"
+        f"fixed cost: check {t['check']:.2f} + start-up {t['start']:.2f} + report "
+        f"{t['report']:.2f} = {t['fixed']:.2f} s  (target ≤ 1 s)"
     )
 
 
@@ -147,9 +177,10 @@ def main() -> None:
     ap.add_argument("--runs", type=int, default=None, help="1000; 40 with --overhead")
     ap.add_argument("--overhead", action="store_true", help="per-run and fixed cost only")
     ap.add_argument("--pairs", type=int, default=12, help="with --overhead")
+    ap.add_argument("--repeats", type=int, default=3, help="with --overhead: studies, best of")
     args = ap.parse_args()
     if args.overhead:
-        overhead_mode(args.runs or 40, args.pairs)
+        overhead_mode(args.runs or 40, args.pairs, args.repeats)
         return
     args.runs = args.runs or 1000
     study = parse(STUDY.format(runs=args.runs), "scale.toml")
