@@ -252,20 +252,19 @@ def figures(study: Study, runs: dict, env, fig_dir: Path) -> dict[str, str]:
     if ok.any() and metrics:
         values = {m: runs[m][ok].astype(float) for m in metrics}
         draw["distributions"] = lambda path: distributions_figure(values, path)
+    path = {name: fig_dir / f"{name}.png" for name in draw}
     child = None
     if len(draw) == 2 and "fork" in multiprocessing.get_all_start_methods():
-        target = draw["envelope"]
-        child = multiprocessing.get_context("fork").Process(
-            target=target, args=(fig_dir / "envelope.png",)
-        )
+        ctx = multiprocessing.get_context("fork")
+        child = ctx.Process(target=draw["envelope"], args=(path["envelope"],))
         child.start()
     for name, f in draw.items():
         if not (child and name == "envelope"):
-            f(fig_dir / f"{name}.png")
+            f(path[name])
     if child:
         child.join()
-        if child.exitcode != 0:  # the child failed: draw it here
-            draw["envelope"](fig_dir / "envelope.png")
+        if child.exitcode != 0:  # the child failed: draw it here (and see why)
+            draw["envelope"](path["envelope"])
     return {name: f"figures/{name}.png" for name in draw}
 
 
