@@ -19,7 +19,7 @@ from aanexo.cli import main
 from aanexo.model import Model
 from aanexo.report.experiments import clopper_pearson
 from aanexo.study import StudyError, parse, report, run_study
-from aanexo.study.execute import Task, done_ids, run_one
+from aanexo.study.execute import Task, batch_sizes, done_ids, run_one
 from aanexo.study.report import load_results, wilson
 
 SHORT = '{ "scenario.duration" = 2.0 }'
@@ -260,6 +260,13 @@ def test_a_study_killed_half_way_and_resumed_has_every_run_exactly_once(tmp_path
     other.write_text(STUDY.replace("seed = 7", "seed = 8"))
     with pytest.raises(StudyError, match="another study"):
         run_study(study(other.read_text(), tmp_path), out, resume=True)
+
+
+def test_batches_shrink_to_single_runs_so_the_workers_finish_together():
+    for n, workers in ((1, 2), (6, 2), (30, 2), (1000, 2), (1000, 64)):
+        sizes = batch_sizes(n, workers)
+        assert sum(sizes) == n and max(sizes) <= 20 and sizes[-1] == 1
+        assert sizes == sorted(sizes, reverse=True)
 
 
 def test_local_and_dask_give_identical_results(tmp_path):
