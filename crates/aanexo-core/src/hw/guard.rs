@@ -13,8 +13,8 @@
 //!   faster than the stop allows: the larger of the lowering speed and the joint's speed at the
 //!   stop's start decelerating at [`STOP_DECEL`], with a margin of [`STOP_SPEED_MARGIN`] × that
 //!   plus [`STOP_SPEED_SLACK`]. A torque that resists the motion passes: a limb falling, or
-//!   moved by the person, is held, not dropped (the supervisor's following-error check makes a
-//!   limb that cannot be held category 0).
+//!   moved by the person, is held, not dropped (the supervisor's following-error check lowers
+//!   a limb that sags, and makes one that is held or jammed category 0).
 //!
 //! Shutdown (0x80), brake lock (0x78), reads (0x92, 0x9A, 0x9C, 0xB5) and the comm-loss setting
 //! (0xB3) always pass.

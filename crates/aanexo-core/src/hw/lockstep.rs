@@ -519,4 +519,54 @@ mod tests {
         let stop = col(&rows, width, 3).iter().position(|&s| s == 2.0).unwrap();
         assert!(t[stop] < 0.2, "{}", t[stop]);
     }
+
+    #[test]
+    fn an_encoder_that_jumps_away_from_rest_is_no_sag_to_chase() {
+        use crate::hw::rmd::{self, Reply};
+        // At 4 s, the elbow rising through 54°, its encoder jumps 20° away from the rest pose
+        // (both angles: one sensor; motor 4 turns against the joint in this rig). The velocity
+        // estimate spikes past the limit: a velocity-limit stop, whose reference starts at that
+        // speed and runs on upward. The arm lags it; that is no sag to be driven after.
+        let (mut rt, mut sim) = rig(2.0);
+        assert!(arm(&mut rt, &mut sim).is_empty());
+        let jump = |t: f64, f: Frame| -> Frame {
+            if t < 4.0 || f.id != 0x244 {
+                return f;
+            }
+            match rmd::decode(&f) {
+                Some((id, Reply::MultiTurnAngle(a))) => {
+                    rmd::encode_reply(f.bus, id, &Reply::MultiTurnAngle(a - 2000))
+                }
+                Some((id, Reply::Feedback(c, mut fb))) => {
+                    fb.angle -= 20;
+                    rmd::encode_reply(f.bus, id, &Reply::Feedback(c, fb))
+                }
+                _ => f,
+            }
+        };
+        let (mut fastest, mut highest) = (0.0f64, 0.0f64);
+        let mut rx: Vec<Frame> = Vec::new();
+        for k in 0..2500 {
+            let t = k as f64 / 250.0;
+            let tx = rt.tick(t, &rx, &[], &[], false).to_vec();
+            rx.clear();
+            for f in &tx {
+                rx.extend(sim.handle(t + 3e-4, f).map(|r| jump(t, r)));
+            }
+            let (q, qd) = sim.state();
+            if t >= 4.0 {
+                fastest = fastest.max(qd[3].abs());
+                highest = highest.max(q[3]);
+            }
+            if rt.state() == State::Off {
+                break;
+            }
+        }
+        let (v, q) = (fastest.to_degrees(), highest.to_degrees());
+        assert!(
+            v < 120.0 && q < 70.0,
+            "{:?}: the elbow driven to {q:.0}° at {v:.0} °/s",
+            rt.cause()
+        );
+    }
 }

@@ -823,7 +823,11 @@ impl Supervisor {
             // Beyond the bound toward the rest pose is a sag: lowered (category 1), not dropped.
             if stopping {
                 let off = (o.q[j] - self.r[j]).abs() > self.cfg.max_following_error;
-                if off && !self.sagging(j, o, self.r[j]) {
+                // While the stop's reference still moves away from the rest pose (it started
+                // at the joint's estimated velocity), a joint behind it is not sagging: a jumped
+                // encoder or a joint that does not follow, not an arm to be driven after it.
+                let receding = self.rd[j] * (self.rest[j] - self.r[j]) < 0.0;
+                if off && (receding || !self.sagging(j, o, self.r[j])) {
                     return Some(Cause::StopNotFollowing(j));
                 }
             } else if (o.q[j] - o.q_des[j]).abs() > self.cfg.max_following_error
@@ -928,6 +932,12 @@ impl Supervisor {
             let goal = d.signum() * v_max.min((2.0 * STOP_DECEL * d.abs()).sqrt());
             self.rd[j] += (goal - self.rd[j]).clamp(-dv, dv);
             self.r[j] += self.rd[j] * dt;
+            // Never beyond the joint's range, whatever speed the stop began at.
+            let (lo, hi) = (self.limits[j].lower, self.limits[j].upper);
+            if self.r[j] < lo || self.r[j] > hi {
+                self.r[j] = self.r[j].clamp(lo, hi);
+                self.rd[j] = 0.0;
+            }
         }
         arrived
     }
@@ -1635,5 +1645,59 @@ mod tests {
         assert!(p[2].contains("over-temperature"));
         assert!(p[3].contains("-90.00°"));
         assert!(start_problems(&motors[..1], &[lim; 4], &probes[..1]).is_empty());
+    }
+
+    #[test]
+    fn the_stop_reference_stays_within_the_joint_range() {
+        // A velocity-limit stop at 1.8 rad and 3 rad/s toward the upper limit (2.0): braking at
+        // 5 rad/s² would carry the reference to 2.7 rad. It stops at the limit instead.
+        let mut s = sup();
+        s.enabled();
+        let mut o = obs();
+        o.q = [1.8, 0.5];
+        o.qd = [3.0, 0.0];
+        step(&mut s, 0.0, &o);
+        assert_eq!(s.cause(), Cause::VelocityLimit(0));
+        let mut top: f64 = 0.0;
+        for k in 1..200 {
+            o.q[0] = s.stop_reference()[0].min(1.85); // the joint follows it, short of the limit
+            o.qd = [0.0; 2];
+            step(&mut s, k as f64 * DT, &o);
+            top = top.max(s.stop_reference()[0]);
+        }
+        assert!(top <= lim().upper, "the reference reached {top}");
+    }
+
+    #[test]
+    fn a_joint_that_lags_a_stop_reference_running_away_from_rest_is_not_sagging() {
+        // A velocity-limit stop at 1.0 rad with the joint's estimate at 2 rad/s away from the
+        // rest pose (0): the stop's reference starts at that speed and runs on, 0.4 rad beyond.
+        // The joint stays where it is (an encoder that jumped, a joint that does not follow): it
+        // lags the reference on the far side from rest. It is not following, not sagging.
+        let mut s = sup();
+        s.enabled();
+        let mut o = obs();
+        o.q = [1.0, 0.5];
+        step(&mut s, 0.0, &o);
+        o.qd = [2.0, 0.0];
+        step(&mut s, DT, &o);
+        assert_eq!(
+            (s.state(), s.cause()),
+            (State::Stopping, Cause::VelocityLimit(0))
+        );
+        o.qd = [0.0, 0.0];
+        let mut k = 2;
+        let mut pushed: f64 = 0.0;
+        while s.state() == State::Stopping && k < 100 {
+            let (out, _) = step(&mut s, k as f64 * DT, &o);
+            pushed = pushed.max(out[0]);
+            k += 1;
+        }
+        assert_eq!(
+            s.cause(),
+            Cause::StopNotFollowing(0),
+            "after {k} ticks: the stop's reference at {:.2} rad, the joint at 1.0, pushed away from rest with up to {pushed:.1} N·m",
+            s.stop_reference()[0]
+        );
     }
 }
