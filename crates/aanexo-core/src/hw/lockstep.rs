@@ -521,6 +521,40 @@ mod tests {
     }
 
     #[test]
+    fn a_motor_that_makes_no_torque_is_no_sag_but_a_fault() {
+        // From 4 s the elbow motor answers every request but makes no torque (a protection
+        // state, a failed driver): its replies say 0 A. The forearm falls toward rest, the way a
+        // heavy arm sags, but nothing resists it: a following error, category 0, not a stop
+        // that goes on lowering with a motor that is not there.
+        let (mut rt, mut sim) = rig(2.0);
+        assert!(arm(&mut rt, &mut sim).is_empty());
+        let mut rx: Vec<Frame> = Vec::new();
+        for k in 0..2500 {
+            let t = k as f64 / 250.0;
+            let tx = rt.tick(t, &rx, &[], &[], false).to_vec();
+            rx.clear();
+            for f in &tx {
+                let dead = t >= 4.0 && f.id == 0x144 && f.data[0] == crate::hw::rmd::CMD_TORQUE;
+                let f = if dead {
+                    crate::hw::rmd::torque_request(f.bus, 4, 0)
+                } else {
+                    *f
+                };
+                rx.extend(sim.handle(t + 3e-4, &f));
+            }
+            if rt.state() == State::Off {
+                break;
+            }
+        }
+        assert_eq!(
+            rt.cause(),
+            Cause::FollowingError(3),
+            "{}",
+            rt.cause().describe()
+        );
+    }
+
+    #[test]
     fn an_encoder_that_jumps_away_from_rest_is_no_sag_to_chase() {
         use crate::hw::rmd::{self, Reply};
         // At 4 s, the elbow rising through 54°, its encoder jumps 20° away from the rest pose

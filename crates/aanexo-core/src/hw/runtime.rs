@@ -145,6 +145,8 @@ pub struct Runtime {
     fresh: Vec<Option<f64>>,
     coarse_deg: Vec<f64>,
     iq_meas: Vec<i16>,
+    /// Per joint: the torque its motor's last reply says it makes (its current, N·m).
+    tau_meas: Vec<f64>,
     errors: Vec<u16>,
     pending_since: Vec<f64>,
     silent: Vec<f64>,
@@ -271,6 +273,7 @@ impl Runtime {
             fresh: vec![None; n],
             coarse_deg: vec![f64::NAN; n],
             iq_meas: vec![0; n],
+            tau_meas: vec![0.0; n],
             errors: vec![0; n],
             pending_since: vec![f64::NAN; n],
             silent: vec![0.0; n],
@@ -692,6 +695,10 @@ impl Runtime {
         if t >= self.lead_in_s {
             self.sup.enabled();
         }
+        for (m, mc) in self.cfg.motors.iter().enumerate() {
+            self.tau_meas[mc.joint] =
+                mc.direction * rmd::torque_for_current(self.iq_meas[m], mc.kt);
+        }
         let obs = Observation {
             t,
             q: &self.q,
@@ -699,6 +706,7 @@ impl Runtime {
             q_des: &out.q_des,
             tau: &self.tau_ctrl,
             gravity: &self.g,
+            tau_meas: &self.tau_meas,
             silent_s: &self.silent,
             errors: &self.errors,
             late,

@@ -561,6 +561,9 @@ pub struct Observation<'a> {
     /// The controller model's gravity torque `g(q)` at the measured pose (the controlled
     /// stop's compensation, and which way a joint sags).
     pub gravity: &'a [f64],
+    /// The torque each joint's motor reports it makes (its last reply's current, N·m): a sag
+    /// is a load overpowering a motor that pushes back, not a motor that makes no torque.
+    pub tau_meas: &'a [f64],
     /// Per motor: how long its oldest unanswered request has waited (s; 0 if none).
     pub silent_s: &'a [f64],
     /// Per motor: the latest errorState bits.
@@ -850,13 +853,16 @@ impl Supervisor {
 
     /// Whether joint `j`'s deviation from its reference `r` is a sag: it lies between `r` and
     /// the rest pose, or it went the way the model's gravity pulls it on a joint that carries
-    /// weight ([`SAG_GRAVITY_SHARE`]). A joint held or jammed (the reference leaves it toward
-    /// rest), pushed up, or driven away from the rest pose against gravity is not sagging.
+    /// weight ([`SAG_GRAVITY_SHARE`]), and its motor reports a torque pushing it back toward
+    /// `r`. A joint held or jammed (the reference leaves it toward rest), pushed up, driven away
+    /// from the rest pose against gravity, or whose motor makes no torque (switched off, or
+    /// failed) is not sagging.
     fn sagging(&self, j: usize, o: &Observation, r: f64) -> bool {
         let (q, rest, g) = (o.q[j], self.rest[j], o.gravity[j]);
         let toward_rest = (q - r) * (rest - r) > 0.0 && (q - rest) * (r - rest) >= 0.0;
         let weighted = g.abs() > SAG_GRAVITY_SHARE * self.tau_limit[j];
-        toward_rest || (weighted && (q - r) * g < 0.0)
+        let resisted = o.tau_meas[j] * (r - q) > 0.0;
+        resisted && (toward_rest || (weighted && (q - r) * g < 0.0))
     }
 
     /// The category-1 condition of this tick, if any.
@@ -1105,6 +1111,7 @@ mod tests {
             q_des: &o.q,
             tau: &o.tau,
             gravity: &g,
+            tau_meas: &o.tau,
             silent_s: &o.silent,
             errors: &o.errors,
             late: o.late,
@@ -1327,18 +1334,22 @@ mod tests {
     }
 
     /// One tracking tick of joint 0 at `q` against `q_des` (joint 1 on its reference), the
-    /// model's gravity `g` on joint 0; the cause and state after it.
-    fn track(q: f64, q_des: f64, g: f64) -> (Cause, State) {
+    /// model's gravity `g` on joint 0, its motor making `made` N·m toward `q_des`; the cause
+    /// and state after it.
+    fn track_making(q: f64, q_des: f64, g: f64, made: f64) -> (Cause, State) {
         let mut s = sup();
         s.enabled();
         let (q, q_des, z) = ([q, 0.5], [q_des, 0.5], [0.0; 2]);
+        let tau = [2.0 * (q_des[0] - q[0]).signum(), 0.6];
+        let meas = [made * (q_des[0] - q[0]).signum(), 0.6];
         let ob = Observation {
             t: 0.0,
             q: &q,
             qd: &z,
             q_des: &q_des,
-            tau: &[0.5, 0.6],
+            tau: &tau,
             gravity: &[g, 0.0],
+            tau_meas: &meas,
             silent_s: &z,
             errors: &[0; 2],
             late: false,
@@ -1347,6 +1358,10 @@ mod tests {
         };
         let st = s.step(&ob, &mut [0.0; 2]);
         (s.cause(), st)
+    }
+
+    fn track(q: f64, q_des: f64, g: f64) -> (Cause, State) {
+        track_making(q, q_des, g, 2.0)
     }
 
     #[test]
@@ -1370,6 +1385,14 @@ mod tests {
         // Above the reference, away from rest (pushed up, or driven away): category 0.
         assert_eq!(track(0.9, 0.5, 0.0), (Cause::FollowingError(0), State::Off));
         assert_eq!(track(0.9, 0.5, -2.0), (Cause::Sagging(0), State::Stopping));
+        // A motor that makes no torque (switched itself off, failed) or pushes the wrong way
+        // is no load overpowering it: category 0.
+        for made in [0.0, -2.0] {
+            assert_eq!(
+                track_making(0.5, 0.9, 2.0, made),
+                (Cause::FollowingError(0), State::Off)
+            );
+        }
         assert_eq!(Cause::Sagging(1).category(), 1);
     }
 
