@@ -76,6 +76,10 @@ impl JointDynamics {
     /// The friction torque at joint velocity `qd`: `fv·q̇ + fc·tanh(q̇/ε)`.
     #[inline]
     pub fn friction(&self, qd: f64) -> f64 {
+        if self.coulomb == 0.0 {
+            // No Coulomb term: skip the tanh (about 15 ns, up to 24 calls a simulated tick).
+            return self.viscous * qd;
+        }
         self.viscous * qd + self.coulomb * (qd / COULOMB_EPSILON).tanh()
     }
 
