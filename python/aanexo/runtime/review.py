@@ -175,7 +175,10 @@ def timing(rec: Recorded) -> dict:
         "compute_us": percentiles(tk["compute_us"]),
     }
     out["ticks"] = int(len(tk["t"]))
-    out["misses"] = int(tk["miss"].sum())
+    # Missed deadlines: ticks that overran, and the ticks an overrun swallowed (gaps in the
+    # schedule's times), as the session's summary counts them.
+    gaps = np.round(np.diff(tk["t"]) / (nominal * 1e-6)).astype(int) - 1
+    out["misses"] = int(tk["miss"].sum() + gaps[gaps > 0].sum())
     out["late_replies"] = int(tk["late_replies"].sum())
     return out
 
