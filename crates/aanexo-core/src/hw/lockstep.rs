@@ -520,6 +520,31 @@ mod tests {
         assert!(t[stop] < 0.2, "{}", t[stop]);
     }
 
+    /// Up to 10 s at 250 Hz until the runtime is off: each request answered by
+    /// `exchange(t, frame, sim)` (the motors with a fault on the bus or in a motor), then
+    /// `watch(t, sim)`.
+    fn drive(
+        rt: &mut Runtime,
+        sim: &mut SimMotors,
+        mut exchange: impl FnMut(f64, &Frame, &mut SimMotors) -> Option<Frame>,
+        mut watch: impl FnMut(f64, &SimMotors),
+    ) {
+        assert!(arm(rt, sim).is_empty());
+        let mut rx: Vec<Frame> = Vec::new();
+        for k in 0..2500 {
+            let t = k as f64 / 250.0;
+            let tx = rt.tick(t, &rx, &[], &[], false).to_vec();
+            rx.clear();
+            for f in &tx {
+                rx.extend(exchange(t, f, sim));
+            }
+            watch(t, sim);
+            if rt.state() == State::Off {
+                break;
+            }
+        }
+    }
+
     #[test]
     fn a_motor_that_makes_no_torque_is_no_sag_but_a_fault() {
         // From 4 s the elbow motor answers every request but makes no torque (a protection
@@ -527,25 +552,16 @@ mod tests {
         // heavy arm sags, but nothing resists it: a following error, category 0, not a stop
         // that goes on lowering with a motor that is not there.
         let (mut rt, mut sim) = rig(2.0);
-        assert!(arm(&mut rt, &mut sim).is_empty());
-        let mut rx: Vec<Frame> = Vec::new();
-        for k in 0..2500 {
-            let t = k as f64 / 250.0;
-            let tx = rt.tick(t, &rx, &[], &[], false).to_vec();
-            rx.clear();
-            for f in &tx {
-                let dead = t >= 4.0 && f.id == 0x144 && f.data[0] == crate::hw::rmd::CMD_TORQUE;
-                let f = if dead {
-                    crate::hw::rmd::torque_request(f.bus, 4, 0)
-                } else {
-                    *f
-                };
-                rx.extend(sim.handle(t + 3e-4, &f));
-            }
-            if rt.state() == State::Off {
-                break;
-            }
-        }
+        let dead = |t: f64, f: &Frame, sim: &mut SimMotors| {
+            let torque = t >= 4.0 && f.id == 0x144 && f.data[0] == crate::hw::rmd::CMD_TORQUE;
+            let f = if torque {
+                crate::hw::rmd::torque_request(f.bus, 4, 0)
+            } else {
+                *f
+            };
+            sim.handle(t + 3e-4, &f)
+        };
+        drive(&mut rt, &mut sim, dead, |_, _| {});
         assert_eq!(
             rt.cause(),
             Cause::FollowingError(3),
@@ -562,7 +578,6 @@ mod tests {
         // estimate spikes past the limit: a velocity-limit stop, whose reference starts at that
         // speed and runs on upward. The arm lags it; that is no sag to be driven after.
         let (mut rt, mut sim) = rig(2.0);
-        assert!(arm(&mut rt, &mut sim).is_empty());
         let jump = |t: f64, f: Frame| -> Frame {
             if t < 4.0 || f.id != 0x244 {
                 return f;
@@ -579,23 +594,15 @@ mod tests {
             }
         };
         let (mut fastest, mut highest) = (0.0f64, 0.0f64);
-        let mut rx: Vec<Frame> = Vec::new();
-        for k in 0..2500 {
-            let t = k as f64 / 250.0;
-            let tx = rt.tick(t, &rx, &[], &[], false).to_vec();
-            rx.clear();
-            for f in &tx {
-                rx.extend(sim.handle(t + 3e-4, f).map(|r| jump(t, r)));
-            }
+        let exchange =
+            |t: f64, f: &Frame, sim: &mut SimMotors| sim.handle(t + 3e-4, f).map(|r| jump(t, r));
+        drive(&mut rt, &mut sim, exchange, |t, sim| {
             let (q, qd) = sim.state();
             if t >= 4.0 {
                 fastest = fastest.max(qd[3].abs());
                 highest = highest.max(q[3]);
             }
-            if rt.state() == State::Off {
-                break;
-            }
-        }
+        });
         let (v, q) = (fastest.to_degrees(), highest.to_degrees());
         assert!(
             v < 120.0 && q < 70.0,
