@@ -134,7 +134,6 @@ def test_a_live_session_logs_every_sample_and_alpha_lambda_recompute_from_the_lo
     alpha = np.array([np.nan if r["alpha"] is None else r["alpha"] for r in ticks])
     lam = np.array([r["lambda"] for r in ticks])
     assist = np.array([r["assist"] for r in ticks])
-    quality = np.array([r["emg_quality"] for r in ticks])
     # alpha offline from the logged samples and stamps, with the scenario's pipeline.
     e = sc.raw["emg"]
     pipe = MuscleEffort(
@@ -155,8 +154,8 @@ def test_a_live_session_logs_every_sample_and_alpha_lambda_recompute_from_the_lo
     assert np.allclose(lam[used], np.ravel(lam_off), atol=1e-12, rtol=0)
     # The dropped stretch is flagged (a gap in the stamps) once, with full assistance. Its
     # session time says where the outlet's clock (which started first) stands.
-    gap = (quality & _core.EMG_GAP) != 0
-    assert gap.sum() == 1 and lam[gap][0] == 15
+    gap = _one_gap_flag(log)
+    assert (lam[gap] == 15).all() and s.emg.inlet.sample_clock.gaps == 1
     shift = t[gap][0] - 2.2  # the first sample after the gap was the outlet's 2.2 s
     # The paused outlet: full assistance within stale_s of its last sample, then back.
     stop = 3.5 + shift
@@ -347,12 +346,26 @@ def test_a_short_gap_in_a_live_session_gives_full_assistance(tmp_path):
         s = Session(p, motors="sim", emg=f"lsl:{out.name}", log=tmp_path / "s.mcap", status=None)
         summary = s.run()
     assert summary.exit_status == 0 and s.emg.inlet.sample_clock.lost == 40
-    ticks = read_log(tmp_path / "s.mcap")["topics"]["/tick"]
-    quality = np.array([r["emg_quality"] for r in ticks])
+    log = read_log(tmp_path / "s.mcap")
+    ticks = log["topics"]["/tick"]
     lam = np.array([r["lambda"] for r in ticks])
     assist = np.array([r["assist"] for r in ticks])
-    gap = (quality & _core.EMG_GAP) != 0
-    assert gap.sum() == 1 and lam[gap][0] == 15 and assist[gap][0] & _core.ASSIST_EMG_FAULT
+    gap = _one_gap_flag(log)
+    assert (lam[gap] == 15).all() and (assist[gap] & _core.ASSIST_EMG_FAULT).all()
+
+
+def _one_gap_flag(log) -> np.ndarray:
+    """The ticks a session log flags with a GAP, checked to be one lost stretch: the tick the
+    first sample after it came in, and the ticks right after that got no samples (the latest
+    sample is still the flagged one; a loaded machine makes them)."""
+    ticks = log["topics"]["/tick"]
+    t = np.array([r["t"] for r in ticks])
+    quality = np.array([r["emg_quality"] for r in ticks])
+    with_samples = np.searchsorted(t, [m["t"] for m in log["topics"]["/emg"]])
+    flagged = np.flatnonzero((quality & _core.EMG_GAP) != 0)
+    assert len(flagged) >= 1 and (np.diff(flagged) == 1).all(), t[flagged]
+    assert flagged[0] in with_samples and not np.isin(flagged[1:], with_samples).any()
+    return flagged
 
 
 def test_the_sample_clock_finds_lost_samples_beyond_the_jitter_and_none_in_clean_streams():
