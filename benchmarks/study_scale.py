@@ -120,11 +120,12 @@ PHASES = """
 import json, sys, time
 t0 = time.perf_counter()
 from aanexo.study import parse, report, run_study
+from aanexo.study.report import preload
 t1 = time.perf_counter()
 s = parse(sys.argv[1], "scale.toml")
 s.check()
 t2 = time.perf_counter()
-run_study(s, sys.argv[2], workers=int(sys.argv[3]), check=False)
+run_study(s, sys.argv[2], workers=int(sys.argv[3]), check=False, meanwhile=preload)
 t3 = time.perf_counter()
 report(sys.argv[2])
 t4 = time.perf_counter()

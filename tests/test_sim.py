@@ -12,7 +12,7 @@ import numpy as np
 import pytest
 from scipy.integrate import solve_ivp
 
-from aanexo import assemble, sim
+from aanexo import _core, assemble, sim
 from aanexo.scenario import MULTI_JOINT_SCENARIOS, PAPER_SCENARIOS, Scenario, ScenarioError
 from aanexo.trajectory import Trajectory
 
@@ -23,6 +23,32 @@ def paper_runs():
         name: sim.simulate(name)
         for name in ("paper-smc", "paper-aan-s1", "paper-aan-s2", "paper-aan-s3", "paper-aan-s4")
     }
+
+
+@pytest.mark.parametrize(
+    ("fc", "fs", "n"), [(10.0, 1000.0, 5000), (10.0, 250.0, 30), (40.0, 2000.0, 777)]
+)
+def test_the_chattering_filter_is_scipys_zero_phase_butterworth(fc, fs, n):
+    from scipy import signal as sps
+
+    rng = np.random.default_rng(4)
+    tau = np.cumsum(rng.standard_normal((n, 3)), axis=0) + 5 * rng.standard_normal((n, 3))
+    ref = sps.sosfiltfilt(sps.butter(2, fc, "lowpass", fs=fs, output="sos"), tau, axis=0)
+    got = _core.lowpass_zero_phase(tau, fc, fs)
+    np.testing.assert_allclose(got, ref, rtol=0, atol=1e-12 * np.abs(tau).max())
+    # The index: what is left above sim.CHATTER_HZ, by the same filter.
+    low = sps.sosfiltfilt(
+        sps.butter(2, sim.CHATTER_HZ, "lowpass", fs=fs, output="sos"), tau, axis=0
+    )
+    chatter = np.sqrt(((tau - low) ** 2).mean(axis=0))
+    np.testing.assert_allclose(sim.chattering_index(tau, fs), chatter, rtol=1e-12)
+
+
+def test_the_chattering_filter_refuses_what_it_cannot_filter():
+    with pytest.raises(ValueError, match="between 0 and half the rate"):
+        _core.lowpass_zero_phase(np.ones((100, 1)), 600.0, 1000.0)
+    with pytest.raises(ValueError, match="need more than the 9"):
+        _core.lowpass_zero_phase(np.ones((9, 2)), 10.0, 1000.0)
 
 
 def test_paper_trajectory_from_python():

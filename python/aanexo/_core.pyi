@@ -46,6 +46,7 @@ __all__ = [
     "Trajectory",
     "__version__",
     "lockstep_run",
+    "lowpass_zero_phase",
     "rig_defaults",
     "rmd_decode",
     "rmd_error_names",
@@ -166,6 +167,10 @@ class FuzzySystem:
 
 #: ``(filtered, rms, beta, alpha, calibrating, quality)``, one value per sample each.
 _EffortArrays: TypeAlias = tuple[_F64, _F64, _F64, _F64, NDArray[np.bool_], NDArray[np.uint32]]
+
+def lowpass_zero_phase(x: NDArray[np.float64], cutoff_hz: float, fs: float) -> NDArray[np.float64]:
+    """Each column of ``x`` (samples × channels) through the 2nd-order Butterworth low-pass at
+    ``cutoff_hz``, forward and backward (zero phase, as ``scipy.signal.sosfiltfilt``)."""
 
 @final
 class EffortPipeline:

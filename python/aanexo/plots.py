@@ -141,6 +141,23 @@ def plot_effort(trace, path: str | os.PathLike | None = None, *, title: str = ""
     return fig
 
 
+def fixed_margins(
+    fig, left=0.75, right=0.2, bottom=0.55, top=0.6, wspace=0.35, hspace=0.45
+) -> None:
+    """Place the axes with margins in inches (``wspace``/``hspace`` as fractions of an axes):
+    what ``tight_layout`` finds for plain panels, without its extra drawing pass (half the
+    time of a many-panel figure)."""
+    w, h = fig.get_size_inches()
+    fig.subplots_adjust(
+        left=left / w,
+        right=1 - right / w,
+        bottom=bottom / h,
+        top=1 - top / h,
+        wspace=wspace,
+        hspace=hspace,
+    )
+
+
 def save_figure(fig, path, dpi: int = 110):
     """Write a figure and close it; returns ``path``."""
     fig.savefig(path, dpi=dpi)

@@ -314,13 +314,12 @@ class Result:
 def chattering_index(tau: np.ndarray, fs: float) -> np.ndarray:
     """Per joint: the RMS (N·m) of the torque above ``CHATTER_HZ`` — what is left after a
     zero-phase 2nd-order Butterworth low-pass at 10 Hz. A smooth command scores ~1e-4 or less;
-    sliding-mode chattering (switching at the control rate) scores on the order of the gain."""
-    from scipy import signal as sps  # loaded only when needed
-
+    sliding-mode chattering (switching at the control rate) scores on the order of the gain.
+    The filter is the engine's (``_core.lowpass_zero_phase``: scipy's ``butter`` and
+    ``sosfiltfilt`` to round-off, without a second of importing ``scipy.signal``)."""
     if len(tau) < 20 or fs <= 2 * CHATTER_HZ:
         return np.zeros(tau.shape[1])
-    sos = sps.butter(2, CHATTER_HZ, "lowpass", fs=fs, output="sos")
-    low = sps.sosfiltfilt(sos, tau, axis=0)
+    low = _core.lowpass_zero_phase(np.asarray(tau, dtype=float), CHATTER_HZ, fs)
     return np.sqrt(((tau - low) ** 2).mean(axis=0))
 
 

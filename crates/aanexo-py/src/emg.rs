@@ -1,8 +1,14 @@
 //! Bindings of the sEMG effort pipeline (aanexo-core `emg`).
 
 use super::{f64_slice, Pair};
-use aanexo_core::emg::{EffortConfig, EffortEstimator, EffortSample, MuscleEffort, QualityMonitor};
-use numpy::{IntoPyArray, PyArray1, PyArrayMethods, PyReadonlyArray2, PyUntypedArrayMethods};
+use aanexo_core::emg::{
+    butterworth_lowpass2, EffortConfig, EffortEstimator, EffortSample, MuscleEffort,
+    QualityMonitor, SosFilter,
+};
+use numpy::ndarray::Array2;
+use numpy::{
+    IntoPyArray, PyArray1, PyArray2, PyArrayMethods, PyReadonlyArray2, PyUntypedArrayMethods,
+};
 use pyo3::exceptions::PyValueError;
 use pyo3::prelude::*;
 
@@ -182,4 +188,29 @@ impl PyEffort {
             est.step(xs[k], quality[k])
         }))
     }
+}
+
+/// Each column of `x` (samples × channels) through the 2nd-order Butterworth low-pass at
+/// `cutoff_hz`, forward and backward (zero phase, as `scipy.signal.sosfiltfilt`): aanexo-core
+/// `emg::butterworth_lowpass2` and `SosFilter::zero_phase`.
+#[pyfunction]
+pub(crate) fn lowpass_zero_phase<'py>(
+    py: Python<'py>,
+    x: PyReadonlyArray2<'py, f64>,
+    cutoff_hz: f64,
+    fs: f64,
+) -> PyResult<Bound<'py, PyArray2<f64>>> {
+    let sos = butterworth_lowpass2(cutoff_hz, fs).map_err(PyValueError::new_err)?;
+    let mut f = SosFilter::new(&[sos]).map_err(PyValueError::new_err)?;
+    let x = x.as_array();
+    let mut y = Array2::<f64>::zeros(x.raw_dim());
+    let (mut col, mut out) = (Vec::with_capacity(x.nrows()), Vec::new());
+    for (c, mut dst) in x.columns().into_iter().zip(y.columns_mut()) {
+        col.clear();
+        col.extend(c.iter());
+        f.zero_phase(&col, &mut out)
+            .map_err(PyValueError::new_err)?;
+        dst.iter_mut().zip(&out).for_each(|(d, v)| *d = *v);
+    }
+    Ok(y.into_pyarray(py))
 }

@@ -168,6 +168,7 @@ fn _core(m: &Bound<'_, PyModule>) -> PyResult<()> {
         }
     }
     m.add_class::<PyEffort>()?;
+    m.add_function(wrap_pyfunction!(emg::lowpass_zero_phase, m)?)?;
     m.add_class::<PyTrajectory>()?;
     {
         use aanexo_core::emg::effort as q;

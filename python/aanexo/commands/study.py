@@ -9,6 +9,7 @@ from pathlib import Path
 from aanexo.commands._common import save_run
 from aanexo.study import load, report, run_study
 from aanexo.study.execute import progress_line
+from aanexo.study.report import preload
 from aanexo.study.spec import StudyError
 
 HELP = """Run every run of a study file or bundled study (docs/study.md) and write
@@ -41,6 +42,7 @@ def study(args: argparse.Namespace) -> int:
         resume=args.resume,
         check=False,
         progress=None if args.quiet else progress_line(s.name),
+        meanwhile=preload,
     )
     path = report(out)
     print(

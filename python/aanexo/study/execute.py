@@ -261,10 +261,13 @@ def run_study(
     resume: bool = False,
     progress: Callable[[int, int, int], None] | None = None,
     check: bool = True,
+    meanwhile: Callable[[], None] | None = None,
 ) -> dict[str, Any]:
     """Run every run not yet in ``out`` (locally on ``workers`` processes, all cores by default;
     or on the Dask scheduler at ``dask``) and write the results. Returns a summary. ``check``:
-    :meth:`Study.check` first (skip it only when done already)."""
+    :meth:`Study.check` first (skip it only when done already). ``meanwhile`` is called once
+    in this process while the workers run their first batches (``aanexo study`` loads the
+    report's plotting there); not when the runs are in this process (one worker)."""
     if check:
         study.check()
     out = Path(out)
@@ -276,7 +279,7 @@ def run_study(
     finished = 0
     if todo:
         jobs = batches(study, todo, workers)
-        for results in _execute(jobs, workers, dask):
+        for results in _execute(jobs, workers, dask, meanwhile):
             _commit(out, results)
             finished += len(results)
             failed += sum(not r["row"]["passed"] for r in results)
@@ -293,10 +296,13 @@ def run_study(
     }
 
 
-def _execute(jobs: list[Batch], workers: int, dask: str | None) -> Iterable[list[dict]]:
-    """Each batch's results as it finishes."""
+def _execute(
+    jobs: list[Batch], workers: int, dask: str | None, meanwhile: Callable[[], None] | None
+) -> Iterable[list[dict]]:
+    """Each batch's results as it finishes; ``meanwhile()`` once all are handed out."""
+    meanwhile = meanwhile or (lambda: None)
     if dask:
-        yield from _on_dask(jobs, dask)
+        yield from _on_dask(jobs, dask, meanwhile)
     elif workers == 1:
         for job in jobs:
             yield run_batch(job)
@@ -305,16 +311,14 @@ def _execute(jobs: list[Batch], workers: int, dask: str | None) -> Iterable[list
         from concurrent.futures import ProcessPoolExecutor, as_completed
 
         if multiprocessing.get_start_method() == "fork":
-            # What a run loads, loaded once before the workers fork rather than in each
-            # worker's first run: the simulator, and scipy.signal for its chattering index (a
-            # second to import; the report's scipy.stats comes with it).
-            import scipy.signal  # noqa: F401
-
+            # What a run loads (the simulator), loaded once before the workers fork rather
+            # than in each worker's first run.
             import aanexo.sim  # noqa: F401
 
         with ProcessPoolExecutor(max_workers=workers) as pool:
             futures = [pool.submit(run_batch, job) for job in jobs]
             try:
+                meanwhile()  # the workers are forked by now: nothing it loads is copied
                 for f in as_completed(futures):
                     yield f.result()
             except BaseException:
@@ -323,7 +327,9 @@ def _execute(jobs: list[Batch], workers: int, dask: str | None) -> Iterable[list
                 raise
 
 
-def _on_dask(jobs: list[Batch], address: str) -> Iterable[list[dict]]:
+def _on_dask(
+    jobs: list[Batch], address: str, meanwhile: Callable[[], None]
+) -> Iterable[list[dict]]:
     try:
         from distributed import Client, as_completed
     except ImportError:
@@ -336,6 +342,7 @@ def _on_dask(jobs: list[Batch], address: str) -> Iterable[list[dict]]:
         raise StudyError(f"--dask {address}: no scheduler answered ({e})") from None
     try:
         futures = client.map(run_batch, jobs, pure=False)
+        meanwhile()
         for _, results in as_completed(futures, with_results=True):
             yield results
     finally:

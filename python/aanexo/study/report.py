@@ -202,6 +202,12 @@ def report(out: str | Path) -> Path:
     return path
 
 
+def preload() -> None:
+    """What :func:`report` imports (matplotlib, half a second), loaded ahead: ``aanexo study``
+    does it while its workers run."""
+    import aanexo.plots  # noqa: F401
+
+
 def _same(a, b) -> bool:
     return a == b or (isinstance(a, float) and isinstance(b, float) and math.isclose(a, b))
 
@@ -271,7 +277,7 @@ def figures(study: Study, runs: dict, env, fig_dir: Path) -> dict[str, str]:
 def envelope_figure(ev: dict[str, np.ndarray], title: str, path: Path) -> None:
     """Per joint, the error and torque envelopes over all runs (:func:`envelope_over_runs`)
     beside the paper's bounds."""
-    from aanexo.plots import plt, save_figure
+    from aanexo.plots import fixed_margins, plt, save_figure
 
     nj = len(ev["joints"])
     fig, axes = plt.subplots(2, nj, figsize=(3.6 * nj, 5.4), sharex=True, squeeze=False)
@@ -282,24 +288,28 @@ def envelope_figure(ev: dict[str, np.ndarray], title: str, path: Path) -> None:
             ax.fill_between(ev["t"], low, high, alpha=0.4, label="all runs")
             for b in (-bound, bound):
                 ax.axhline(b, color="r", lw=0.8, ls="--")
-            ax.set_title(f"{'error' if key == 'e' else 'torque'}, joint {j + 1}", fontsize=9)
+            # y given: matplotlib then skips placing the title above the tick labels (slow).
+            name = "error" if key == "e" else "torque"
+            ax.set_title(f"{name}, joint {j + 1}", fontsize=9, y=1.0)
             ax.set_ylabel(unit)
             ax.grid(alpha=0.3)
+            ax.locator_params(nbins=4)  # fewer ticks: a quarter of the drawing time
             if row == 1:
                 ax.set_xlabel("t (s)")
     fig.suptitle(title)
-    fig.tight_layout()
+    fixed_margins(fig, top=0.75)
     save_figure(fig, path)
 
 
 def distributions_figure(values: dict[str, np.ndarray], path: Path) -> None:
     """A histogram per metric over the runs that finished."""
-    from aanexo.plots import plt, save_figure
+    from aanexo.plots import fixed_margins, plt, save_figure
 
     fig, axes = plt.subplots(1, len(values), figsize=(3.6 * len(values), 3.2), squeeze=False)
     for ax, (m, v) in zip(axes[0], values.items(), strict=True):
         ax.hist(v, bins=min(40, max(5, len(v) // 5)))
-        ax.set_title(m, fontsize=9)
+        ax.set_title(m, fontsize=9, y=1.0)
         ax.grid(alpha=0.3)
-    fig.tight_layout()
+        ax.locator_params(nbins=4)
+    fixed_margins(fig, left=0.45, top=0.35, wspace=0.3)
     save_figure(fig, path)

@@ -7,5 +7,5 @@ pub mod filter;
 pub mod rms;
 
 pub use effort::{EffortConfig, EffortEstimator, EffortSample, MuscleEffort, QualityMonitor};
-pub use filter::SosFilter;
+pub use filter::{butterworth_lowpass2, SosFilter};
 pub use rms::SlidingRms;
