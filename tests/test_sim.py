@@ -283,6 +283,27 @@ def test_an_override_the_file_alone_refuses_is_refused_when_set():
         base.with_overrides({"human.gains": [1.0]})
 
 
+def test_a_controller_ticked_by_hand_takes_its_semg_as_an_array():
+    """``Controller.tick``'s samples: a ``(samples, channels)`` array, or the same values flat
+    (a list will do); the same numbers either way, and the wrong shape refused by name."""
+    sc = Scenario.load("shoulder-elbow-s2").with_overrides({"scenario.duration": 1.0})
+    by_array, by_list = assemble.build(sc), assemble.build(sc)
+    emg, per_tick = by_array.emg, round(by_array.emg_fs * by_array.dt)
+    ref = sim.simulate(sc)
+    for k, t in enumerate(ref.t[:600]):
+        x = emg[k * per_tick : (k + 1) * per_tick]
+        a = by_array.controller.tick(float(t), ref.q[k], ref.qd[k], x)
+        b = by_list.controller.tick(float(t), ref.q[k], ref.qd[k], x.ravel().tolist())
+        assert np.array_equal(a[0], b[0]) and a[1:] == b[1:]
+    ctrl = by_array.controller
+    with pytest.raises(ValueError, match=r"emg: expected shape \(samples, 4\), got \(2, 3\)"):
+        ctrl.tick(0.6, ref.q[0], ref.qd[0], np.zeros((2, 3)))
+    with pytest.raises(ValueError, match="emg: 5 values are not whole samples of 4 channels"):
+        ctrl.tick(0.6, ref.q[0], ref.qd[0], np.zeros(5))
+    with pytest.raises(ValueError, match="emg: expected a .samples, channels. array"):
+        ctrl.tick(0.6, ref.q[0], ref.qd[0], np.zeros((1, 2, 4)))
+
+
 def test_settings_cross_into_the_engine_by_name():
     """The controller and the closed loop take their settings by keyword, as mappings keyed by
     the Rust fields' names and numpy arrays: a tuple in their place, a missing key or a list

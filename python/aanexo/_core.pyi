@@ -283,7 +283,7 @@ class Controller:
     @property
     def adapted_joints(self) -> list[int]: ...
     def tick(
-        self, t: float, q: ArrayLike, qd: ArrayLike, emg: _Floats
+        self, t: float, q: ArrayLike, qd: ArrayLike, emg: ArrayLike
     ) -> tuple[_F64, float, int]: ...
 
 @final

@@ -238,28 +238,53 @@ impl PyController {
         self.inner.adapted_joints()
     }
 
-    /// One tick: (tau, lambda, assist bits) for the measured state and new sEMG samples.
+    /// One tick: (tau, lambda, assist bits) for the measured state and the sEMG samples that
+    /// came since the last tick: a `(samples, channels)` array, or with one channel a flat one
+    /// (a list will do; none: an empty one).
     fn tick<'py>(
         &mut self,
         py: Python<'py>,
         t: f64,
         q: &Bound<'py, PyAny>,
         qd: &Bound<'py, PyAny>,
-        emg: Vec<f64>,
+        emg: &Bound<'py, PyAny>,
     ) -> PyResult<(Bound<'py, PyArray1<f64>>, f64, u32)> {
         let n = self.inner.dof();
         let (q, qd) = (vector(q, "q", n)?, vector(qd, "qd", n)?);
-        if emg.len() % self.inner.channels() != 0 {
-            return Err(PyValueError::new_err(format!(
-                "emg: {} values are not whole samples of {} channels",
-                emg.len(),
-                self.inner.channels()
-            )));
-        }
+        let emg = samples_of(emg, self.inner.channels())?;
         let tau = PyArray1::from_slice(py, &self.inner.tick(t, q.slice(), qd.slice(), &emg).tau);
         let lead = self.inner.lead();
         Ok((tau, lead.lambda, lead.assist))
     }
+}
+
+/// sEMG samples of `channels` values each, row by row: from a `(samples, channels)` array, or a
+/// flat run of whole samples; anything numpy reads as floats.
+fn samples_of(obj: &Bound<'_, PyAny>, channels: usize) -> PyResult<Vec<f64>> {
+    let np = obj.py().import("numpy")?;
+    let arr = np.call_method1("asarray", (obj, np.getattr("float64")?))?;
+    let bad = |what: String| PyValueError::new_err(format!("emg: {what}"));
+    if let Ok(a) = arr.extract::<PyReadonlyArray2<'_, f64>>() {
+        let cols = a.shape()[1];
+        if cols != channels {
+            return Err(bad(format!(
+                "expected shape (samples, {channels}), got ({}, {cols})",
+                a.shape()[0]
+            )));
+        }
+        return Ok(rows_of(&a));
+    }
+    let flat = arr
+        .extract::<PyReadonlyArray1<'_, f64>>()
+        .map_err(|_| bad("expected a (samples, channels) array of numbers".into()))?;
+    let v = flat.as_array().to_vec();
+    if v.len() % channels != 0 {
+        return Err(bad(format!(
+            "{} values are not whole samples of {channels} channels",
+            v.len()
+        )));
+    }
+    Ok(v)
 }
 
 /// A `(samples, channels)` array's values row by row, whatever its memory layout (a column
