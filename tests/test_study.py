@@ -275,10 +275,14 @@ def test_local_and_dask_give_identical_results(tmp_path):
     from aanexo.study.cluster import local_cluster
 
     s = study(tmp=tmp_path)
+    calls: list[str] = []  # what this process does while the workers run: once each
     with local_cluster(2) as address:
-        run_study(s, tmp_path / "dask", dask=address)
-    run_study(s, tmp_path / "local", workers=2)
+        run_study(s, tmp_path / "dask", dask=address, meanwhile=lambda: calls.append("dask"))
+    run_study(s, tmp_path / "local", workers=2, meanwhile=lambda: calls.append("local"))
+    run_study(s, tmp_path / "serial", workers=1, meanwhile=lambda: calls.append("serial"))
+    assert calls == ["dask", "local"]
     assert_same(comparable(tmp_path / "dask"), comparable(tmp_path / "local"))
+    assert_same(comparable(tmp_path / "serial"), comparable(tmp_path / "local"))
     assert len(comparable(tmp_path / "dask")["run_id"]) == 6
 
 
