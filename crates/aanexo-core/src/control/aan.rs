@@ -114,6 +114,9 @@ pub struct TickOutput {
     pub alphas: Vec<f64>,
     /// Per channel, its latest effort sample.
     pub channel_effort: Vec<Option<EffortSample>>,
+    /// Per channel, the quality bits of every one of its samples this tick, or-ed: a flagged
+    /// sample among the tick's is a fault of the tick, whatever came after it.
+    pub channel_quality_seen: Vec<u32>,
     /// The momentum observer's external torque per joint (N·m): the person's, and whatever
     /// the controller's model does not explain ([`MomentumObserver`]).
     pub tau_ext: Vec<f64>,
@@ -218,6 +221,7 @@ impl AanController {
                 unit_fis_flags: vec![0; m],
                 alphas: vec![f64::NAN; m],
                 channel_effort: vec![None; efforts.len()],
+                channel_quality_seen: vec![0; efforts.len()],
                 tau_ext: vec![0.0; n],
                 ..TickOutput::default()
             },
@@ -322,6 +326,7 @@ impl AanController {
         );
         self.emg_filtered.clear();
         self.out.emg_quality_seen = 0;
+        self.out.channel_quality_seen.fill(0);
         let width = self.channels();
         let rows = emg.len() / width;
         let timed = emg_t.len() == rows;
@@ -331,6 +336,7 @@ impl AanController {
                 for (c, est) in self.efforts.iter_mut().enumerate() {
                     let s = est.push(emg[i * width + c], stamp);
                     self.out.emg_quality_seen |= s.quality;
+                    self.out.channel_quality_seen[c] |= s.quality;
                     self.out.channel_effort[c] = Some(s);
                     if c == 0 {
                         self.emg_filtered.push(s.filtered);
@@ -341,14 +347,17 @@ impl AanController {
                 self.last_emg_t = t;
             }
         }
-        let stale = t - self.last_emg_t > self.stale_s;
+        let emg = EmgNow {
+            efforts: &self.out.channel_effort,
+            seen: &self.out.channel_quality_seen,
+            no_emg: self.efforts.is_empty(),
+            stale: t - self.last_emg_t > self.stale_s,
+        };
         for (k, unit) in self.units.iter_mut().enumerate() {
             let j = unit.cfg.joint;
             let (lam, assist, flags, alpha) = decide(
                 unit,
-                &self.out.channel_effort,
-                self.efforts.is_empty(),
-                stale,
+                &emg,
                 q[j] - self.out.q_des[j],
                 self.out.qd_des[j],
                 self.lambda[j],
@@ -464,16 +473,30 @@ fn largest(values: impl Iterator<Item = f64>) -> f64 {
     m
 }
 
+/// The sEMG as a tick's decisions see it: per channel the latest effort sample and the quality
+/// bits of all its samples this tick; whether there is no sEMG at all, and whether the stream
+/// has sent nothing for `stale_s`.
+struct EmgNow<'a> {
+    efforts: &'a [Option<EffortSample>],
+    seen: &'a [u32],
+    no_emg: bool,
+    stale: bool,
+}
+
 /// One adapted joint's decision: `(λ, assist bits, fuzzy flags, combined α)`.
 fn decide(
     unit: &mut Unit,
-    efforts: &[Option<EffortSample>],
-    no_emg: bool,
-    stale: bool,
+    emg: &EmgNow<'_>,
     e: f64,
     qd_des: f64,
     full: f64,
 ) -> (f64, u32, u32, f64) {
+    let EmgNow {
+        efforts,
+        seen,
+        no_emg,
+        stale,
+    } = *emg;
     let mut assist = 0;
     let mut alpha = f64::NAN;
     let samples = || {
@@ -489,8 +512,11 @@ fn decide(
         if s.calibrating {
             assist |= ASSIST_CALIBRATING;
         }
-        // A flagged sample on any channel of this joint, or a stream that stopped, is a fault.
-        if s.quality != 0 {
+    }
+    // A flagged sample on any channel of this joint (the latest, or any of this tick's), or a
+    // stream that stopped, is a fault.
+    for &c in &unit.cfg.channels {
+        if efforts[c].map_or(0, |s| s.quality) | seen[c] != 0 {
             assist |= ASSIST_EMG_FAULT;
         }
     }
@@ -597,6 +623,36 @@ mod tests {
             c.tick(k as f64 * 1e-3, &z, &z, &[]);
         }
         assert_eq!((c.lead().lambda, c.lead().assist), (15.0, ASSIST_EMG_FAULT));
+    }
+
+    #[test]
+    fn a_flagged_sample_among_a_ticks_samples_gives_the_tick_full_assistance() {
+        // A live stream's tick takes several samples; the first after a hole in its stamps is
+        // a GAP. The samples after it in the same tick are clean, but the tick saw the fault:
+        // full assistance, and the fuzzy λ again at the next tick.
+        let mut c = controller();
+        let z = [0.0; 4];
+        let mut stamp = 0.0;
+        for k in 0..1000 {
+            stamp = k as f64 / 2000.0;
+            c.tick_timed(k as f64 * 1e-3, &z, &z, &[noisy(k)], &[stamp]);
+        }
+        assert!(c.lead().lambda < 15.0 && c.lead().assist == 0);
+        // The hole, and more samples after it than the pipeline holds a fault for (a host
+        // that fell behind hands them over at once).
+        let n = c.efforts[0].config().holdoff + 20;
+        let x: Vec<f64> = (0..n).map(|i| noisy(i + 1000)).collect();
+        let t: Vec<f64> = (0..n).map(|i| stamp + 0.2 + i as f64 / 2000.0).collect();
+        c.tick_timed(1.0, &z, &z, &x, &t);
+        assert_eq!(
+            c.out.channel_effort[0].unwrap().quality,
+            0,
+            "the latest sample is clean"
+        );
+        assert_eq!((c.lead().lambda, c.lead().assist), (15.0, ASSIST_EMG_FAULT));
+        let next = t[n - 1] + 0.0005;
+        c.tick_timed(1.001, &z, &z, &[noisy(n + 1000)], &[next]);
+        assert!(c.lead().lambda < 15.0 && c.lead().assist == 0);
     }
 
     #[test]
