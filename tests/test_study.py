@@ -232,7 +232,10 @@ def test_a_run_redone_from_its_id_is_bit_identical_to_the_study(tmp_path):
 
 def test_a_study_killed_half_way_and_resumed_has_every_run_exactly_once(tmp_path):
     p = tmp_path / "s.toml"
-    p.write_text(STUDY.replace("runs = 3", "runs = 15"))  # 30 runs, a batch each at first
+    # 30 runs of 30 s (a tenth of a second or more each: the kill lands while batches of up
+    # to 8 runs are still going, however fast the machine).
+    text = STUDY.replace("runs = 3", "runs = 15").replace(SHORT, SHORT.replace("2.0", "30.0"))
+    p.write_text(text)
     out = tmp_path / "out"
     cmd = [sys.executable, "-m", "aanexo.cli", "study", str(p), "--out", str(out), "-q"]
     proc = subprocess.Popen(cmd + ["--workers", "2"], start_new_session=True)
