@@ -152,22 +152,28 @@ def test_a_live_session_logs_every_sample_and_alpha_lambda_recompute_from_the_lo
     assert used.sum() > 200
     lam_off = fis.evaluate(np.column_stack([e4[used], 100 * alpha[used]]))
     assert np.allclose(lam[used], np.ravel(lam_off), atol=1e-12, rtol=0)
-    # The dropped stretch is flagged (a gap in the stamps) once, with full assistance. Its
-    # session time says where the outlet's clock (which started first) stands.
+    # The dropped stretch is flagged (a gap in the stamps) once, with full assistance; the
+    # samples' session times skip it (0.2 s).
     gap = _one_gap_flag(log)
     assert (lam[gap] == 15).all() and s.emg.inlet.sample_clock.gaps == 1
-    shift = t[gap][0] - 2.2  # the first sample after the gap was the outlet's 2.2 s
-    # The paused outlet: full assistance within stale_s of its last sample, then back.
-    stop = 3.5 + shift
-    silent = (t > stop + 0.05 + 0.02) & (t < stop + 0.55)
+    assert np.sum(np.diff(times) > 0.1) == 1
+    # The paused outlet: the ticks between the last samples before the pause and the first
+    # after it (by when they arrived, however late a loaded machine hands them over) have full
+    # assistance once stale_s has passed; then the fuzzy λ is back.
+    arrived = np.array([m["t"] for m in emg])
+    k = int(np.argmax(np.diff(arrived)))
+    last_before, first_after = arrived[k], arrived[k + 1]
+    assert 0.5 < first_after - last_before < 1.0, (last_before, first_after)
+    stale_s = 0.05
+    silent = (t > last_before + stale_s + 0.005) & (t < first_after)
     assert silent.sum() > 100
     assert (lam[silent] == 15).all() and (assist[silent] & _core.ASSIST_EMG_FAULT).all()
-    assert (lam[t > stop + 0.6 + 0.3] < 15).any()
+    assert (lam[t > first_after + 0.3] < 15).any()
     # beta came through the pause: not reset, never lowered (the effort resumes against the
     # maximum it had, raised only by clean samples; the recomputation above checks those).
     beta = np.array([np.nan if r["beta"] is None else r["beta"] for r in ticks])
     b = beta[np.isfinite(beta)]
-    assert (np.diff(b) >= 0).all() and beta[t > stop + 0.6][0] >= beta[t < stop][-1] > 0
+    assert (np.diff(b) >= 0).all() and beta[t >= first_after][0] >= beta[t <= last_before][-1] > 0
     kinds = [ev["text"] for ev in log["topics"]["/events"] if ev["kind"] == "emg"]
     assert any("no samples" in k for k in kinds) and any("samples again" in k for k in kinds)
 

@@ -18,6 +18,7 @@ from pathlib import Path
 import numpy as np
 
 from aanexo import _core
+from aanexo._files import write_csv
 from aanexo.assemble import build, muscle_effort
 from aanexo.emg.pipeline import EffortTrace
 from aanexo.scenario import Scenario
@@ -289,7 +290,7 @@ class Result:
             for k in range(n):
                 cols[f"{key}{k + 1}"] = arr[:, k]
         cols.update(alpha=self.alpha, lam=self.lam, flags=self.flags, emg_quality=self.emg_quality)
-        _write_csv(d / f"{name}.csv", cols)
+        write_csv(d / f"{name}.csv", cols)
         # One metrics.json a folder, {"scenarios": {NAME: {...}}}, as `aanexo reproduce` writes.
         path = d / "metrics.json"
         try:
@@ -307,18 +308,6 @@ class Result:
         from aanexo.plots import plot_result
 
         return plot_result(self, Path(out_dir))
-
-
-def _write_csv(path: Path, cols: dict[str, np.ndarray]) -> None:
-    """Columns of numbers as CSV under a plain header, each value the shortest text that reads
-    back to it (Arrow's writer: five times numpy's ``savetxt``)."""
-    import pyarrow as pa
-    from pyarrow import csv
-
-    table = pa.table({k: np.asarray(v, dtype=float) for k, v in cols.items()})
-    with open(path, "wb") as f:
-        f.write((",".join(cols) + "\n").encode())
-        csv.write_csv(table, f, write_options=csv.WriteOptions(include_header=False))
 
 
 def chattering_index(tau: np.ndarray, fs: float) -> np.ndarray:

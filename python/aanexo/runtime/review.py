@@ -18,6 +18,7 @@ from pathlib import Path
 import numpy as np
 
 from aanexo import _core
+from aanexo._files import write_csv
 from aanexo.runtime.errors import SessionError
 from aanexo.runtime.log import read_log
 from aanexo.scenario import Scenario, ScenarioError
@@ -338,9 +339,7 @@ def export(path: str | Path, out: str | Path, fmt: str = "csv") -> list[Path]:
                 w.writerow(list(cols))
                 w.writerows(zip(*cols.values(), strict=True))
         else:
-            table = np.column_stack([np.asarray(v, dtype=float) for v in cols.values()])
-            header = ",".join(cols)
-            np.savetxt(p, table, delimiter=",", header=header, comments="", fmt="%.17g")
+            write_csv(p, cols)
         paths.append(p)
     return paths
 
