@@ -265,14 +265,7 @@ fn samples_of(obj: &Bound<'_, PyAny>, channels: usize) -> PyResult<Vec<f64>> {
     let arr = np.call_method1("asarray", (obj, np.getattr("float64")?))?;
     let bad = |what: String| PyValueError::new_err(format!("emg: {what}"));
     if let Ok(a) = arr.extract::<PyReadonlyArray2<'_, f64>>() {
-        let cols = a.shape()[1];
-        if cols != channels {
-            return Err(bad(format!(
-                "expected shape (samples, {channels}), got ({}, {cols})",
-                a.shape()[0]
-            )));
-        }
-        return Ok(rows_of(&a));
+        return sample_rows(&a, channels, "controller");
     }
     let flat = arr
         .extract::<PyReadonlyArray1<'_, f64>>()
@@ -287,9 +280,26 @@ fn samples_of(obj: &Bound<'_, PyAny>, channels: usize) -> PyResult<Vec<f64>> {
     Ok(v)
 }
 
+/// sEMG as a `(samples, channels)` array with `width` channels (those of the `whose`), row by
+/// row; no samples may have any width.
+pub(crate) fn sample_rows(
+    emg: &PyReadonlyArray2<'_, f64>,
+    width: usize,
+    whose: &str,
+) -> PyResult<Vec<f64>> {
+    let (rows, cols) = (emg.shape()[0], emg.shape()[1]);
+    if rows > 0 && cols != width {
+        return Err(PyValueError::new_err(format!(
+            "emg: expected shape (samples, {width}), got ({rows}, {cols}): a column for each of \
+             the {whose}'s channels"
+        )));
+    }
+    Ok(rows_of(emg))
+}
+
 /// A `(samples, channels)` array's values row by row, whatever its memory layout (a column
 /// selection is often Fortran-ordered).
-pub(crate) fn rows_of(x: &PyReadonlyArray2<'_, f64>) -> Vec<f64> {
+fn rows_of(x: &PyReadonlyArray2<'_, f64>) -> Vec<f64> {
     match x.as_slice() {
         Ok(s) if x.is_c_contiguous() => s.to_vec(),
         _ => x.as_array().iter().copied().collect(),
@@ -367,15 +377,7 @@ impl PySimulation {
         emg: PyReadonlyArray2<'_, f64>,
         emg_fs: f64,
     ) -> PyResult<Self> {
-        let (rows, cols) = (emg.shape()[0], emg.shape()[1]);
-        let width = controller.inner.channels();
-        if rows > 0 && cols != width {
-            return Err(PyValueError::new_err(format!(
-                "emg: expected shape (samples, {width}) for the controller's channels, got \
-                 ({rows}, {cols})"
-            )));
-        }
-        let samples = rows_of(&emg);
+        let samples = sample_rows(&emg, controller.inner.channels(), "controller")?;
         let plant = Plant::new(
             plant.model.clone(),
             disturbances.into_iter().map(Disturbance::from).collect(),

@@ -6,7 +6,7 @@
 //! settings and the schedule are each a mapping whose keys are the Rust fields' names (a key
 //! missing or of the wrong type is a `TypeError`/`KeyError` naming it).
 
-use super::control::{rows_of, HumanArgs};
+use super::control::{sample_rows, HumanArgs};
 use super::vector;
 use super::{DisturbanceArgs, PyController, PyModel};
 use aanexo_core::hw::rmd::{self, Reply};
@@ -580,15 +580,7 @@ fn lockstep_run<'py>(
     latency: f64,
     max_ticks: usize,
 ) -> PyResult<Bound<'py, PyArray2<f64>>> {
-    let (rows, cols) = (emg.shape()[0], emg.shape()[1]);
-    let width = rt.inner.emg_channels();
-    if rows > 0 && cols != width {
-        return Err(PyValueError::new_err(format!(
-            "emg: expected shape (samples, {width}) for the runtime's channels, got ({rows}, \
-             {cols})"
-        )));
-    }
-    let emg = rows_of(&emg);
+    let emg = sample_rows(&emg, rt.inner.emg_channels(), "runtime")?;
     let (r, s) = (&mut rt.inner, &mut sim.inner);
     let width = r.row().len();
     let rows = py.detach(|| lockstep::run(r, s, &emg, emg_fs, latency, max_ticks));

@@ -245,7 +245,7 @@ def figures(study: Study, runs: dict, env, fig_dir: Path) -> dict[str, str]:
     draws the distributions."""
     import multiprocessing
 
-    import aanexo.plots  # noqa: F401 - matplotlib, loaded once before the fork
+    preload()  # matplotlib, loaded once before the fork
 
     draw = {}
     if env is not None and env.num_rows:
