@@ -29,8 +29,9 @@ from aanexo.cli import main as cli
 from aanexo.identify import fit, identify
 from aanexo.identify.data import from_ticks
 from aanexo.identify.example import example_arm
+from aanexo.runtime.lockstep import lockstep
+from aanexo.runtime.prepare import prepare
 from aanexo.runtime.rig import Rig
-from aanexo.runtime.session import lockstep, prepare
 
 SIM_MOTOR_VISCOUS = 0.05  # the simulated motors' own friction (hw/sim_motor.rs)
 

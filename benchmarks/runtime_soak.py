@@ -31,8 +31,9 @@ import threading
 import time
 
 from aanexo._files import dump_toml
+from aanexo.runtime.prepare import prepare
 from aanexo.runtime.rig import Rig
-from aanexo.runtime.session import Session, prepare
+from aanexo.runtime.session import Session
 from aanexo.scenario import Scenario
 
 

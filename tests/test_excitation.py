@@ -72,8 +72,8 @@ def test_bad_excitations_are_one_line_errors(tmp_path, capsys):
 
 def test_the_runtime_refuses_a_period_off_its_ticks(tmp_path):
     from aanexo.runtime.errors import SessionError
+    from aanexo.runtime.prepare import prepare
     from aanexo.runtime.rig import Rig
-    from aanexo.runtime.session import prepare
 
     sc = scenario(tmp_path, EXCITE.replace("period_s = 10.0", "period_s = 10.004"))
     with pytest.raises(SessionError, match="whole number of ticks at 333 Hz"):

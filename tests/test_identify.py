@@ -415,8 +415,9 @@ def test_a_session_log_gives_the_torque_of_the_replied_currents(tmp_path):
     from test_runtime import RIG, scenario
 
     from aanexo.runtime import review
+    from aanexo.runtime.prepare import prepare
     from aanexo.runtime.rig import Rig
-    from aanexo.runtime.session import Session, prepare
+    from aanexo.runtime.session import Session
 
     p = prepare(scenario(), Rig.from_text(RIG, source="rig.toml"), duration=2.0)
     Session(p, motors="sim", log=tmp_path / "s.mcap", status=None, realtime=False).run()

@@ -14,8 +14,9 @@ import aanexo
 from aanexo.cli import main
 from aanexo.identify import fit, identify
 from aanexo.identify.data import from_ticks
+from aanexo.runtime.lockstep import lockstep
+from aanexo.runtime.prepare import prepare
 from aanexo.runtime.rig import Rig
-from aanexo.runtime.session import lockstep, prepare
 
 SIM_MOTOR_VISCOUS = 0.05  # the simulated motors' own friction (hw/sim_motor.rs)
 

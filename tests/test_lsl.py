@@ -18,7 +18,8 @@ from aanexo.emg import MuscleEffort, RecordingError, synthetic
 from aanexo.emg.lsl import LslInlet, SampleClock, StreamFault, play
 from aanexo.fuzzy import load_fis
 from aanexo.runtime.log import read_log
-from aanexo.runtime.session import Session, prepare
+from aanexo.runtime.prepare import prepare
+from aanexo.runtime.session import Session
 
 
 class Outlet:

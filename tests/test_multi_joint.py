@@ -162,8 +162,9 @@ def test_the_runtime_takes_a_multi_joint_scenario(tmp_path):
     """On simulated motors in lock-step at the runtime's 250 Hz: each adapted joint's λ, effort
     and assist bits in the log row; a fault on the elbow's triceps is full assistance on the
     elbow only."""
+    from aanexo.runtime.lockstep import lockstep
+    from aanexo.runtime.prepare import prepare
     from aanexo.runtime.rig import Rig
-    from aanexo.runtime.session import lockstep, prepare
 
     sc = short("shoulder-elbow-s2", **{"controller.theta": 2.0})
     path, _ = four_channel_csv(tmp_path, sc, nan_in="triceps")
@@ -195,7 +196,8 @@ def test_a_live_multi_channel_stream_feeds_each_joint(tmp_path):
     from test_runtime import rig
 
     from aanexo.runtime.log import read_log
-    from aanexo.runtime.session import Session, prepare
+    from aanexo.runtime.prepare import prepare
+    from aanexo.runtime.session import Session
 
     sc = short("shoulder-elbow-s2", **{"controller.theta": 2.0, "emg.calibration_s": 1.0})
     _, rec = four_channel_csv(tmp_path, sc)
@@ -222,8 +224,8 @@ def test_every_field_of_the_foxglove_layout_is_a_column_of_the_log_row():
     import json
     from pathlib import Path
 
+    from aanexo.runtime.prepare import prepare
     from aanexo.runtime.rig import Rig
-    from aanexo.runtime.session import prepare
 
     layout = json.loads((Path(__file__).parents[1] / "docs" / "foxglove_layout.json").read_text())
     fields = {

@@ -65,9 +65,10 @@ def test_a_session_on_simulated_motors_estimates_the_work_shares():
     estimates who did the work from the observer, within 5 percentage points of the offline
     run's true shares (the true model, no test disturbance: the observer would count it as the
     person's)."""
+    from aanexo.runtime.lockstep import lockstep
+    from aanexo.runtime.prepare import prepare
     from aanexo.runtime.review import tracking_result
     from aanexo.runtime.rig import Rig
-    from aanexo.runtime.session import lockstep, prepare
 
     sc = aanexo.Scenario.load("shoulder-elbow-s1").with_overrides(
         {

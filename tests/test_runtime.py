@@ -13,9 +13,12 @@ import pytest
 from aanexo import _core
 from aanexo.cli import main
 from aanexo.runtime import stability
+from aanexo.runtime.faults import Fault
+from aanexo.runtime.lockstep import lockstep
 from aanexo.runtime.log import read_log
+from aanexo.runtime.prepare import prepare
 from aanexo.runtime.rig import Rig, RigError
-from aanexo.runtime.session import Fault, Session, lockstep, prepare
+from aanexo.runtime.session import Session
 from aanexo.scenario import Scenario, ScenarioError
 
 RIG = """

@@ -15,8 +15,10 @@ from test_runtime import RIG, scenario
 from test_runtime_safety import Wrapped as _Wrapped
 
 from aanexo import _core
+from aanexo.runtime.lockstep import lockstep
+from aanexo.runtime.prepare import prepare
 from aanexo.runtime.rig import Rig
-from aanexo.runtime.session import Session, lockstep, prepare
+from aanexo.runtime.session import Session
 from aanexo.runtime.subject import Subject
 
 PAPER_RIG = Rig.load("paper-x8")  # the bundled rig: the defaults a new user gets
@@ -381,7 +383,7 @@ def test_a_stuck_encoder_is_caught_before_the_elbow_is_driven_past_its_limit():
     end stop: on the rig, 9 N*m into the elbow's end of range). Only joint 3's following error
     stops it. Nothing checks that the torque moves the joint (a model-based plausibility check,
     or a fine angle that repeats to the last bit while torque is applied)."""
-    from aanexo.runtime.session import Fault
+    from aanexo.runtime.faults import Fault
 
     p = prepare(scenario(), PAPER_RIG, duration=10.0)
     ls = LockStep(p)

@@ -10,8 +10,12 @@ from test_runtime import RIG, THETA, rig, scenario, ticks
 from aanexo.cli import main
 from aanexo.runtime import session as session_mod
 from aanexo.runtime.errors import SessionError
+from aanexo.runtime.exits import CAUSE_USER, EXIT_UNCONFIRMED
+from aanexo.runtime.faults import Fault
 from aanexo.runtime.log import SessionLog, read_log
-from aanexo.runtime.session import EXIT_UNCONFIRMED, Fault, Session, prepare
+from aanexo.runtime.motors import SHUTDOWN_TRIES
+from aanexo.runtime.prepare import prepare
+from aanexo.runtime.session import Session
 from aanexo.runtime.subject import Subject
 from aanexo.scenario import Scenario, ScenarioError
 
@@ -121,12 +125,12 @@ def test_an_unconfirmed_shutdown_is_named_in_the_summary_and_the_exit_status(tmp
     # It was asked again and again (bounded), the others once or twice.
     shutdowns = [r for r in s.server.received if r[2][0] == 0x80]
     to_2 = [r for r in shutdowns if r[1] == 0x142]
-    assert len(to_2) >= session_mod.SHUTDOWN_TRIES and len(shutdowns) < 5 * len(to_2)
+    assert len(to_2) >= SHUTDOWN_TRIES and len(shutdowns) < 5 * len(to_2)
 
 
 def test_a_stop_before_any_torque_sends_none(tmp_path):
     def stop_now(s):
-        s.stop_requests.append((session_mod.CAUSE_USER, -1))
+        s.stop_requests.append((CAUSE_USER, -1))
 
     seen = {}
 

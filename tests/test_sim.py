@@ -473,9 +473,10 @@ def test_report_has_every_figure_and_claim(tmp_path, paper_runs):
 
 def test_the_runtime_check_takes_its_ranges_from_the_tracking_metrics():
     """A lock-step run's ranges, from Result.compute_metrics, are its tracking ticks' own."""
+    from aanexo.runtime.lockstep import lockstep
+    from aanexo.runtime.prepare import prepare
     from aanexo.runtime.review import tracking_result
     from aanexo.runtime.rig import Rig
-    from aanexo.runtime.session import lockstep, prepare
 
     sc = Scenario.load("paper-smc").with_overrides({"controller.theta": 2.0})
     log = lockstep(prepare(sc, Rig.load("paper-x8")))

@@ -4,7 +4,7 @@
 controller's model and the simulated plant (SPEC §4's uncertainty, the human's limbs), the
 trajectory, the sEMG and its pipelines wired to the adapted joints, the Rust controller and the
 closed-loop simulation. The simulator (:func:`aanexo.sim.simulate`), the runtime
-(:func:`aanexo.runtime.session.prepare`), studies and reports all take their objects from here.
+(:func:`aanexo.runtime.prepare.prepare`), studies and reports all take their objects from here.
 
 What the scenario file alone decides was checked when it was read (:mod:`aanexo.scenario`);
 what needs the controller's model (its number of joints: per-joint settings, the trajectory,

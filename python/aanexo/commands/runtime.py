@@ -78,9 +78,11 @@ def _print_safely(lines: list[str]) -> None:
 
 def run(args: argparse.Namespace) -> int:
     # The runtime (python-can, mcap, rig files) loads only for a runtime command: fast --help.
+    from aanexo.runtime.faults import Fault
     from aanexo.runtime.log import default_log_path
+    from aanexo.runtime.prepare import prepare
     from aanexo.runtime.rig import Rig
-    from aanexo.runtime.session import Fault, Session, prepare
+    from aanexo.runtime.session import Session
     from aanexo.runtime.subject import Subject
 
     sc = Scenario.load(args.scenario)
@@ -179,8 +181,8 @@ def scan(args: argparse.Namespace) -> int:
 def simulate_motors(args: argparse.Namespace) -> int:
     # The runtime (python-can, rig files) loads only for a runtime command: fast --help.
     from aanexo.runtime.bus import MotorServer, open_bus
+    from aanexo.runtime.faults import Fault
     from aanexo.runtime.rig import Bus, Rig
-    from aanexo.runtime.session import Fault
 
     rig = Rig.load(args.rig)
     sc = Scenario.load(args.scenario)

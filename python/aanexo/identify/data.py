@@ -217,7 +217,7 @@ def from_ticks(
     torque: str = "measured",
 ) -> Recording:
     """A recording from the runtime's tick columns by name (a session log's ``/tick`` rows, or
-    :func:`aanexo.runtime.session.lockstep`'s): ``q1…``, the currents (joint side, A) times
+    :func:`aanexo.runtime.lockstep.lockstep`'s): ``q1…``, the currents (joint side, A) times
     ``kt`` (N·m/A per joint) for the torque, else ``tau1…``, the torque sent."""
     n = sum(1 for k in ticks if k.startswith("q_d"))
 

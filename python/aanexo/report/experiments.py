@@ -95,9 +95,10 @@ def runtime_check() -> RuntimeCheck:
     (the bundled rig ``paper-x8``: 250 Hz, 0.01° fine angles, 0.01 A currents, one tick of
     delay, 0.3 ms reply latency), in lock-step, with the paper's θ and with ``RUNTIME_THETA``.
     The ranges are the tracking's :meth:`~aanexo.sim.Result.compute_metrics`."""
+    from aanexo.runtime.lockstep import lockstep
+    from aanexo.runtime.prepare import prepare
     from aanexo.runtime.review import tracking_result
     from aanexo.runtime.rig import Rig
-    from aanexo.runtime.session import lockstep, prepare
 
     rate = 0.0
     runs: dict[str, RuntimeRun] = {}

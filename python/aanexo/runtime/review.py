@@ -113,7 +113,7 @@ def tracking_result(
     emg_fs: float = 0.0,
 ):
     """The tracking part (enable and run) of the runtime's per-tick columns — a session's log,
-    or :func:`aanexo.runtime.session.lockstep`'s — as a :class:`aanexo.sim.Result`, with the
+    or :func:`aanexo.runtime.lockstep.lockstep`'s — as a :class:`aanexo.sim.Result`, with the
     simulation's metrics. ``emg`` (samples, one column a channel) at ``emg_times``: what of it
     falls within the tracking becomes the Result's sEMG (none by default)."""
     from aanexo.sim import Result
@@ -166,7 +166,7 @@ def tracking_result(
 
 
 def timing(rec: Recorded) -> dict:
-    from aanexo.runtime.session import percentiles
+    from aanexo.runtime.summary import percentiles
 
     tk = rec.ticks
     nominal = 1e6 / float(rec.meta.get("rate_hz", "250"))
@@ -348,8 +348,9 @@ def replay(path: str | Path) -> dict:
     """Re-run the session in simulation from its log alone — its scenario, rig, start pose and
     sEMG samples, on simulated motors in lock-step at its rate — and say per joint how far
     simulation and reality were apart over the tracking."""
+    from aanexo.runtime.lockstep import lockstep
+    from aanexo.runtime.prepare import prepare
     from aanexo.runtime.rig import Rig
-    from aanexo.runtime.session import lockstep, prepare
 
     rec = load(path)
     rig = Rig.from_text(rec.rig_text, source=f"{rec.path}:rig.toml")
