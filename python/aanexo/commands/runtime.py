@@ -125,51 +125,29 @@ def run(args: argparse.Namespace) -> int:
 
 
 def scan(args: argparse.Namespace) -> int:
-    import can  # python-can and the runtime load only for a runtime command
-
+    # python-can and the runtime load only for a runtime command
     from aanexo.runtime.bus import Frames, open_bus
+    from aanexo.runtime.motors import PROBE, answers, ask
     from aanexo.runtime.rig import Rig
 
     rig = Rig.load(args.rig)
     frames = Frames([open_bus(b, f"{rig.source}: bus {i + 1}") for i, b in enumerate(rig.buses)])
-    sent = set()
+    every_id = [(i, mid) for i in range(len(rig.buses)) for mid in range(1, 33)]
     try:
-        for i in range(len(rig.buses)):
-            for mid in range(1, 33):
-                for cmd in (0x9A, 0x92, 0xB5):
-                    can_id, data = _core.rmd_request(mid, cmd)
-                    sent.add((can_id, i, data))
-                    try:
-                        frames.request(can_id, i, data)
-                    except can.CanError:
-                        pass
-        got = [f for f in frames.collect(args.wait) if f not in sent]
+        found = answers(ask(frames, every_id, PROBE, args.wait, tolerate_errors=True))
     finally:
         frames.close()
-    found: dict[tuple[int, int], dict] = {}
-    for can_id, bus, data in got:
-        d = _core.rmd_decode(can_id, data)
-        if d is None:
-            continue
-        row = found.setdefault((bus, d[1]), {"protocol": "V3"})
-        if d[0] == "old":
-            row["protocol"] = "old (V1.6x): not supported"
-        elif d[2] == "status":
-            temp, brake, volts, errors = d[3]
-            row.update(temperature=temp, voltage=volts, errors=errors, brake=brake)
-        elif d[2] == "angle":
-            row["angle"] = d[3]
-        elif d[2] == "model":
-            row["model"] = d[3]
     expected = {(m.bus - 1, m.can_id): m for m in rig.motors}
     print(f"{'bus':>3} {'id':>3}  {'protocol':10} {'model':8} {'volts':>6} {'angle':>9}  errors")
-    for (bus, mid), r in sorted(found.items()):
-        errs = _core.rmd_error_names(r.get("errors", 0))
-        angle = f"{r['angle']:.2f}" if "angle" in r else "-"
-        volts = f"{r['voltage']:.1f}" if "voltage" in r else "-"
+    for (bus, mid), a in sorted(found.items()):
+        protocol = "old (V1.6x): not supported" if a.old else "V3"
+        errs = _core.rmd_error_names(a.status[3] if a.status is not None else 0)
+        angle = f"{a.angle:.2f}" if a.angle is not None else "-"
+        volts = f"{a.status[2]:.1f}" if a.status is not None else "-"
+        model = a.model if a.model is not None else "-"
         rig_note = "" if (bus, mid) in expected else "  (not in the rig)"
         print(
-            f"{bus + 1:>3} {mid:>3}  {r['protocol']:10} {r.get('model', '-'):8} {volts:>6} "
+            f"{bus + 1:>3} {mid:>3}  {protocol:10} {model:8} {volts:>6} "
             f"{angle:>9}  {', '.join(errs) or 'none'}{rig_note}"
         )
     missing = [m for k, m in expected.items() if k not in found]

@@ -8,7 +8,7 @@ safety supervisor, simulated motors and MCAP session logs (``docs/runtime.md``).
   :mod:`~aanexo.runtime.stability` (the sampled loop's stability at the runtime's rate);
 - :mod:`aanexo.runtime.session`: :class:`Session`, a session's phases on real or simulated
   motors; the jobs it calls on: :mod:`~aanexo.runtime.motors` (the motor protocol: probe,
-  re-read, arm, shutdown), :mod:`~aanexo.runtime.tick` (one tick),
+  re-read, arm, shutdown; ``motors scan`` too), :mod:`~aanexo.runtime.tick` (one tick),
   :mod:`~aanexo.runtime.pacer`, :mod:`~aanexo.runtime.realtime` (the loop's conditions),
   :mod:`~aanexo.runtime.signals` (the operator's stops), :mod:`~aanexo.runtime.console` (the
   status stream), :mod:`~aanexo.runtime.summary`, :mod:`~aanexo.runtime.exits` (exit statuses

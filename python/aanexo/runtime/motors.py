@@ -1,5 +1,5 @@
 """The motor protocol around the loop, over :class:`~aanexo.runtime.bus.Frames`: who answers and
-how (:func:`ask`, :func:`answers`), the start's probe and the
+how (:func:`ask`, :func:`answers`: what ``aanexo motors scan`` lists), the start's probe and the
 supervisor's start checks (:func:`probe`), where the arm is immediately before the first torque
 (:func:`reread_pose`), the comm-loss timeout written and every echo checked (:func:`arm`), and
 the torque off on every motor, retried until each motor confirms it (:func:`shutdown`). The
