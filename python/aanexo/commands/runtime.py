@@ -177,7 +177,7 @@ def simulate_motors(args: argparse.Namespace) -> int:
         open_bus(Bus(args.interface or x.interface, ch, x.bitrate, options or x.options))
         for x, ch in zip(rig.buses, channels, strict=True)
     ]
-    motors = sorted(rig.motors, key=lambda m: m.joint)
+    motors = rig.by_joint
     q0 = np.deg2rad(np.asarray(args.pose, dtype=float)) if args.pose else np.zeros(b.model.dof)
     sim = _core.SimMotors(b.plant, b.disturbances, [m.as_config() for m in motors], q0.tolist())
     for f in (Fault.parse(x) for x in args.fault):

@@ -16,21 +16,9 @@ def lockstep(prep: Prepared, latency: float = 3e-4, q0=None, faults=()) -> dict[
     machine goes. Returns the log's columns by name (``t``, ``q4``, ``tau4``, ...)."""
     b = prep.built
     rt = prep.runtime
-    motors = sorted(prep.rig.motors, key=lambda m: m.joint)
     start = np.zeros(b.model.dof) if q0 is None else np.asarray(q0, dtype=float)
-    sim = _core.SimMotors(
-        b.plant, b.disturbances, [m.as_config() for m in motors], start, human=b.human
-    )
-    for f in faults:
-        f.apply(sim, len(motors))
-    sc = prep.scenario
-    n = b.model.dof
-    rt.start(
-        start,
-        sc.vector("trajectory", "v_max", n),
-        sc.vector("trajectory", "a_max", n),
-        prep.duration,
-    )
+    sim = prep.simulated_motors(start, faults)
+    prep.start(start)
     # The controlled stop: lowering to the rest pose within its budget, then the ramp.
     ticks = int((rt.end_time + 60.0) * prep.rate) + 2
     rows = _core.lockstep_run(rt, sim, b.emg, b.emg_fs, latency, ticks)

@@ -63,6 +63,29 @@ class Prepared:
                 fix += f" ({best} for a damping ratio of {stability.TARGET_DAMPING})"
         return f"controller.theta = {theta} is refused at {self.rate:g} Hz: {what}; {fix}"
 
+    def simulated_motors(self, q0, faults=()) -> _core.SimMotors:
+        """The rig's motors simulated on the scenario's plant (its disturbances and simulated
+        person) from the pose ``q0``, with the motor ``faults`` injected."""
+        b = self.built
+        motors = self.rig.by_joint
+        sim = _core.SimMotors(
+            b.plant, b.disturbances, [m.as_config() for m in motors], q0, human=b.human
+        )
+        for f in faults:
+            f.apply(sim, len(motors))
+        return sim
+
+    def start(self, q0) -> float:
+        """Start the runtime from the measured pose ``q0``: the trajectory joined from it, then
+        run for the duration. Returns the lead-in, s."""
+        sc, n = self.scenario, self.built.model.dof
+        return self.runtime.start(
+            q0,
+            sc.vector("trajectory", "v_max", n),
+            sc.vector("trajectory", "a_max", n),
+            self.duration,
+        )
+
 
 def _round_up(x: float) -> str:
     """``x`` rounded up to two significant digits, as text."""
@@ -111,7 +134,7 @@ def prepare(
     limits = effective_limits(b.model, subject)
     safety = rig.safety_config(limits)
     fine, status = int(rt_cfg["fine_every"]), int(rt_cfg["status_every"])
-    motors = sorted(rig.motors, key=lambda m: m.joint)
+    motors = rig.by_joint
     try:
         loads = _core.schedule_load(
             rate, fine, status, [m.bus - 1 for m in motors], [float(x.bitrate) for x in rig.buses]

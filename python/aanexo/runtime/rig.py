@@ -373,6 +373,11 @@ class Rig:
             "torque_slew_s": s["torque_slew_ms"] / 1000.0,
         }
 
+    @property
+    def by_joint(self) -> list[Motor]:
+        """The motors in the order of the model's joints (the Rust runtime's order)."""
+        return sorted(self.motors, key=lambda m: m.joint)
+
     def check_model(self, dof: int) -> None:
         """Every joint of a ``dof``-joint model has exactly one motor."""
         for k, m in enumerate(self.motors):

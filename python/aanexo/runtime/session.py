@@ -136,13 +136,7 @@ class Session:
         ours, theirs = virtual_pair(len(rig.buses))
         frames = Frames([open_bus(b) for b in ours])
         motors = self._motors()
-        b = self.p.built
-        q0 = np.zeros(b.model.dof)
-        sim = _core.SimMotors(
-            b.plant, b.disturbances, [m.as_config() for m in motors], q0, human=b.human
-        )
-        for f in self.faults:
-            f.apply(sim, len(motors))
+        sim = self.p.simulated_motors(np.zeros(self.p.built.model.dof), self.faults)
         self.server = MotorServer(
             sim,
             len(motors),
@@ -213,14 +207,7 @@ class Session:
         joined from there. Returns the pose (joint angles) and the lead-in."""
         self.pose_deg = self._reread_pose(frames)
         q0 = self.p.runtime.joint_pose(self.pose_deg)
-        sc, n = self.p.scenario, self.p.built.model.dof
-        lead = self.p.runtime.start(
-            q0,
-            sc.vector("trajectory", "v_max", n),
-            sc.vector("trajectory", "a_max", n),
-            self.p.duration,
-        )
-        summary.lead_in_s = lead
+        summary.lead_in_s = lead = self.p.start(q0)
         return q0, lead
 
     def _reread_pose(self, frames: Frames) -> list[float]:
@@ -317,7 +304,7 @@ class Session:
         self.stop_requests.append(signals.stop_request(signum))
 
     def _motors(self):
-        return sorted(self.p.rig.motors, key=lambda m: m.joint)
+        return self.p.rig.by_joint
 
     # --- the log's metadata and attachments -------------------------------------------------
     def _meta(self) -> dict[str, str]:
