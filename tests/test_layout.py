@@ -64,3 +64,51 @@ def test_cli_only_wires_the_command_groups():
     groups = sorted(p.stem for p in (ROOT / "commands").glob("*.py") if not p.stem.startswith("_"))
     for g in groups:
         assert g in text, f"cli.py does not register commands/{g}.py"
+
+
+#: Code that runs without motors: studies, the paper's report, identification, the session
+#: review, simulation and their commands (a name is the module and everything below it).
+OFFLINE = (
+    "aanexo.report",
+    "aanexo.study",
+    "aanexo.identify",
+    "aanexo.runtime.review",
+    "aanexo.runtime.prepare",
+    "aanexo.runtime.lockstep",
+    "aanexo.sim",
+    "aanexo.commands.reproduce",
+    "aanexo.commands.study",
+    "aanexo.commands.identify",
+    "aanexo.commands.simulate",
+)
+SESSION = "aanexo.runtime.session"
+
+
+def offline_modules(g: nx.DiGraph) -> list[str]:
+    return sorted(n for n in g if any(n == m or n.startswith(m + ".") for m in OFFLINE))
+
+
+def test_offline_code_does_not_import_the_real_time_session():
+    """Studies, reports, identification and the session review take ``prepare`` and
+    ``lockstep`` from their own modules: none of them reaches the real-time session module, by
+    any import (the imports inside functions too), and a fresh interpreter that imports them and
+    every module they reach has not loaded it."""
+    import subprocess
+    import sys
+
+    g = import_graph()
+    roots = offline_modules(g)
+    assert {"aanexo.report.experiments", "aanexo.runtime.review"} <= set(roots)
+    reached = set(roots).union(*(nx.descendants(g, r) for r in roots))
+    paths = {r: nx.shortest_path(g, r, SESSION) for r in roots if nx.has_path(g, r, SESSION)}
+    assert not paths, f"offline code imports the session: {paths}"
+    code = (
+        "import importlib, sys\n"
+        f"for name in {sorted(reached)!r}:\n"
+        "    importlib.import_module(name)\n"
+        f"print({SESSION!r} in sys.modules)\n"
+    )
+    out = subprocess.run(
+        [sys.executable, "-c", code], capture_output=True, text=True, check=True, timeout=120
+    )
+    assert out.stdout.strip() == "False", out.stdout + out.stderr
