@@ -105,6 +105,9 @@ class Session:
 
     # --- the phases -------------------------------------------------------------------------
     def run(self) -> Summary:
+        """Open the buses (or simulated motors), probe and confirm, set up, enter the loop's
+        conditions, re-read the pose and join the trajectory, arm, loop; then, on every way
+        out, leave the loop's conditions, shut the motors down (confirmed), close, summarize."""
         summary = Summary(warnings=list(self.p.warnings))
         self.t0 = time.perf_counter()
         try:
