@@ -19,7 +19,7 @@ other column is a fixed combination of the base columns, ``W_d = W_b K``, so
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import numpy as np
 
@@ -75,6 +75,9 @@ class BaseParameters:
     coefficients: np.ndarray
     #: The names of φ.
     full_names: list[str]
+    #: Per base parameter, the joints (0-based) whose torque it enters: a base parameter of a
+    #: joint that does not move is seen by no data.
+    joints: list[list[int]] = field(default_factory=list)
 
     @property
     def rank(self) -> int:
@@ -132,8 +135,11 @@ def base_parameters(
     if np.any(err > 1e-6 * norms[dep] + 1e-9 * norms.max()):
         raise RuntimeError("base parameters: a dependent column is not a combination")
     names = parameter_names(model.dof)
+    n = model.dof
+    per_joint = np.linalg.norm(w[:, b].reshape(-1, n, len(b)), axis=0)  # (n, r)
+    joints = [np.flatnonzero(col > 1e-9 * col.max()).tolist() for col in per_joint.T]
     return BaseParameters(
-        [_name(names, i, dep, row) for i, row in zip(b, k, strict=True)], b, dep, k, names
+        [_name(names, i, dep, row) for i, row in zip(b, k, strict=True)], b, dep, k, names, joints
     )
 
 

@@ -50,6 +50,9 @@ class Recording:
     torque: str
     delay_s: float | None = None
     notes: list[str] = field(default_factory=list)
+    #: A session log: whether it is whole (False: cut short, its writer stopped before the end;
+    #: :func:`aanexo.runtime.review.load` says which). None for a run.
+    complete: bool | None = None
 
     @property
     def n(self) -> int:
@@ -205,7 +208,15 @@ def _load_session(p: Path, rig, torque: str) -> Recording:
     if rec.n == 0 or "t" not in rec.ticks:
         raise IdentifyError(f"{src}: no joint columns in the log")
     kt, kt_from = _kt(rec, rig, src)
-    return from_ticks(rec.ticks, src, kt=kt, kt_from=kt_from, torque=torque)
+    out = from_ticks(rec.ticks, src, kt=kt, kt_from=kt_from, torque=torque)
+    out.complete = bool(rec.complete)
+    if not rec.complete:
+        out.notes.append(
+            "the log was cut short (its writer stopped before the end, as `aanexo session "
+            f"report` says): only its first {float(rec.ticks['t'][-1] - rec.ticks['t'][0]):.1f} s "
+            "of ticks are here; check that this is the session you meant"
+        )
+    return out
 
 
 def from_ticks(
@@ -287,7 +298,8 @@ class Preprocessing:
     def factor(self, rate_hz: float) -> int:
         if self.decimate is not None:
             return int(self.decimate)
-        return max(1, int(rate_hz // (5.0 * self.cutoff_hz)))
+        # (a rate from a log's median tick is 249.9999 Hz as often as 250)
+        return max(1, int(rate_hz / (5.0 * self.cutoff_hz) + 1e-6))
 
     def as_dict(self, rate_hz: float) -> dict:
         return {
@@ -336,6 +348,61 @@ class Samples:
         )  # fmt: skip
 
 
+class _Filtered:
+    """A stretch's filtered torque, to be read at shifted times (a cubic spline, built once)."""
+
+    def __init__(self, t, y):
+        self.t, self.y, self._spline = t, y, None
+
+    def __call__(self, at):
+        if self._spline is None:
+            from scipy import interpolate
+
+            self._spline = interpolate.CubicSpline(self.t, self.y, axis=0)
+        return self._spline(at)
+
+
+def _stretches(rec: Recording, opt: Preprocessing):
+    """Each stretch of ``rec`` long enough for the filter: its times, filtered ``q``, ``q̇``,
+    ``q̈``, filtered torque (:class:`_Filtered`) and the indices kept (trimmed, decimated)."""
+    from scipy import signal as sps
+
+    fs = rec.rate_hz
+    if opt.cutoff_hz >= 0.5 * fs:
+        raise IdentifyError(
+            f"{rec.source}: cutoff {opt.cutoff_hz:g} Hz: must be below half the rate "
+            f"({0.5 * fs:g} Hz)"
+        )
+    sos = sps.butter(opt.order, opt.cutoff_hz, "lowpass", fs=fs, output="sos")
+    edge = int(math.ceil(opt.edge() * fs))
+    step = opt.factor(fs)
+    dt = rec.dt
+    for a, b in rec.segments:
+        if b - a < 2 * edge + 3 * step + 8 * opt.order:
+            continue  # too short for the filter and its transients
+        t = rec.t[a:b]
+        qf = sps.sosfiltfilt(sos, rec.q[a:b], axis=0)
+        tf = sps.sosfiltfilt(sos, rec.tau[a:b], axis=0)
+        qd = np.gradient(qf, dt, axis=0)
+        qdd = np.gradient(qd, dt, axis=0)
+        yield t, qf, qd, qdd, _Filtered(t, tf), np.arange(edge, b - a - edge, step)
+
+
+def shifted_torques(
+    recordings: list[Recording], options: Preprocessing, delays: Sequence[float]
+) -> list[np.ndarray]:
+    """The prepared torque (as :func:`preprocess` gives it) for each of ``delays`` (s, one for
+    every recording), each ``(M, n)``: the filter runs once (the delay search)."""
+    opt = options
+    opt.check()
+    out: list[list[np.ndarray]] = [[] for _ in delays]
+    for rec in recordings:
+        for t, _, _, _, tf, keep in _stretches(rec, opt):
+            for k, d in enumerate(delays):
+                out[k].append(tf(t[keep] - d) if d else tf.y[keep])
+    return [np.concatenate(x) if x else np.zeros((0, recordings[0].n)) for x in out]
+
+
 def preprocess(
     recordings: list[Recording],
     options: Preprocessing | None = None,
@@ -344,9 +411,6 @@ def preprocess(
     """Filter, differentiate, align (the torque that acted at ``t`` is the one logged at
     ``t − delay_s``; one delay for all, or one a recording), trim and decimate every recording
     (see the module's description)."""
-    from scipy import interpolate
-    from scipy import signal as sps
-
     opt = options or Preprocessing()
     opt.check()
     delays = [float(d) for d in delay_s] if isinstance(delay_s, Sequence) else None
@@ -355,28 +419,9 @@ def preprocess(
     parts: list[tuple] = []
     for k, rec in enumerate(recordings):
         delay = delays[k] if delays is not None else float(delay_s)
-        fs = rec.rate_hz
-        if opt.cutoff_hz >= 0.5 * fs:
-            raise IdentifyError(
-                f"{rec.source}: cutoff {opt.cutoff_hz:g} Hz: must be below half the rate "
-                f"({0.5 * fs:g} Hz)"
-            )
-        sos = sps.butter(opt.order, opt.cutoff_hz, "lowpass", fs=fs, output="sos")
-        edge = int(math.ceil(opt.edge() * fs))
-        step = opt.factor(fs)
-        dt = rec.dt
-        for a, b in rec.segments:
-            if b - a < 2 * edge + 3 * step + 8 * opt.order:
-                continue  # too short for the filter and its transients
-            t = rec.t[a:b]
-            qf = sps.sosfiltfilt(sos, rec.q[a:b], axis=0)
-            tf = sps.sosfiltfilt(sos, rec.tau[a:b], axis=0)
-            qd = np.gradient(qf, dt, axis=0)
-            qdd = np.gradient(qd, dt, axis=0)
-            if delay:
-                tf = interpolate.CubicSpline(t, tf, axis=0)(t - delay)
-            keep = np.arange(edge, b - a - edge, step)
-            parts.append((t[keep], qf[keep], qd[keep], qdd[keep], tf[keep], k))
+        for t, qf, qd, qdd, tf, keep in _stretches(rec, opt):
+            tau = tf(t[keep] - delay) if delay else tf.y[keep]
+            parts.append((t[keep], qf[keep], qd[keep], qdd[keep], tau, k))
     if not parts:
         raise IdentifyError(
             "no stretch of data long enough for the filter (each needs about "

@@ -149,18 +149,25 @@ class LeastSquares:
     """The weighted least-squares estimate of the base parameters."""
 
     beta: np.ndarray
+    #: Standard deviations (NaN for a parameter held at the prior: not estimated; inf for one
+    #: the data do not determine at all).
     std: np.ndarray
     #: Per joint: the residual standard deviation the rows were weighted by (N·m).
     sigma: np.ndarray
-    #: The condition number of the weighted base regressor, and with unit-norm columns.
+    #: The condition number of the weighted base regressor (every base column, whether fitted
+    #: or held), and with unit-norm columns.
     condition: float
     condition_scaled: float
-    #: How many base parameters the data determine (singular values above 1e-10 of the largest).
+    #: How many base parameters the data determine (were fitted).
     rank: int
+    #: The base parameters held at the prior's value (not fitted: the data do not determine
+    #: them, :func:`undetermined`).
+    fixed: np.ndarray | None = None
 
     @property
     def rel_std(self) -> np.ndarray:
-        """Relative standard deviations, percent (inf where the data do not determine it)."""
+        """Relative standard deviations, percent (inf where the data do not determine it or the
+        parameter was held at the prior)."""
         with np.errstate(divide="ignore", invalid="ignore"):
             r = 100.0 * self.std / np.abs(self.beta)
         return np.where(np.isfinite(r), r, np.inf)
@@ -171,23 +178,46 @@ def joint_of_rows(m: int, n: int) -> np.ndarray:
     return np.tile(np.arange(n), m)
 
 
+def _condition(a: np.ndarray) -> tuple[float, float]:
+    s = np.linalg.svd(a, compute_uv=False)
+    cols = np.linalg.norm(a, axis=0)
+    cols[cols == 0] = 1.0
+    ss = np.linalg.svd(a / cols, compute_uv=False)
+    cond = float(s[0] / s[-1]) if s[-1] > 0 else np.inf
+    cond_s = float(ss[0] / ss[-1]) if ss[-1] > 0 else np.inf
+    return cond, cond_s
+
+
 def weighted_least_squares(
-    wb: np.ndarray, y: np.ndarray, joint: np.ndarray, n: int, passes: int = 2
+    wb: np.ndarray,
+    y: np.ndarray,
+    joint: np.ndarray,
+    n: int,
+    passes: int = 2,
+    fixed: np.ndarray | None = None,
+    values: np.ndarray | None = None,
 ) -> LeastSquares:
     """``y ≈ wb β`` (rows of ``joint``), each joint's rows weighted by its residual's inverse
-    standard deviation from the pass before (the first pass ordinary least squares)."""
+    standard deviation from the pass before (the first pass ordinary least squares). The base
+    parameters marked in ``fixed`` are held at ``values`` (the prior's) and only the others are
+    fitted."""
     sigma = np.ones(n)
     rows, r = wb.shape
     if rows <= r:
         raise ValueError(f"{rows} samples for {r} base parameters: record more data")
+    fixed = np.zeros(r, dtype=bool) if fixed is None else np.asarray(fixed, dtype=bool)
+    held = np.zeros(r) if values is None else np.where(fixed, np.asarray(values, float), 0.0)
+    free = ~fixed
+    y_free = y - wb[:, fixed] @ held[fixed]
+    wf = wb[:, free]
     for _ in range(max(passes, 1)):
         w = 1.0 / sigma[joint]
-        a = wb * w[:, None]
+        a = wf * w[:, None]
         u, s, vt = np.linalg.svd(a, full_matrices=False)
-        keep = s > 1e-10 * s[0]
+        keep = s > 1e-10 * s[0] if len(s) else np.zeros(0, dtype=bool)
         inv = np.where(keep, 1.0 / np.where(keep, s, 1.0), 0.0)
-        beta = vt.T @ (inv * (u.T @ (y * w)))
-        e = y - wb @ beta
+        beta_f = vt.T @ (inv * (u.T @ (y_free * w)))
+        e = y_free - wf @ beta_f
         dof = (rows - r) / rows
         new = np.array(
             [np.sqrt(np.mean(e[joint == j] ** 2) / dof) if np.any(joint == j) else 1.0
@@ -202,14 +232,79 @@ def weighted_least_squares(
     var = v2[:, keep] @ (1.0 / s[keep] ** 2)
     # A parameter with a share in a direction the data do not determine is not determined.
     var[v2[:, ~keep].sum(axis=1) > 1e-12] = np.inf
-    std = np.sqrt(var * s2)
-    cols = np.linalg.norm(a, axis=0)
-    cols[cols == 0] = 1.0
-    ss = np.linalg.svd(a / cols, compute_uv=False)
-    with np.errstate(divide="ignore"):
-        cond = float(s[0] / s[-1]) if s[-1] > 0 else np.inf
-        cond_s = float(ss[0] / ss[-1]) if ss[-1] > 0 else np.inf
-    return LeastSquares(beta, std, sigma, cond, cond_s, int(keep.sum()))
+    beta = held.copy()
+    beta[free] = beta_f
+    std = np.full(r, np.nan)
+    std[free] = np.sqrt(var * s2)
+    cond, cond_s = _condition(wb * w[:, None])
+    return LeastSquares(beta, std, sigma, cond, cond_s, int(keep.sum()), fixed)
+
+
+#: A base parameter is determined by the data when its standard deviation is at most this many
+#: times its scale (:func:`base_scales`: the size the prior gives it): beyond it the data know
+#: it no better than the prior does, and it keeps the prior's value.
+MAX_STD_SCALE = 1.0
+
+
+def parameter_scales(phi: np.ndarray, n: int, effort: np.ndarray) -> np.ndarray:
+    """The size of each parameter of ``φ`` (a physical prior's): per body its mass ``m``, first
+    moments ``m·ℓ`` and second moments ``m·ℓ²``, with ``ℓ² = tr Σ / m`` (the root-mean-square
+    distance of its mass from the frame origin); per joint a tenth of its torque limit for the
+    friction and the bodies' mean second moment ``tr Σ`` for the armature."""
+    s = np.ones(13 * n)
+    masses = np.array([phi[10 * i] for i in range(n)])
+    floor = 1e-3 * max(float(masses.max()), 1e-9)
+    second = []
+    for i in range(n):
+        p = phi[10 * i : 10 * i + 10]
+        m = max(p[0], floor)
+        tr = max(np.trace(pseudo_inertia(p)[:3, :3]), 1e-12)
+        ell = np.sqrt(tr / m)
+        s[10 * i] = m
+        s[10 * i + 1 : 10 * i + 4] = m * ell
+        s[10 * i + 4 : 10 * i + 10] = m * ell**2
+        second.append(tr)
+    for j in range(n):
+        s[10 * n + 3 * j : 10 * n + 3 * j + 2] = 0.1 * effort[j]
+        s[10 * n + 3 * j + 2] = float(np.mean(second))
+    return s
+
+
+def base_scales(matrix: np.ndarray, phi_scales: np.ndarray) -> np.ndarray:
+    """The size of each base parameter ``β = E φ``: ``√Σ_j (E_ij s_j)²`` of its terms'."""
+    return np.sqrt((matrix**2) @ phi_scales**2)
+
+
+def undetermined(a: np.ndarray, scale: np.ndarray, max_std: float = MAX_STD_SCALE):
+    """Which base parameters the weighted base regressor ``a`` (rows divided by each joint's
+    residual standard deviation) does not determine: a column that is zero (no data see it), or
+    a standard deviation above ``max_std`` times its ``scale``. Greedy: the worst is held, the
+    others' standard deviations computed again without it, until every remaining one is
+    determined (two columns the data cannot tell apart: the one with the larger standard
+    deviation is held, the other is then determined). Returns the mask of the held parameters
+    and each parameter's standard deviation in units of its scale when it was decided (inf for
+    an unexcited column)."""
+    a = np.asarray(a, dtype=float) * scale
+    r = a.shape[1]
+    held = np.zeros(r, dtype=bool)
+    ratio = np.full(r, np.inf)
+    norms = np.linalg.norm(a, axis=0)
+    held[norms <= 1e-9 * max(norms.max(), 1e-300)] = True
+    if not held.all():
+        rm = np.linalg.qr(a, mode="r")  # AᵀA = RᵀR: the loop works on r×r
+        while not held.all():
+            free = np.flatnonzero(~held)
+            _, s, vt = np.linalg.svd(rm[:, free], full_matrices=False)
+            keep = s > 1e-10 * s[0]
+            v2 = vt.T**2
+            std = np.sqrt(v2[:, keep] @ (1.0 / s[keep] ** 2))
+            std[v2[:, ~keep].sum(axis=1) > 1e-12] = np.inf
+            ratio[free] = std
+            worst = int(np.argmax(std))
+            if std[worst] <= max_std:
+                break
+            held[free[worst]] = True
+    return held, ratio
 
 
 # --- the physically consistent fit -----------------------------------------------------------
@@ -236,6 +331,10 @@ def scales(phi_prior: np.ndarray, n: int, effort: np.ndarray) -> np.ndarray:
     return s
 
 
+#: The weight of a held combination in the physical fit, per unit of its scale.
+HOLD_WEIGHT = 1e3
+
+
 @dataclass
 class PhysicalFit:
     phi: np.ndarray
@@ -252,6 +351,7 @@ def physical_fit(
     n: int,
     gamma: float = REGULARIZATION,
     phi_start: np.ndarray | None = None,
+    hold: tuple[np.ndarray, np.ndarray] | None = None,
 ) -> PhysicalFit:
     """Minimise ``|w φ(x) − y|² / rows + γ Σ ((x − x_prior) / scale)²`` over ``x``: per body its
     log-Cholesky coordinates θ (any θ is a physical body), per joint its friction and armature
@@ -262,7 +362,12 @@ def physical_fit(
     The pull is on θ, not on φ: in logarithms of the pseudo-inertia's Cholesky factor a body
     cannot be pulled through the boundary of the physical ones (a thin body stays a thin body,
     not a degenerate one), and the combinations the data do not determine keep the prior's
-    values."""
+    values.
+
+    ``hold = (G, g)``: combinations of φ held at values, ``G φ = g`` (the base parameters the data
+    do not determine, at the prior's; each row divided by its scale): a penalty of
+    :data:`HOLD_WEIGHT` ² per unit, so that 1e-3 of a scale off costs as much as the whole torque
+    residual."""
     from scipy import optimize
 
     rows = w.shape[0]
@@ -291,13 +396,16 @@ def physical_fit(
         jac[10 * n :, 10 * n :] = np.eye(3 * n)
         return phi, jac
 
+    gh, th = (np.zeros((0, 13 * n)), np.zeros(0)) if hold is None else hold
+    gh, th = HOLD_WEIGHT * np.asarray(gh, float), HOLD_WEIGHT * np.asarray(th, float)
+
     def fun(x):
         phi, _ = phi_jac(x)
-        return np.concatenate([rm @ phi - z, g * (x - x_prior)])
+        return np.concatenate([rm @ phi - z, gh @ phi - th, g * (x - x_prior)])
 
     def jac(x):
         _, d = phi_jac(x)
-        return np.vstack([rm @ d, np.diag(g)])
+        return np.vstack([rm @ d, gh @ d, np.diag(g)])
 
     lo = np.concatenate([np.full(10 * n, -np.inf), np.zeros(3 * n)])
     # The coordinates are scaled already (logarithms, lengths of a body's size).
