@@ -328,9 +328,14 @@ def test_identify_end_to_end_on_run_folders(runs, tmp_path, capsys):
     figures = sorted(p.name for p in (out / "figures").iterdir())
     assert figures == [
         "fit-1-excite.png",
+        "friction.png",
+        "parameters.png",
         "validate-1-held-out.png",
         "validate-2-paper-elbow.png",
     ]
+    # Every base parameter determined by the sines, each with its standard deviation.
+    assert table["undetermined"] == [] and table["rank"]["data"] == 32
+    assert all(b["determined"] and b["std"] > 0 for b in table["base_parameters"])
     # The identified model drives a scenario as the controller's model.
     sc = aanexo.Scenario.load("paper-smc").with_overrides(
         {"model.controller": str(out / "model.toml"), "scenario.duration": 1.0}

@@ -12,8 +12,11 @@ and Coulomb friction and armature, from session logs (.mcap: q from the logged a
 from the replied currents x the rig's kt) or runs of aanexo simulate --out (a folder or a
 NAME.npz), starting from MODEL (the prior). Zero-phase low-pass, differentiation, alignment of
 the torque, weighted least squares on the base parameters, then a physically consistent fit
-regularised toward the prior. Writes DIR/model.toml (use it with --set model.controller=...),
-DIR/identification.json and DIR/report.md with figures (docs/identification.md)."""
+regularised toward the prior. A base parameter the data do not determine (a joint that did not
+move) keeps the prior's value; a fit that predicts its own data worse than the prior on any
+joint is refused (exit status 2, nothing written). Writes DIR/model.toml (use it with --set
+model.controller=...), DIR/identification.json and DIR/report.md with figures; a DIR that is
+not empty is refused without --force (docs/identification.md)."""
 
 
 def _delay(value: str):
@@ -27,75 +30,126 @@ def _delay(value: str):
         ) from None
 
 
+#: What ``aanexo identify`` writes in its folder (``--force`` replaces these, and only these).
+OUTPUTS = ("model.toml", "identification.json", "report.md")
+
+
+def _check_out(out: Path, force: bool) -> None:
+    """An output folder that holds anything is not written into without ``--force``."""
+    if out.exists() and not out.is_dir():
+        raise _error(f"--out {out}: is a file, expected a folder")
+    if out.is_dir() and any(out.iterdir()) and not force:
+        raise _error(
+            f"--out {out}: the folder exists and is not empty (a previous identification?); "
+            "give another folder, or --force to replace its model.toml, identification.json, "
+            "report.md and figures"
+        )
+
+
+def _error(message: str):
+    from aanexo.identify.errors import IdentifyError
+
+    return IdentifyError(message)
+
+
+def _clear(out: Path) -> None:
+    """Remove what an earlier run wrote (``--force``), so no stale figure stays beside the new
+    report."""
+    for name in OUTPUTS:
+        (out / name).unlink(missing_ok=True)
+    figs = out / "figures"
+    if figs.is_dir():
+        for f in figs.glob("*.png"):
+            f.unlink()
+
+
+def _load_checked(paths, prior, model_ref, rig, torque, say, what):
+    from aanexo.identify.data import load_all
+
+    recs = load_all(paths, rig=rig, torque=torque)
+    for r in recs:
+        if r.n != prior.dof:
+            raise _error(f"{r.source}: {r.n} joints, the model {model_ref} {prior.dof}")
+        say(
+            f"{what}{r.source}: {r.duration_s:.1f} s at {r.rate_hz:g} Hz in {len(r.segments)} "
+            f"stretch(es); torque: {r.torque}"
+        )
+        for note in r.notes:
+            print(f"aanexo: warning: {r.source}: {note}", file=sys.stderr)
+    return recs
+
+
 def _identify(args: argparse.Namespace) -> int:
     from aanexo.identify import output
-    from aanexo.identify.data import Preprocessing, load_all
-    from aanexo.identify.errors import IdentifyError
-    from aanexo.identify.identification import identify
+    from aanexo.identify.data import Preprocessing
+    from aanexo.identify.identification import WorseThanPrior, identify
     from aanexo.model import load_model
 
+    # Every input is checked before any work: the folder, the model, the rig, every file.
     out = Path(args.out)
-    if out.exists() and not out.is_dir():
-        raise IdentifyError(f"--out {out}: is a file, expected a folder")
+    _check_out(out, args.force)
     say = (lambda _s: None) if args.quiet else (lambda s: print(s, file=sys.stderr, flush=True))
+    for p in [*args.data, *args.validate]:
+        if not Path(p).exists():
+            raise _error(f"{p}: no such file or folder")
     prior = load_model(args.model)
     rig = None
     if args.rig is not None:
         from aanexo.runtime.rig import Rig
 
         rig = Rig.load(args.rig)
-    recs = load_all(args.data, rig=rig, torque=args.torque)
-    for r in recs:
-        if r.n != prior.dof:
-            raise IdentifyError(f"{r.source}: {r.n} joints, the model {args.model} {prior.dof}")
-        say(
-            f"{r.source}: {r.duration_s:.1f} s at {r.rate_hz:g} Hz in {len(r.segments)} "
-            f"stretch(es); torque: {r.torque}"
-        )
-        for note in r.notes:
-            print(f"aanexo: warning: {r.source}: {note}", file=sys.stderr)
     opt = Preprocessing(
         cutoff_hz=args.cutoff,
         order=args.order,
         decimate=args.decimate,
         min_speed=args.min_speed,
     )
-    ident = identify(
-        recs,
-        prior,
-        preprocessing=opt,
-        delay=args.delay_ms,
-        regularization=args.regularization,
-        progress=say,
-    )
-    validate = None
+    opt.check()
+    recs = _load_checked(args.data, prior, args.model, rig, args.torque, say, "")
+    vrecs = []
     if args.validate:
-        vrecs = load_all(args.validate, rig=rig, torque=args.torque)
-        for r in vrecs:
-            if r.n != prior.dof:
-                raise IdentifyError(f"{r.source}: {r.n} joints, the model {args.model} {prior.dof}")
-        validate = ident.prepare(vrecs)
+        vrecs = _load_checked(args.validate, prior, args.model, rig, args.torque, say,
+                              "validation: ")  # fmt: skip
+    try:
+        ident = identify(
+            recs,
+            prior,
+            preprocessing=opt,
+            delay=args.delay_ms,
+            regularization=args.regularization,
+            progress=say,
+        )
+    except WorseThanPrior as e:
+        raise _error(e.line(str(args.model), str(out))) from None
+    validate = ident.prepare(vrecs) if vrecs else None
     say("writing the report ...")
+    if out.is_dir() and args.force:
+        _clear(out)
     table = output.write(
-        ident, out, validate=validate, model_source=str(args.model), figures=not args.no_plots
+        ident,
+        out,
+        validate=validate,
+        model_source=str(args.model),
+        figures=not args.no_plots,
+        validate_recordings=vrecs,
     )
     for note in ident.notes:
         print(f"aanexo: warning: {note}", file=sys.stderr)
+    for note in table["validate_notes"]:
+        if not any(note == f"{r.source}: {x}" for r in vrecs for x in r.notes):  # said above
+            print(f"aanexo: warning: {note}", file=sys.stderr)
     which = "validate" if validate is not None else "fit"
     err = table["residual_rms"][which]
-    pct = [
-        f"{100 * e / t:.1f}" if t > 0 else "-"
-        for e, t in zip(err["identified"], err["torque_rms"], strict=True)
-    ]
-    pct_prior = [
-        f"{100 * e / t:.1f}" if t > 0 else "-"
-        for e, t in zip(err["prior"], err["torque_rms"], strict=True)
-    ]
+    per_joint = ", ".join(
+        f"{j + 1} {output.error_text(err, j, 'identified')} "
+        f"(prior {output.error_text(err, j, 'prior')})"
+        for j in range(prior.dof)
+    )
     print(
-        f"identified {prior.dof} bodies and joints; RMS torque error on the "
-        f"{'validation' if validate is not None else 'fitting'} data per joint "
-        f"{', '.join(pct)} % (prior {', '.join(pct_prior)} %); wrote {out}/model.toml, "
-        "identification.json, report.md"
+        f"identified {prior.dof} bodies and joints ({table['rank']['data']} of "
+        f"{table['rank']['structural']} base parameters determined, the others the prior's); "
+        f"RMS torque error on the {'validation' if validate is not None else 'fitting'} data "
+        f"per joint: {per_joint}; wrote {out}/model.toml, identification.json, report.md"
     )
     return 0
 
@@ -245,6 +299,12 @@ def register(sub) -> None:
         help="the pull toward the prior (default: 1e-4)",
     )
     p.add_argument("--no-plots", action="store_true", help="skip the figures")
+    p.add_argument(
+        "--force",
+        action="store_true",
+        help="write into an --out folder that is not empty (replacing model.toml, "
+        "identification.json, report.md and figures/*.png); without it such a folder is refused",
+    )
     p.add_argument("-q", "--quiet", action="store_true", help="no progress output")
     p.set_defaults(func=_identify)
 
