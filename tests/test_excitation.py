@@ -135,3 +135,43 @@ def test_the_designs_series_is_the_engines_trajectory():
     t = np.linspace(0.0, 41.0, 2001)
     for ours, engine in zip(f.sample(t), tr.sample(t), strict=True):
         np.testing.assert_allclose(ours, engine, atol=1e-12)
+
+
+@pytest.mark.parametrize(
+    "duration, period, written, why",
+    [
+        (5.0, 10.0, 30.0, "the shortest there is with periods of 10 s"),
+        (64.0, 8.0, 64.0, None),
+        (63.0, 10.0, 60.0, "a whole number of periods (6 of 10 s)"),
+    ],
+)
+def test_excite_says_the_duration_it_writes(duration, period, written, why, tmp_path, capsys):
+    """``--duration 5`` used to print "designing 5 s" and write 30 s: what is said is what is
+    written, and why it differs from what was asked."""
+    import tomllib
+
+    out = tmp_path / "e.toml"
+    argv = ["excite", "paper", "--out", str(out), "--duration", str(duration)]
+    assert main([*argv, "--period", str(period), "--harmonics", "2", "--max-iter", "2"]) == 0
+    said = capsys.readouterr()
+    assert f"designing {written:g} s of excitation" in said.err
+    assert f"wrote {out}: {written:g} s" in said.out
+    data = tomllib.loads(out.read_text())
+    tr = data["trajectory"]
+    assert data["scenario"]["duration"] == written == tr["period_s"] * tr["periods"]
+    warned = [x for x in said.err.splitlines() if x.startswith("aanexo: warning: duration")]
+    if why is None:
+        assert warned == []
+    else:
+        assert len(warned) == 1 and why in warned[0] and f"{written:g} s" in warned[0]
+    assert aanexo.Scenario.load(out).raw["scenario"]["duration"] == written
+
+
+def test_excite_refuses_a_duration_or_period_it_cannot_design(tmp_path, capsys):
+    out = tmp_path / "e.toml"
+    for extra, expected in ((["--duration", "-5"], "--duration -5"),
+                            (["--period", "0.001"], "--period 0.001")):  # fmt: skip
+        assert main(["excite", "paper", "--out", str(out), *extra]) == 2
+        err = capsys.readouterr().err.strip().splitlines()
+        assert len(err) == 1 and expected in err[0], err
+    assert not out.exists()

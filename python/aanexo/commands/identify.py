@@ -166,6 +166,7 @@ theta, no assistance, no sEMG) with [trajectory] kind = "fourier" (docs/identifi
 
 
 def _excite(args: argparse.Namespace) -> int:
+    import math
     import os
 
     from aanexo.identify import excite
@@ -196,9 +197,18 @@ def _excite(args: argparse.Namespace) -> int:
         max_speed=args.max_speed,
         max_acceleration=args.max_accel,
     )
+    if not (period > 0):
+        raise IdentifyError(f"--period {args.period:g}: must be at least one tick (1/{rate:g} s)")
+    if not (math.isfinite(args.duration) and args.duration > 0):
+        raise IdentifyError(f"--duration {args.duration:g}: must be > 0 s")
+    # What is designed is what is said: whole periods, at least a ramp up, one steady period
+    # and a ramp down.
+    periods, rounded = excite.periods_for(args.duration, period)
+    if rounded:
+        print(f"aanexo: warning: {rounded}", file=sys.stderr)
     say(
-        f"designing {args.duration:g} s of excitation ({args.harmonics} harmonics of "
-        f"{period:g} s) ..."
+        f"designing {periods * period:g} s of excitation ({periods} periods of {period:g} s, "
+        f"{args.harmonics} harmonics) ..."
     )
     d = excite.design(
         model,
@@ -213,7 +223,8 @@ def _excite(args: argparse.Namespace) -> int:
         progress=say,
     )
     for note in d.notes:
-        print(f"aanexo: warning: {note}", file=sys.stderr)
+        if note != rounded:  # said above
+            print(f"aanexo: warning: {note}", file=sys.stderr)
     if str(args.model) in BUNDLED:
         ref = str(args.model)
     else:

@@ -203,6 +203,35 @@ WITHIN = 0.98
 TIGHTER = 0.975
 
 
+def periods_for(duration: float, period_s: float, ramp_periods: int = 1) -> tuple[int, str | None]:
+    """How many periods a design of ``duration`` s has (whole periods, at least a ramp up, one
+    steady period and a ramp down), and, when that is not ``duration``, a line that says why.
+
+    >>> periods_for(60.0, 10.0)
+    (6, None)
+    >>> periods_for(5.0, 10.0)[0]
+    3
+    """
+    least = 2 * ramp_periods + 1
+    periods = max(int(round(duration / period_s)), least)
+    total = periods * period_s
+    if abs(total - duration) <= 1e-9 * max(duration, 1.0):
+        return periods, None
+    if periods == least and duration < total:
+        why = (
+            f"duration {duration:g} s: the excitation is {total:g} s, the shortest there is with "
+            f"periods of {period_s:g} s ({ramp_periods} to ramp up, one steady, {ramp_periods} "
+            f"to ramp down); for a shorter one shorten the period (--period "
+            f"{duration / least:.3g} gives about {duration:g} s, with faster harmonics)"
+        )
+    else:
+        why = (
+            f"duration {duration:g} s: the excitation is {total:g} s, a whole number of periods "
+            f"({periods} of {period_s:g} s)"
+        )
+    return periods, why
+
+
 class _Problem:
     """The design problem, evaluated for a batch of coefficient vectors at once (one regressor
     call for a point and its finite differences)."""
@@ -313,7 +342,8 @@ def design(
     progress=None,
 ) -> Design:
     """An excitation for ``model`` (the prior) within ``limits`` (default :func:`limits_for`
-    the model alone): ``duration`` s rounded to whole periods (at least ``2·ramp_periods + 1``).
+    the model alone): ``duration`` s rounded to whole periods (at least ``2·ramp_periods + 1``;
+    :func:`periods_for`, whose line is then among the design's ``notes``).
     ``progress`` is called with a line every ten iterations."""
     from scipy import optimize
 
@@ -327,7 +357,7 @@ def design(
         raise IdentifyError(f"duration: must be > 0 s, got {duration}")
     if not (load_factor >= 1 and 0 < torque_fraction <= 1):
         raise IdentifyError("load factor must be >= 1 and the torque fraction in (0, 1]")
-    periods = max(int(round(duration / period_s)), 2 * ramp_periods + 1)
+    periods, rounded = periods_for(duration, period_s, ramp_periods)
     lim = limits or limits_for(model)
     p = _Problem(model, lim, period_s, periods, ramp_periods, harmonics, load_factor,
                  torque_fraction)  # fmt: skip
@@ -387,7 +417,7 @@ def design(
     )
     seen.append(res.x)
     # The best iterate within the limits, an iterate slightly outside shrunk into them.
-    notes = []
+    notes = [rounded] if rounded else []
     m = 2 * n * L
     best, best_c = x0, p.at(x0)[0]
     for xk in seen[-10:]:
