@@ -23,7 +23,6 @@ from aanexo.cli import main
 from aanexo.identify import IdentifyError, identify, load
 from aanexo.identify import fit as fitmod
 from aanexo.identify import identification as idmod
-from aanexo.identify.data import from_ticks
 from aanexo.runtime.log import SessionLog
 from aanexo.runtime.rig import Rig
 from aanexo.runtime.session import lockstep, prepare
@@ -173,8 +172,9 @@ def test_noise_does_not_refuse_a_good_fit(tmp_path):
     path = _run_on(arm, arm, 30.0, tmp_path)
     ident = identify(load(path), arm)
     ours, prior = ident.rms_errors(ident.samples)
+    assert np.any(ours > prior)  # a strict "never worse" would have refused it
     assert np.all(ours <= prior * 1.05 + 0.002 * arm.effort_limits)
-    np.testing.assert_allclose(ours, prior, rtol=0.2)
+    np.testing.assert_allclose(ours, prior, rtol=0.05)
 
 
 def test_a_log_without_motion_is_one_line(logs, tmp_path, capsys):
@@ -259,7 +259,7 @@ def test_a_log_cut_short_is_identified_with_a_warning(logs, tmp_path, capsys):
     assert main(["identify", str(cut), "--model", "paper", "--out", str(out), "-q",
                  "--no-plots"]) == 0  # fmt: skip
     err = capsys.readouterr().err
-    assert "cut.mcap: the log was cut short" in err
+    assert err.count("cut.mcap: the log was cut short") == 1, err  # once, on stderr
     assert "the log was cut short" in (out / "report.md").read_text()
     table = json.loads((out / "identification.json").read_text())
     assert table["complete_logs"] == {str(cut): False}

@@ -133,10 +133,9 @@ def _identify(args: argparse.Namespace) -> int:
         figures=not args.no_plots,
         validate_recordings=vrecs,
     )
-    for note in ident.notes:
-        print(f"aanexo: warning: {note}", file=sys.stderr)
-    for note in table["validate_notes"]:
-        if not any(note == f"{r.source}: {x}" for r in vrecs for x in r.notes):  # said above
+    said = {f"{r.source}: {x}" for r in [*recs, *vrecs] for x in r.notes}  # at loading
+    for note in [*ident.notes, *table["validate_notes"]]:
+        if note not in said:
             print(f"aanexo: warning: {note}", file=sys.stderr)
     which = "validate" if validate is not None else "fit"
     err = table["residual_rms"][which]
@@ -145,11 +144,13 @@ def _identify(args: argparse.Namespace) -> int:
         f"(prior {output.error_text(err, j, 'prior')})"
         for j in range(prior.dof)
     )
+    rank = table["rank"]
+    kept = "" if rank["data"] == rank["structural"] else ", the others the prior's"
     print(
-        f"identified {prior.dof} bodies and joints ({table['rank']['data']} of "
-        f"{table['rank']['structural']} base parameters determined, the others the prior's); "
-        f"RMS torque error on the {'validation' if validate is not None else 'fitting'} data "
-        f"per joint: {per_joint}; wrote {out}/model.toml, identification.json, report.md"
+        f"identified {prior.dof} bodies and joints ({rank['data']} of {rank['structural']} "
+        f"base parameters determined{kept}); RMS torque error on the "
+        f"{'validation' if validate is not None else 'fitting'} data per joint: {per_joint}; "
+        f"wrote {out}/model.toml, identification.json, report.md"
     )
     return 0
 

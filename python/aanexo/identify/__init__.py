@@ -11,7 +11,7 @@ from aanexo.identify.base import BaseParameters, base_parameters, parameter_name
 from aanexo.identify.data import Preprocessing, Recording, Samples, load, load_all, preprocess
 from aanexo.identify.errors import IdentifyError
 from aanexo.identify.fit import is_physical, nearest_physical, pseudo_inertia
-from aanexo.identify.identification import Identification, identify
+from aanexo.identify.identification import Identification, WorseThanPrior, identify
 
 __all__ = [
     "BaseParameters",
@@ -20,6 +20,7 @@ __all__ = [
     "Preprocessing",
     "Recording",
     "Samples",
+    "WorseThanPrior",
     "base_parameters",
     "identify",
     "is_physical",

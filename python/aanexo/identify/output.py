@@ -375,12 +375,14 @@ def report(
         f"- torque delay {', '.join(f'{1e3 * d:.3g}' for d in sorted(set(ident.delays)))} ms "
         f"({DELAY_MODES[ident.delay_mode]})",
         f"- base parameters: {table['rank']['structural']}, of which the data determine "
-        f"{table['rank']['data']} (the others keep the prior's values, below); condition number "
+        f"{table['rank']['data']}"
+        + (" (the others keep the prior's values, below)" if table["undetermined"] else "")
+        + "; condition number "
         f"of the weighted base regressor {_fmt(table['condition_number'])} "
         f"({_fmt(table['condition_number_scaled'])} with unit columns)",
         f"- residual standard deviation per joint (weighted least squares): "
         f"{', '.join('—' if s is None else f'{s:.3g}' for s in table['residual_std_per_joint'])}"
-        " N·m (— : a joint not fitted)",
+        " N·m" + (" (—: a joint not fitted)" if None in table["residual_std_per_joint"] else ""),
         "",
     ]
     notes = list(table["notes"]) + list(validate_notes or [])
