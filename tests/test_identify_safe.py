@@ -308,3 +308,23 @@ def test_the_figures_show_residuals_rms_names_friction_and_uncertainty(elbow_id,
     params = seen["parameters.png"].axes[0]
     assert len(params.get_yticklabels()) == 32
     assert any(c.__class__.__name__ == "ErrorbarContainer" for c in params.containers)
+
+
+def test_model_check_warns_of_an_old_identification_worse_than_the_prior(elbow_id, tmp_path,
+                                                                         capsys):  # fmt: skip
+    """A model identified before the refusal existed (its identification.json beside it says it
+    predicts joint 2 worse than the prior): `model check` says so; the good one passes clean."""
+    out, table = elbow_id
+    assert main(["model", "check", str(out / "model.toml")]) == 0
+    assert "warning" not in capsys.readouterr().err
+    old = tmp_path / "old"
+    shutil.copytree(out, old)
+    table = json.loads(json.dumps(table))  # a copy: the fixture's is shared
+    table["residual_rms"]["fit"]["identified"][1] = 1.37  # the user's
+    (old / "identification.json").write_text(json.dumps(table))
+    assert main(["model", "check", str(old / "model.toml")]) == 0
+    said = capsys.readouterr()
+    warned = said.err.strip().splitlines()
+    assert len(warned) == 1 and "joint 2 (shoulder_2)" in warned[0], warned
+    assert "1.37 N·m" in warned[0] and "identify again" in warned[0]
+    assert "1 warnings" in said.out

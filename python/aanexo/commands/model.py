@@ -16,11 +16,50 @@ def show(args: argparse.Namespace) -> int:
     return 0
 
 
+def _identified_warnings(path: str) -> list[str]:
+    """For a model written by ``aanexo identify`` (an identification.json beside it): a warning
+    per joint on which it predicts its own fitting data worse than the prior, beyond the
+    tolerance ``aanexo identify`` refuses such a fit at (an identification written before that
+    check was refused)."""
+    import json
+    from pathlib import Path
+
+    p = Path(path)
+    js = p.parent / "identification.json"
+    if not (p.is_file() and js.is_file()):
+        return []
+    try:
+        if not p.read_text(encoding="utf-8").startswith("# Identified by aanexo identify"):
+            return []
+        fit = json.loads(js.read_text(encoding="utf-8"))["residual_rms"]["fit"]
+        ours, prior = fit["identified"], fit["prior"]
+    except (OSError, ValueError, KeyError, TypeError):
+        return []
+    from aanexo.identify.identification import WORSE_TOLERANCE, WORSE_TOLERANCE_OF_LIMIT
+
+    model = load_model(path)
+    out = []
+    for j, (a, b) in enumerate(zip(ours, prior, strict=False)):
+        limit = float(model.effort_limits[j]) if j < model.dof else 0.0
+        if (
+            a is not None
+            and b is not None
+            and a > b * (1 + WORSE_TOLERANCE) + (WORSE_TOLERANCE_OF_LIMIT * limit)
+        ):
+            out.append(
+                f"joint {j + 1} ({model.joint_names[j]}): {js} says this identified model "
+                f"predicts its own fitting data worse than the prior (RMS error {a:.3g} N·m "
+                f"against {b:.3g}); identify again (aanexo identify refuses such a fit now)"
+            )
+    return out
+
+
 def check(args: argparse.Namespace) -> int:
     model = load_model(args.model)
-    for w in model.validate():
+    warnings = model.validate() + _identified_warnings(args.model)
+    for w in warnings:
         print(f"{args.model}: warning: {w}", file=sys.stderr)
-    print(f"{args.model}: ok ({model.dof} joints, {len(model.validate())} warnings)")
+    print(f"{args.model}: ok ({model.dof} joints, {len(warnings)} warnings)")
     return 0
 
 
