@@ -120,6 +120,12 @@ def test_the_fit_is_not_worse_than_the_prior_on_its_own_data(elbow_id):
             model.mass_matrix(q)[:2, :2], paper.mass_matrix(q)[:2, :2], rtol=0.05, atol=2e-3
         )
     assert main(["model", "check", str(out / "model.toml")]) == 0
+    # The runtime takes it with the rig's own stop law, as it takes the prior (the free fit's
+    # model was refused: "the stop would drop the limb", asking for a stiffer hold_kd).
+    sc = aanexo.Scenario.load("paper-smc").with_overrides(
+        {"controller.theta": 2.0, "model.controller": str(out / "model.toml")}
+    )
+    prepare(sc, Rig.load("paper-x8"))
 
 
 def test_a_fit_worse_than_the_prior_is_refused(logs, tmp_path, capsys, monkeypatch):
