@@ -29,6 +29,36 @@ pub struct MotorFault {
     pub frozen_at: f64,
 }
 
+/// A person's push on one joint: `torque` N·m from `t0` for `duration` s, rising and falling
+/// over [`PUSH_RISE_S`] each (a raised cosine: a hand takes that long to press and to let go).
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Push {
+    pub joint: usize,
+    pub torque: f64,
+    pub t0: f64,
+    pub duration: f64,
+}
+
+/// How long a push takes to build up and to fall away, s.
+pub const PUSH_RISE_S: f64 = 0.05;
+
+impl Push {
+    /// The push's torque at time `t`.
+    pub fn at(&self, t: f64) -> f64 {
+        let s = t - self.t0;
+        if !(0.0..=self.duration).contains(&s) {
+            return 0.0;
+        }
+        let edge = s.min(self.duration - s);
+        let w = if edge >= PUSH_RISE_S {
+            1.0
+        } else {
+            0.5 - 0.5 * (std::f64::consts::PI * edge / PUSH_RISE_S).cos()
+        };
+        self.torque * w
+    }
+}
+
 impl Default for MotorFault {
     fn default() -> Self {
         MotorFault {
@@ -71,6 +101,8 @@ pub struct SimMotors {
     /// Per human torque, the adapted joint whose effort drives it (found at the first
     /// [`SimMotors::follow_efforts`]).
     human_units: Option<Vec<Option<usize>>>,
+    /// The person's pushes ([`SimMotors::push`]).
+    pushes: Vec<Push>,
 }
 
 const H_MAX: f64 = 5e-4;
@@ -93,6 +125,7 @@ impl SimMotors {
         Ok(SimMotors {
             human_alpha: vec![0.0; plant.human.len()],
             human_units: None,
+            pushes: Vec::new(),
             plant,
             rk: Rk4::new(n),
             q: q0.to_vec(),
@@ -152,6 +185,29 @@ impl SimMotors {
         self.plant.add_human(&self.human_alpha, out);
     }
 
+    /// The person pushes: `push.torque` on `push.joint` over its time (added to the other
+    /// pushes).
+    pub fn push(&mut self, push: Push) -> Result<(), String> {
+        let ok = push.joint < self.q.len()
+            && push.torque.is_finite()
+            && push.t0.is_finite()
+            && push.duration.is_finite()
+            && push.duration >= 0.0;
+        if !ok {
+            return Err(format!("push: bad joint, torque or time: {push:?}"));
+        }
+        self.pushes.push(push);
+        Ok(())
+    }
+
+    /// The person's push torque on the joints at the present time.
+    pub fn push_torque(&self, out: &mut [f64]) {
+        out.fill(0.0);
+        for p in &self.pushes {
+            out[p.joint] += p.at(self.t);
+        }
+    }
+
     pub fn set_fault(&mut self, motor: usize, fault: MotorFault) {
         self.motors[motor].fault = fault;
     }
@@ -191,6 +247,9 @@ impl SimMotors {
         }
         for j in 0..self.tau.len() {
             self.tau[j] -= self.friction * self.qd[j];
+        }
+        for p in &self.pushes {
+            self.tau[p.joint] += p.at(self.t);
         }
     }
 
