@@ -11,9 +11,11 @@ use super::vector;
 use super::{DisturbanceArgs, PyController, PyModel};
 use aanexo_core::hw::rmd::{self, Reply};
 use aanexo_core::hw::runtime::row_names;
-use aanexo_core::hw::supervisor::{start_problems, Probe};
+use aanexo_core::hw::supervisor::{
+    self, exit_status, hazards, start_problems, Notice, Probe, Setting, SETTINGS,
+};
 use aanexo_core::hw::{
-    lockstep, Cause, Frame, MotorConfig, MotorFault, Runtime, RuntimeConfig, SafetyConfig,
+    lockstep, Cause, Frame, MotorConfig, MotorFault, Push, Runtime, RuntimeConfig, SafetyConfig,
     Schedule, SimMotors, State,
 };
 use aanexo_core::model::Limits;
@@ -108,6 +110,7 @@ struct SafetyArgs {
     lower_speed: f64,
     rest_pose: Vec<f64>,
     torque_slew_s: f64,
+    hold_max_s: f64,
 }
 
 impl From<SafetyArgs> for SafetyConfig {
@@ -124,6 +127,7 @@ impl From<SafetyArgs> for SafetyConfig {
             rest_pose: s.rest_pose,
             lower_speed: s.lower_speed,
             torque_slew_s: s.torque_slew_s,
+            hold_max_s: s.hold_max_s,
         }
     }
 }
@@ -307,6 +311,37 @@ impl PyRuntime {
             .ok_or_else(|| PyValueError::new_err(format!("request_stop: bad cause {code}")))?;
         self.inner.request_stop(cause);
         Ok(())
+    }
+
+    /// The operator lowers a held limb again (at the next tick; only a held limb).
+    fn operator_lower(&mut self) {
+        self.inner.operator_lower();
+    }
+
+    /// The operator releases the limb, confirmed: its torque fades out where it is (at the
+    /// next tick; only during a controlled stop).
+    fn operator_release(&mut self) {
+        self.inner.operator_release();
+    }
+
+    /// What the controlled stop told the operator, in words: the log row's `notice` and
+    /// `notice_index` (the numbers in force now).
+    fn notice_text(&self, code: u32, index: i64) -> PyResult<String> {
+        let n = Notice::from_code(code, index)
+            .ok_or_else(|| PyValueError::new_err(format!("notice_text: no notice {code}")))?;
+        Ok(self.inner.supervisor().describe_notice(n))
+    }
+
+    /// The exit status of the session as it stopped, `unconfirmed` when a motor did not
+    /// confirm its shutdown.
+    fn exit_status(&self, unconfirmed: bool) -> u8 {
+        exit_status(self.inner.cause(), self.inner.torque_sent(), unconfirmed)
+    }
+
+    /// The controlled stop's phase: "lower", "ramp", "hold", "release", or None.
+    #[getter]
+    fn phase(&self) -> Option<&'static str> {
+        self.inner.supervisor().phase().map(|p| p.name())
     }
 
     /// The comm-loss timeout (0xB3) for every motor, packed, to be sent now (`now` on the
@@ -506,6 +541,19 @@ impl PySimMotors {
 
     fn advance(&mut self, t: f64) {
         self.inner.advance(t)
+    }
+
+    /// A person's push: `torque` N·m on joint `joint` (0-based) from `t0` for `duration` s,
+    /// rising and falling over 50 ms.
+    fn push(&mut self, joint: usize, torque: f64, t0: f64, duration: f64) -> PyResult<()> {
+        self.inner
+            .push(Push {
+                joint,
+                torque,
+                t0,
+                duration,
+            })
+            .map_err(PyValueError::new_err)
     }
 
     /// Inject faults on motor `m` (0-based) from the given times (inf: never).
@@ -738,24 +786,14 @@ fn schedule_load(
 /// number for a default (the model's zero moved inside the soft limits) and is left out.
 #[pyfunction]
 fn rig_defaults(py: Python<'_>) -> PyResult<Bound<'_, PyDict>> {
-    let s = SafetyConfig::defaults();
     let r = RuntimeConfig::paper();
-    // Unit conversions round-trip to the decimal the docs state (5° → rad → 5°, not 5.000…1).
-    let unit = |x: f64| (x * 1e9).round() / 1e9;
     let safety = PyDict::new(py);
-    safety.set_item("watchdog_ms", unit(s.watchdog_s * 1e3))?;
-    safety.set_item("comm_loss_ms", s.comm_loss_ms)?;
-    safety.set_item("stop_ramp_s", unit(s.stop_ramp_s))?;
-    safety.set_item("soft_margin_deg", unit(s.soft_margin.to_degrees()))?;
-    safety.set_item(
-        "max_following_error_deg",
-        unit(s.max_following_error.to_degrees()),
-    )?;
-    safety.set_item("overrun_streak", s.overrun_streak)?;
-    safety.set_item("hold_kp", unit(s.hold_kp))?;
-    safety.set_item("hold_kd", unit(s.hold_kd))?;
-    safety.set_item("lower_speed_dps", unit(s.lower_speed.to_degrees()))?;
-    safety.set_item("torque_slew_ms", unit(s.torque_slew_s * 1e3))?;
+    for (name, v) in SafetyConfig::defaults().in_rig_units() {
+        match Setting::by_name(name) {
+            Some(st) if st.integer => safety.set_item(name, v as i64)?,
+            _ => safety.set_item(name, v)?,
+        }
+    }
     let runtime = PyDict::new(py);
     runtime.set_item("rate_hz", r.schedule.rate_hz)?;
     runtime.set_item("fine_every", r.schedule.fine_every)?;
@@ -764,6 +802,90 @@ fn rig_defaults(py: Python<'_>) -> PyResult<Bound<'_, PyDict>> {
     let out = PyDict::new(py);
     out.set_item("safety", safety)?;
     out.set_item("runtime", runtime)?;
+    Ok(out)
+}
+
+/// Every rule the supervisor enforces that Python needs to read, from the one place in Rust that
+/// owns it: the `[safety]` settings' defaults and bounds, the causes (code, name, category), the
+/// state and stop-phase numbers of the log, the notices, the exit statuses, the pose tolerances,
+/// the CAN id bases and the shutdown sequence.
+#[pyfunction]
+fn safety_rules(py: Python<'_>) -> PyResult<Bound<'_, PyDict>> {
+    use aanexo_core::hw::supervisor::cause as c;
+    let out = PyDict::new(py);
+    let settings = PyDict::new(py);
+    for st in SETTINGS.iter() {
+        let d = PyDict::new(py);
+        let Setting {
+            name,
+            unit,
+            default,
+            lo,
+            lo_inclusive,
+            hi,
+            hi_inclusive,
+            integer,
+            per_tick,
+            why,
+        } = *st;
+        d.set_item("unit", unit)?;
+        if integer {
+            d.set_item("default", default as i64)?;
+        } else {
+            d.set_item("default", default)?;
+        }
+        d.set_item("lo", lo)?;
+        d.set_item("lo_inclusive", lo_inclusive)?;
+        d.set_item("hi", if hi >= 1e9 { None } else { Some(hi) })?;
+        d.set_item("hi_inclusive", hi_inclusive)?;
+        d.set_item("integer", integer)?;
+        d.set_item("per_tick", per_tick)?;
+        d.set_item("why", why)?;
+        settings.set_item(name, d)?;
+    }
+    out.set_item("settings", settings)?;
+    let causes = PyDict::new(py);
+    for cause in Cause::ALL {
+        let (code, _) = cause.code();
+        let d = PyDict::new(py);
+        d.set_item("code", code)?;
+        d.set_item("category", cause.category())?;
+        causes.set_item(cause.name(), d)?;
+    }
+    out.set_item("causes", causes)?;
+    let states = PyDict::new(py);
+    for s in [State::Enable, State::Run, State::Stopping, State::Off] {
+        states.set_item(state_name(s), s as u8)?;
+    }
+    out.set_item("states", states)?;
+    let phases = PyDict::new(py);
+    use supervisor::StopPhase;
+    for p in [
+        StopPhase::Lower,
+        StopPhase::Ramp,
+        StopPhase::Hold,
+        StopPhase::Release,
+    ] {
+        phases.set_item(p.name(), p as u8)?;
+    }
+    out.set_item("phases", phases)?;
+    let exits = PyDict::new(py);
+    exits.set_item("end", c::EXIT_END)?;
+    exits.set_item("bad_input", c::EXIT_BAD_INPUT)?;
+    exits.set_item("stopped", c::EXIT_STOPPED)?;
+    exits.set_item("fault", c::EXIT_FAULT)?;
+    exits.set_item("unconfirmed", c::EXIT_UNCONFIRMED)?;
+    out.set_item("exit", exits)?;
+    out.set_item(
+        "start_pose_tolerance_deg",
+        hazards::START_POSE_TOLERANCE_DEG,
+    )?;
+    out.set_item("rest_tolerance_deg", supervisor::REST_TOLERANCE_DEG)?;
+    out.set_item("request_base", rmd::REQUEST_BASE)?;
+    out.set_item("reply_base", rmd::REPLY_BASE)?;
+    out.set_item("shutdown_tries", aanexo_core::hw::runtime::SHUTDOWN_TRIES)?;
+    out.set_item("shutdown_wait_s", aanexo_core::hw::runtime::SHUTDOWN_WAIT_S)?;
+    out.set_item("transitions", supervisor::transition_table())?;
     Ok(out)
 }
 
@@ -777,6 +899,7 @@ pub fn register(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_function(wrap_pyfunction!(rmd_error_names, m)?)?;
     m.add_function(wrap_pyfunction!(schedule_load, m)?)?;
     m.add_function(wrap_pyfunction!(rig_defaults, m)?)?;
+    m.add_function(wrap_pyfunction!(safety_rules, m)?)?;
     m.add("RUNTIME_FRAME_RECORD", RECORD)?;
     Ok(())
 }

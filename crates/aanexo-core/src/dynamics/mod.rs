@@ -18,7 +18,7 @@ pub mod regressor;
 pub mod rnea;
 pub mod terms;
 #[cfg(test)]
-mod tests;
+pub(crate) mod tests;
 
 pub use coriolis::coriolis_matrix;
 pub use forward::forward_dynamics;

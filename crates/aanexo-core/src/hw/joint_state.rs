@@ -91,6 +91,11 @@ impl JointEstimator {
     pub fn state(&self) -> (f64, f64) {
         (self.q, self.v)
     }
+
+    /// The angle the next [`JointEstimator::step`] predicts before it corrects.
+    pub fn predict(&self) -> f64 {
+        self.q + self.dt * self.v
+    }
 }
 
 /// Unwrap a reading that wraps every `modulus` LSB (for example an i16 angle field): the value

@@ -316,7 +316,7 @@ mod tests {
         assert!(tx.iter().all(|f| f.data[0] == 0x80), "{tx:?}");
         assert_eq!(
             rt.cause(),
-            Cause::Guard(3, crate::hw::supervisor::GuardKind::Unconfirmed)
+            Cause::Guard(3, crate::hw::guard::GuardKind::Unconfirmed)
         );
         // And an echo with another value does not confirm either.
         let (mut rt, _) = rig(2.0);
@@ -549,8 +549,8 @@ mod tests {
     fn a_motor_that_makes_no_torque_is_no_sag_but_a_fault() {
         // From 4 s the elbow motor answers every request but makes no torque (a protection
         // state, a failed driver): its replies say 0 A. The forearm falls toward rest, the way a
-        // heavy arm sags, but nothing resists it: a following error, category 0, not a stop
-        // that goes on lowering with a motor that is not there.
+        // heavy arm sags, but nothing resists it: the motor's fault, category 0, not a stop that
+        // goes on lowering with a motor that is not there.
         let (mut rt, mut sim) = rig(2.0);
         let dead = |t: f64, f: &Frame, sim: &mut SimMotors| {
             let torque = t >= 4.0 && f.id == 0x144 && f.data[0] == crate::hw::rmd::CMD_TORQUE;
@@ -561,22 +561,24 @@ mod tests {
             };
             sim.handle(t + 3e-4, &f)
         };
-        drive(&mut rt, &mut sim, dead, |_, _| {});
+        let mut off_at = f64::NAN;
+        drive(&mut rt, &mut sim, dead, |t, _| off_at = t);
         assert_eq!(
             rt.cause(),
-            Cause::FollowingError(3),
+            Cause::MotorTorque(3),
             "{}",
             rt.cause().describe()
         );
+        assert!(off_at > 4.0 && off_at < 5.0, "found at {off_at}");
     }
 
     #[test]
     fn an_encoder_that_jumps_away_from_rest_is_no_sag_to_chase() {
         use crate::hw::rmd::{self, Reply};
-        // At 4 s, the elbow rising through 54°, its encoder jumps 20° away from the rest pose
-        // (both angles: one sensor; motor 4 turns against the joint in this rig). The velocity
-        // estimate spikes past the limit: a velocity-limit stop, whose reference starts at that
-        // speed and runs on upward. The arm lags it; that is no sag to be driven after.
+        // At 4 s, the elbow rising through 44°, its encoder jumps 20° away from the rest pose
+        // (both angles: one sensor; motor 4 turns against the joint in this rig). A stop that
+        // began at the spiked velocity and followed the wrong pose would drive the arm; the
+        // jump is an encoder fault, and the elbow is not driven.
         let (mut rt, mut sim) = rig(2.0);
         let jump = |t: f64, f: Frame| -> Frame {
             if t < 4.0 || f.id != 0x244 {
@@ -608,6 +610,58 @@ mod tests {
             v < 120.0 && q < 70.0,
             "{:?}: the elbow driven to {q:.0}° at {v:.0} °/s",
             rt.cause()
+        );
+        // 20° in one reading is no arm's motion: the pose is no longer known.
+        assert_eq!(rt.cause(), Cause::EncoderJump(3));
+    }
+
+    #[test]
+    fn a_reversed_motor_is_found_before_it_drives_the_joint_far() {
+        // The elbow's motor turns its torque the wrong way while its encoder reads right (its
+        // phases swapped, a wiring fault): the controller's positive feedback drives the joint,
+        // and any stop's law would too. The arm pushing back with more than the motor can give
+        // is no person: category 0, within about 0.1 s of the reversal (the observer's lag and
+        // six ticks), the light forearm driven some 40° by then.
+        let (mut rt, mut sim) = rig(2.0);
+        let reversed = |t: f64, f: &Frame, sim: &mut SimMotors| {
+            let torque = t >= 4.0 && f.id == 0x144 && f.data[0] == crate::hw::rmd::CMD_TORQUE;
+            let f = if torque {
+                let iq = i16::from_le_bytes([f.data[4], f.data[5]]);
+                crate::hw::rmd::torque_request(f.bus, 4, -iq)
+            } else {
+                *f
+            };
+            // Its current sensing agrees with the command: the reply says what was asked.
+            sim.handle(t + 3e-4, &f).map(|mut r| {
+                if torque {
+                    let iq = -i16::from_le_bytes([r.data[2], r.data[3]]);
+                    r.data[2..4].copy_from_slice(&iq.to_le_bytes());
+                }
+                r
+            })
+        };
+        let (mut at4, mut fastest) = (f64::NAN, 0.0f64);
+        drive(&mut rt, &mut sim, reversed, |t, sim| {
+            let (q, qd) = sim.state();
+            if t < 4.0 {
+                at4 = q[3];
+            } else {
+                fastest = fastest.max(qd[3].abs());
+            }
+        });
+        // Driven this far by the time the torque was cut.
+        let farthest = (sim.state().0[3] - at4).abs();
+        assert_eq!(
+            rt.cause(),
+            Cause::MotorAgainst(3),
+            "{}",
+            rt.cause().describe()
+        );
+        assert!(
+            farthest.to_degrees() < 45.0,
+            "driven {:.0}° at up to {:.0} °/s",
+            farthest.to_degrees(),
+            fastest.to_degrees()
         );
     }
 }

@@ -14,12 +14,14 @@ pub mod rmd;
 pub mod runtime;
 pub mod schedule;
 pub mod sim_motor;
+#[cfg(test)]
+pub(crate) mod stop_cases;
 pub mod supervisor;
 
 pub use joint_state::JointEstimator;
 pub use runtime::{Runtime, RuntimeConfig};
 pub use schedule::Schedule;
-pub use sim_motor::{MotorFault, SimMotors};
+pub use sim_motor::{MotorFault, Push, SimMotors};
 pub use supervisor::{Cause, SafetyConfig, State, Supervisor};
 
 /// A standard CAN frame: up to 8 data bytes (`dlc` of them meaningful), and the index of the bus

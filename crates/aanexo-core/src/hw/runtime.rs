@@ -17,30 +17,23 @@
 //! echo must confirm it ([`Runtime::confirm_comm_loss`]) before the output guard lets a torque
 //! command through.
 
-use super::guard::OutputGuard;
+use super::guard::{current_of, OutputGuard, StopBound};
 use super::joint_state::{unwrap, JointEstimator};
 use super::rmd::{self, Reply};
 use super::schedule::Schedule;
+use super::supervisor::hazards::{self, FROZEN_TORQUE_SHARE};
 use super::supervisor::{Cause, Observation, SafetyConfig, State, Supervisor};
 use super::{Frame, MotorConfig};
 use crate::control::AanController;
 use crate::model::Limits;
 
-/// The 0xA1 reply's 1° angle and the 0x92 angle may differ by this much (degrees) before the
-/// encoder is taken for frozen or slipping.
-pub const ENCODER_AGREEMENT_DEG: f64 = 2.0;
+/// The shutdown (0x78 to motors with a brake, then 0x80 to every motor) is sent up to this many
+/// times, this long apart, until every motor's echo confirms it.
+pub const SHUTDOWN_TRIES: u32 = 5;
+pub const SHUTDOWN_WAIT_S: f64 = 0.02;
+
 /// Status replies this many ticks after the brake release say whether it took.
 const BRAKE_SETTLE_TICKS: u64 = 3;
-/// A joint whose fine angle repeats to the last bit on this many fresh readings in a row, while
-/// the torque it is given has changed by [`FROZEN_TORQUE_SHARE`] of its limit since the angle
-/// last moved, has a stuck encoder or is jammed (a free joint under that change of torque moves
-/// 0.01° within milliseconds). The change, not the torque beyond the model's gravity: an arm
-/// heavier than the model (a person's) is held still by a steady torque far from the model's.
-pub const FROZEN_READINGS: u32 = 10;
-pub const FROZEN_TORQUE_SHARE: f64 = 0.25;
-/// A session's first fine angle this far from its start pose (degrees) is category 0: the arm
-/// moved after the last check, and the trajectory starts from a pose that is not there.
-pub const START_POSE_TOLERANCE_DEG: f64 = 3.0;
 
 /// Everything the runtime needs besides the controller (the rig, resolved).
 #[derive(Clone, Debug)]
@@ -78,15 +71,22 @@ impl RuntimeConfig {
 
 /// The per-tick scalars of the log row; then, per joint, [`ROW_JOINT`]. `now` is when the tick
 /// began (monotonic, s since the loop's start), `stop_phase` the controlled stop's phase
-/// (1 lowering, 2 ramping the torque out), `slew` the joints the slew limit held back (bit
-/// `j − 1`).
-pub const ROW_SCALARS: [&str; 18] = [
+/// (1 lowering, 2 ramping the torque out at rest, 3 holding for the operator, 4 released),
+/// `slew` the joints the slew limit held back, `bound` those whose frame the output guard
+/// bounded, `yielding` those that yield to a push (bit `j − 1` each), `notice` what the stop
+/// told the operator at this tick (with `notice_index`), `slowed` how many times it slowed.
+pub const ROW_SCALARS: [&str; 23] = [
     "t",
     "now",
     "tick",
     "state",
     "stop_phase",
     "slew",
+    "bound",
+    "yielding",
+    "notice",
+    "notice_index",
+    "slowed",
     "cause",
     "cause_index",
     "lambda",
@@ -145,8 +145,6 @@ pub struct Runtime {
     fresh: Vec<Option<f64>>,
     coarse_deg: Vec<f64>,
     iq_meas: Vec<i16>,
-    /// Per joint: the torque its motor's last reply says it makes (its current, N·m).
-    tau_meas: Vec<f64>,
     errors: Vec<u16>,
     pending_since: Vec<f64>,
     silent: Vec<f64>,
@@ -173,12 +171,32 @@ pub struct Runtime {
     /// Per motor: the joint torque when its fine angle last changed.
     still_tau: Vec<f64>,
     frozen: Vec<u32>,
+    /// Per motor: the current of the last 0xA1 sent (0.01 A, the one its next reply answers),
+    /// and replies in a row whose current missed it.
+    iq_sent: Vec<i16>,
+    current_misses: Vec<u32>,
+    /// Per joint: ticks in a row its arm pushed back beyond the motor.
+    against: Vec<u32>,
+    /// Per motor: 0xA1 and 0x92 angles apart this tick (degrees; NaN unless both came), the
+    /// time since its last fine angle (s).
+    encoder_apart: Vec<f64>,
+    fine_step: Vec<f64>,
+    fine_age: Vec<f64>,
+    /// Per joint: at its first fine angle, the distance from the start pose (degrees; NaN on
+    /// every other tick).
+    pose_moved: Vec<f64>,
+    late_streak: u32,
+    stale_streak: u32,
+    /// Per joint: the torque that holds it in a stop (the output guard's bound).
+    hold: Vec<f64>,
     /// Per motor: requests sent and not yet answered (each request has one reply).
     outstanding: Vec<u32>,
     /// Per joint: the start pose, until the joint's first fine angle has been checked against it.
     start_pose: Vec<Option<f64>>,
     last_fine_now: Vec<f64>,
     g: Vec<f64>,
+    /// The model's `M_jj` at this pose (the stop law's damping).
+    inertia: Vec<f64>,
     coarse_fresh: Vec<Option<f64>>,
     brake_locked: Vec<bool>,
     brake_release_tick: u64,
@@ -264,6 +282,7 @@ impl Runtime {
         );
         let mut sup = Supervisor::new(cfg.safety.clone(), limits, tau_limit, slew, dt)?;
         sup.set_excitation(ctrl.trajectory().excitation().is_some());
+        sup.set_fine_bound(cfg.schedule.fine_every as f64 * dt + cfg.safety.watchdog_s);
         Ok(Runtime {
             ctrl,
             lookup,
@@ -273,7 +292,6 @@ impl Runtime {
             fresh: vec![None; n],
             coarse_deg: vec![f64::NAN; n],
             iq_meas: vec![0; n],
-            tau_meas: vec![0.0; n],
             errors: vec![0; n],
             pending_since: vec![f64::NAN; n],
             silent: vec![0.0; n],
@@ -296,10 +314,21 @@ impl Runtime {
             fine_raw: vec![None; n],
             still_tau: vec![0.0; n],
             frozen: vec![0; n],
+            iq_sent: vec![0; n],
+            current_misses: vec![0; n],
+            against: vec![0; n],
+            encoder_apart: vec![f64::NAN; n],
+            fine_step: vec![f64::NAN; n],
+            fine_age: vec![0.0; n],
+            pose_moved: vec![f64::NAN; n],
+            late_streak: 0,
+            stale_streak: 0,
+            hold: vec![0.0; n],
             outstanding: vec![0; n],
             start_pose: vec![None; n],
             last_fine_now: vec![f64::NAN; n],
             g: vec![0.0; n],
+            inertia: vec![0.0; n],
             coarse_fresh: vec![None; n],
             brake_locked: vec![false; n],
             brake_release_tick: 1,
@@ -373,6 +402,16 @@ impl Runtime {
         self.sup.request(cause);
     }
 
+    /// The operator asks to lower a held limb again (at the next tick).
+    pub fn operator_lower(&mut self) {
+        self.sup.operator_lower();
+    }
+
+    /// The operator releases the limb, confirmed: its torque fades out where it is.
+    pub fn operator_release(&mut self) {
+        self.sup.operator_release();
+    }
+
     /// The latest `now` at which the frames of the last tick may still go out: past it the
     /// motors' comm-loss protection may have switched them off while the tick ran (a stall
     /// after the tick began). The caller checks it before it sends, and calls
@@ -391,8 +430,8 @@ impl Runtime {
         self.off_sent = true;
         self.tau.fill(0.0);
         self.iq_cmd.fill(0);
-        let frames = self.shutdown_frames();
-        let _ = self.guard.check(now, &frames, false, &self.qd);
+        let mut frames = self.shutdown_frames();
+        let _ = self.guard.check(now, &mut frames, None);
         frames
     }
 
@@ -546,6 +585,18 @@ impl Runtime {
                     };
                     if cmd == rmd::CMD_TORQUE {
                         self.coarse_fresh[m] = Some(raw);
+                        // The current it reports against the command it answers.
+                        let a = rmd::CURRENT_LSB_A;
+                        let rated = mc.rated_torque / mc.kt;
+                        let step =
+                            rated / self.cfg.safety.torque_slew_s / self.cfg.schedule.rate_hz;
+                        let miss = hazards::misses_current(
+                            self.iq_sent[m] as f64 * a,
+                            fb.iq as f64 * a,
+                            rated,
+                            step,
+                        );
+                        self.current_misses[m] = if miss { self.current_misses[m] + 1 } else { 0 };
                     }
                 }
                 Reply::MultiTurnAngle(a) => {
@@ -577,19 +628,20 @@ impl Runtime {
         }
     }
 
-    /// The first motor whose 0xA1 angle (1°) and 0x92 angle (0.01°), both of this tick,
-    /// disagree by more than [`ENCODER_AGREEMENT_DEG`], compared modulo the 1° field's own wrap
-    /// (an i16: 65536°) or modulo a turn (firmware that reports the single-turn angle there):
-    /// agreement in either is agreement.
-    fn encoder_mismatch(&self) -> Option<usize> {
+    /// Per motor, how far its 0xA1 angle (1°) and 0x92 angle (0.01°), both of this tick, are
+    /// apart, compared modulo the 1° field's own wrap (an i16: 65536°) or modulo a turn (firmware
+    /// that reports the single-turn angle there): the smaller. NaN unless both came.
+    fn encoder_apart(&mut self) {
         let apart = |d: f64, modulus: f64| (d - modulus * (d / modulus).round()).abs();
-        (0..self.dof()).find(|&m| match (self.coarse_fresh[m], self.fine_deg[m]) {
-            (Some(c), Some(f)) => {
-                let d = c - f;
-                apart(d, 65536.0).min(apart(d, 360.0)) > ENCODER_AGREEMENT_DEG
-            }
-            _ => false,
-        })
+        for m in 0..self.dof() {
+            self.encoder_apart[m] = match (self.coarse_fresh[m], self.fine_deg[m]) {
+                (Some(c), Some(f)) => {
+                    let d = c - f;
+                    apart(d, 65536.0).min(apart(d, 360.0))
+                }
+                _ => f64::NAN,
+            };
+        }
     }
 
     /// [`Runtime::tick_at`] with the clock on the schedule (`now = t`): lock-step runs, tests.
@@ -618,76 +670,67 @@ impl Runtime {
         late: bool,
     ) -> &[Frame] {
         self.tx.clear();
-        let late_replies = self.read(now, rx);
-        let state = self.update(t, emg, emg_t, late, late_replies > 0);
+        let late_replies = self.read(now, rx, late);
+        let state = self.update(t, now, emg, emg_t);
         let state = self.write(t, now, state);
         self.fill_row(t, now, state, late, late_replies, rx.len());
         self.tick += 1;
         &self.tx
     }
 
-    /// The tick's inputs: the host-stall check, the replies, the encoder and brake checks, the
-    /// joint state and each motor's silence. Returns how many motors still owe a reply.
-    fn read(&mut self, now: f64, rx: &[Frame]) -> u32 {
+    /// The tick's inputs: the replies, the joint state, and what the hazard checks judge (each
+    /// motor's silence, its encoders, its brake, its current; the start pose; the host's
+    /// timing). Returns how many motors still owe a reply.
+    fn read(&mut self, now: f64, rx: &[Frame], late: bool) -> u32 {
         let dt = 1.0 / self.cfg.schedule.rate_hz;
         let window = self.cfg.safety.comm_loss_ms as f64 * 1e-3 - dt;
         self.send_by = self.last_tx_now + window;
-        // The host stalled: the motors may have switched themselves off. No torque, ever again.
-        let gap = now - self.last_tx_now;
-        if self.sup.state() != State::Off && gap > window {
-            self.sup.fault(Cause::HostStall(
-                (gap * 1e3).round().min(u32::MAX as f64) as u32
-            ));
-        }
         self.decode(rx);
-        if let Some(m) = self.encoder_mismatch() {
-            self.sup.fault(Cause::EncoderMismatch(m));
-        }
-        if let Some(m) = self.brake_locked.iter().position(|&b| b) {
-            self.sup.fault(Cause::BrakeLocked(m));
-        }
-        if let Some(m) = self.frozen.iter().position(|&k| k >= FROZEN_READINGS) {
-            self.sup.fault(Cause::EncoderFrozen(m));
-        }
+        self.encoder_apart();
         let mut late_replies = 0;
-        let watchdog = self.cfg.safety.watchdog_s;
-        let fine_period = self.cfg.schedule.fine_every as f64 * dt;
         for m in 0..self.dof() {
             let p = self.pending_since[m];
             self.silent[m] = if p.is_nan() { 0.0 } else { now - p };
             // Every reply to the last tick's requests should be in by now (one tick of delay).
             late_replies += (self.outstanding[m] > 0) as u32;
             let j = self.cfg.motors[m].joint;
-            if let (Some(q), Some(q0)) = (self.fresh[m], self.start_pose[j]) {
-                self.start_pose[j] = None;
-                if (q - q0).abs() > START_POSE_TOLERANCE_DEG.to_radians() {
-                    self.sup.fault(Cause::PoseMoved(j));
+            self.pose_moved[j] = f64::NAN;
+            self.fine_step[m] = f64::NAN;
+            if let Some(q) = self.fresh[m] {
+                match self.start_pose[j].take() {
+                    Some(q0) => self.pose_moved[j] = (q - q0).abs().to_degrees(),
+                    None => self.fine_step[m] = (q - self.est[m].predict()).abs().to_degrees(),
                 }
             }
-            // A motor that answers everything but the fine angle is lost all the same (a
-            // motor that answers nothing is the watchdog's).
             if self.fresh[m].is_some() {
                 self.last_fine_now[m] = now;
-            } else if now - self.last_fine_now[m] > fine_period + watchdog
-                && self.silent[m] <= watchdog
-            {
-                self.sup.fault(Cause::NoFineAngle(m));
             }
+            self.fine_age[m] = now - self.last_fine_now[m];
             let (q, v) = self.est[m].step(self.fresh[m]);
-            let j = self.cfg.motors[m].joint;
             self.q[j] = q;
             self.qd[j] = v;
         }
+        self.late_streak = if late { self.late_streak + 1 } else { 0 };
+        self.stale_streak = if late_replies > 0 {
+            self.stale_streak + 1
+        } else {
+            0
+        };
         late_replies
     }
 
     /// The controller, then the supervisor: the torque the motors get, in `self.tau`.
-    fn update(&mut self, t: f64, emg: &[f64], emg_t: &[f64], late: bool, stale: bool) -> State {
+    fn update(&mut self, t: f64, now: f64, emg: &[f64], emg_t: &[f64]) -> State {
         let tau = &self.ctrl.tick_timed(t, &self.q, &self.qd, emg, emg_t).tau;
         self.tau_ctrl.copy_from_slice(tau);
         // g(q) at this pose, from the controller's own pass (the stop's law and, at the next
         // tick, the frozen-angle check use it).
         self.g.copy_from_slice(&self.ctrl.smc().gravity);
+        let (m, _, _) = self.ctrl.smc().terms();
+        let n = self.dof();
+        for j in 0..n {
+            self.inertia[j] = m[j * n + j];
+        }
         let out = &self.ctrl.out;
         if t >= self.nan_at {
             self.tau_ctrl[0] = f64::NAN;
@@ -695,9 +738,11 @@ impl Runtime {
         if t >= self.lead_in_s {
             self.sup.enabled();
         }
-        for (m, mc) in self.cfg.motors.iter().enumerate() {
-            self.tau_meas[mc.joint] =
-                mc.direction * rmd::torque_for_current(self.iq_meas[m], mc.kt);
+        // The observer's τ_ext is of the torque sent at the last tick (self.tau, still).
+        let limits = self.sup.torque_limits();
+        for j in 0..n {
+            let against = hazards::pushes_against(self.tau[j], out.tau_ext[j], limits[j]);
+            self.against[j] = if against { self.against[j] + 1 } else { 0 };
         }
         let obs = Observation {
             t,
@@ -706,11 +751,21 @@ impl Runtime {
             q_des: &out.q_des,
             tau: &self.tau_ctrl,
             gravity: &self.g,
-            tau_meas: &self.tau_meas,
+            inertia: &self.inertia,
+            tau_ext: &out.tau_ext,
             silent_s: &self.silent,
             errors: &self.errors,
-            late,
-            stale,
+            fine_age_s: &self.fine_age,
+            encoder_apart_deg: &self.encoder_apart,
+            fine_step_deg: &self.fine_step,
+            brake_locked: &self.brake_locked,
+            frozen_readings: &self.frozen,
+            current_misses: &self.current_misses,
+            against_ticks: &self.against,
+            pose_moved_deg: &self.pose_moved,
+            since_tx_s: now - self.last_tx_now,
+            late_streak: self.late_streak,
+            stale_streak: self.stale_streak,
             end: t >= self.end_s,
         };
         self.sup.update(&obs);
@@ -748,14 +803,40 @@ impl Runtime {
                 }
                 self.outstanding[m] += (self.tx.len() - before) as u32;
             }
-            let stopping = state == State::Stopping;
-            if let Err((m, kind)) = self.guard.check(t, &self.tx, stopping, &self.qd) {
+            let stop = (state == State::Stopping).then(|| {
+                for j in 0..n {
+                    self.hold[j] = self.sup.hold_torque(j, self.g[j]);
+                }
+                StopBound {
+                    q: &self.q,
+                    qd: &self.qd,
+                    rest: self.sup.rest_pose(),
+                    hold: &self.hold,
+                }
+            });
+            if let Err((m, kind)) = self.guard.check(t, &mut self.tx, stop.as_ref()) {
                 self.sup.fault(Cause::Guard(m, kind));
                 self.tx.clear();
                 state = State::Off;
             } else {
                 self.sup.torque_sent();
                 self.last_tx_now = now;
+                // What the guard bounded goes out as it bounded it.
+                if self.guard.bound_bits() != 0 {
+                    for f in self.tx.iter().filter(|f| f.data[0] == rmd::CMD_TORQUE) {
+                        let Some(m) = self.motor_index(f.bus, (f.id - rmd::REQUEST_BASE) as u8)
+                        else {
+                            continue;
+                        };
+                        let mc = &self.cfg.motors[m];
+                        let iq = current_of(f);
+                        self.iq_cmd[mc.joint] = iq;
+                        self.tau[mc.joint] = mc.direction * rmd::torque_for_current(iq, mc.kt);
+                    }
+                }
+                for (m, mc) in self.cfg.motors.iter().enumerate() {
+                    self.iq_sent[m] = self.iq_cmd[mc.joint];
+                }
             }
         }
         // The observer's input at the next tick: the torque the currents just sent make.
@@ -774,7 +855,7 @@ impl Runtime {
                 self.off_sent = true;
                 self.push_shutdown();
                 // The guard sees the shutdown too: nothing but it passes from now on.
-                let _ = self.guard.check(t, &self.tx, false, &self.qd);
+                let _ = self.guard.check(t, &mut self.tx, None);
             }
         }
         state
@@ -805,13 +886,19 @@ impl Runtime {
             None => (f64::NAN, f64::NAN, 0.0, 0.0),
         };
         let r = &mut self.row;
+        let (notice, notice_index) = self.sup.notice().code();
         r[..ROW_SCALARS.len()].copy_from_slice(&[
             t,
             now,
             self.tick as f64,
             state as u8 as f64,
-            self.sup.phase() as u8 as f64,
+            self.sup.phase().map_or(0, |p| p as u8) as f64,
             self.sup.slew_bits() as f64,
+            self.guard.bound_bits() as f64,
+            self.sup.yield_bits() as f64,
+            notice as f64,
+            notice_index as f64,
+            self.sup.slowed() as f64,
             cause as f64,
             index as f64,
             lead.lambda,

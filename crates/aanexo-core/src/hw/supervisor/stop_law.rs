@@ -1,0 +1,445 @@
+//! The controlled stop's own law: it holds the real arm, lowers it to the rest pose, and yields
+//! to the person. It needs nothing of the control law that ran before it: the model's gravity
+//! `g(q)` and the momentum observer's external torque `τ_ext` come from the runtime's own model.
+//!
+//! Per joint, with a reference `(r, ṙ)`:
+//! ```text
+//! τ = g(q) + L(q) + k_p (r − q) + k_d (ṙ − q̇)        within the joint's torque limit
+//! ```
+//! - **Support from what the arm needs**, not only from the model: `L(q) = κ g(q) + c` is what
+//!   the arm needs beyond the model's gravity, learned from the observer all session long
+//!   ([`Load`]: what held the arm when the stop began, and the arm's weight as it is lowered, up
+//!   to the torque limit). An arm heavier or lighter than the model is held and lowered.
+//! - **A person's push is yielded to, never learned.** `p = τ_ext + L(q)` is the person's
+//!   torque beyond what the support carries. Beyond [`PUSH_ON_SHARE`] of the limit the joint
+//!   *yields*: `L` stops learning (a push is no load), and the reference follows the limb the way
+//!   it is pushed at up to [`YIELD_SPEED_FACTOR`] × the lowering speed, never pulling it back:
+//!   once the limb no longer outruns it, the reference is at the limb. When the push falls below
+//!   [`PUSH_OFF_SHARE`], the lowering goes on from where the limb is. A push longer than
+//!   [`YIELD_MAX_S`] is a load: learned and held.
+//! - **The reference** starts at the joint, at its velocity, decelerates at [`STOP_DECEL`] to
+//!   rest, then moves to the rest pose no faster than the lowering speed, within the joint's
+//!   range.
+
+/// The controlled stop's deceleration of its reference, rad/s² (a joint at 60 °/s stops within
+/// 6°).
+pub const STOP_DECEL: f64 = 5.0;
+/// The load's memory during the stop (s)…
+pub const STOP_LOAD_TAU_S: f64 = 0.3;
+/// …and while the control law runs (s): what the stop starts from.
+pub const RUN_LOAD_TAU_S: f64 = 1.0;
+/// A person's torque beyond this share of the joint's torque limit is a push: the joint yields…
+pub const PUSH_ON_SHARE: f64 = 0.2;
+/// …until it falls below this share: the push is over.
+pub const PUSH_OFF_SHARE: f64 = 0.08;
+/// The person's torque is judged through a first-order low-pass of this time constant (s): a
+/// hand pushes for tenths of a second, a limb ringing at several hertz is no push.
+pub const PUSH_FILTER_S: f64 = 0.08;
+/// A "push" beyond this share of the limit is no person's (a transient of the observer): not
+/// yielded to.
+pub const PUSH_MAX_SHARE: f64 = 1.5;
+/// A push lasting longer than this (s) is a load: it is learned and held.
+pub const YIELD_MAX_S: f64 = 1.2;
+/// While yielding, the reference follows the limb at up to this many times the lowering speed.
+pub const YIELD_SPEED_FACTOR: f64 = 1.5;
+
+/// Every joint's stop is damped at least this (the damping ratio of `k_p`, `k_d` on the model's
+/// inertia `M_jj`): a joint that carries the whole arm is not left ringing by gains chosen for the
+/// forearm, `k_d ≥ 2 ζ √(k_p M_jj)`.
+pub const MIN_DAMPING_RATIO: f64 = 0.5;
+/// The stop law's damping of a joint whose model inertia is `m`: `max(k_d, 2 ζ √(k_p m))`.
+pub fn damping(kp: f64, kd: f64, m: f64) -> f64 {
+    kd.max(2.0 * MIN_DAMPING_RATIO * (kp * m.max(0.0)).sqrt())
+}
+/// The ridge of [`Load`]'s fit on `κ`, as the torque at a tenth of the joint's limit: where the
+/// model's gravity is smaller than that (a joint near its hanging pose) `κ` is hardly
+/// determined and the offset `c` explains the data; and on `c` (a share of the fit's weight).
+const RIDGE_KAPPA_SHARE: f64 = 0.1;
+const RIDGE_C: f64 = 0.05;
+/// `κ` stays within these: an arm with no weight at all, and one ten times the model's.
+const KAPPA_RANGE: (f64, f64) = (-1.0, 10.0);
+
+/// What a joint's arm needs beyond the model's gravity: `L(q) = κ g(q) + c`, an exponentially
+/// weighted least-squares fit of the observer's `−τ_ext` on `[g(q), 1]`. A small ridge keeps
+/// both at 0 (the model) until the data say otherwise and prefers `κ` where the joint carries
+/// weight, so the estimate follows the pose as the arm is lowered: a push is what the pose does
+/// not explain.
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
+pub struct Load {
+    /// The ridge on `κ`, (N·m)².
+    ridge: f64,
+    sgg: f64,
+    sg1: f64,
+    s11: f64,
+    sgy: f64,
+    s1y: f64,
+    pub kappa: f64,
+    pub c: f64,
+}
+
+impl Load {
+    /// Nothing learned yet, for a joint whose torque limit is `limit` (N·m).
+    pub fn new(limit: f64) -> Load {
+        let t = RIDGE_KAPPA_SHARE * limit;
+        Load {
+            ridge: RIDGE_C * t * t,
+            ..Load::default()
+        }
+    }
+
+    /// Learn `y = −τ_ext` at gravity `g`, with the weight `a` (a tick over the memory).
+    pub fn learn(&mut self, g: f64, y: f64, a: f64) {
+        if !(g.is_finite() && y.is_finite()) {
+            return;
+        }
+        self.sgg += a * (g * g - self.sgg);
+        self.sg1 += a * (g - self.sg1);
+        self.s11 += a * (1.0 - self.s11);
+        self.sgy += a * (g * y - self.sgy);
+        self.s1y += a * (y - self.s1y);
+        let (p, q, r) = (self.sgg + self.ridge, self.sg1, self.s11 + RIDGE_C);
+        let det = p * r - q * q;
+        if det > 0.0 {
+            let kappa = (r * self.sgy - q * self.s1y) / det;
+            self.kappa = kappa.clamp(KAPPA_RANGE.0, KAPPA_RANGE.1);
+            // The offset explains what the bounded κ does not.
+            self.c = (self.s1y - q * self.kappa) / r;
+        }
+    }
+
+    /// How much of a memory's worth of data the fit holds (0 … 1).
+    pub fn weight(&self) -> f64 {
+        self.s11
+    }
+
+    /// The torque the arm needs beyond the model's gravity `g`.
+    pub fn at(&self, g: f64) -> f64 {
+        self.kappa * g + self.c
+    }
+}
+
+/// What the stop law needs of one joint at a tick.
+#[derive(Clone, Copy, Debug)]
+pub struct JointIn {
+    pub q: f64,
+    pub qd: f64,
+    /// The model's gravity torque at `q`, and its inertia `M_jj` there.
+    pub g: f64,
+    pub m: f64,
+    pub tau_ext: f64,
+    pub limit: f64,
+    pub rest: f64,
+    /// The joint's range: the reference never leaves it.
+    pub lo: f64,
+    pub hi: f64,
+}
+
+/// The gains and speed in force.
+#[derive(Clone, Copy, Debug)]
+pub struct Gains {
+    pub kp: f64,
+    pub kd: f64,
+    pub lower_speed: f64,
+}
+
+/// One joint of the controlled stop: its reference, the arm's load and whether it yields.
+#[derive(Clone, Copy, Debug, Default)]
+pub struct JointStop {
+    pub r: f64,
+    pub rd: f64,
+    pub load: Load,
+    /// The support beyond the model's gravity at the last tick (N·m).
+    pub support: f64,
+    /// Yielding to a push since this time (NaN: not yielding).
+    yield_t0: f64,
+    /// A push outlasted [`YIELD_MAX_S`]: it is learned as a load, not yielded to again until
+    /// the support carries it.
+    absorbing: bool,
+    /// The person's torque beyond the support, filtered ([`PUSH_FILTER_S`]).
+    push: f64,
+}
+
+/// What a tick of the stop law did to one joint.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct JointOut {
+    pub tau: f64,
+    /// Its reference is at the rest pose, at rest, and it does not yield.
+    pub arrived: bool,
+    /// It began (`Some(true)`) or ended (`Some(false)`) yielding to a push at this tick.
+    pub yield_change: Option<bool>,
+}
+
+impl JointStop {
+    /// Begin at the joint's state with the load learned so far: the reference there at its
+    /// velocity. With less than half a memory's worth of data (a stop in the first second), the
+    /// load is what the arm needs now, from the observer.
+    pub fn begin(x: &JointIn, mut load: Load) -> JointStop {
+        if load.weight() < 0.5 {
+            load.learn(x.g, -x.tau_ext, 1.0 - load.weight());
+        }
+        JointStop {
+            r: x.q.clamp(x.lo, x.hi),
+            rd: if x.qd.is_finite() { x.qd } else { 0.0 },
+            support: load.at(x.g).clamp(-x.limit, x.limit),
+            push: x.tau_ext + load.at(x.g),
+            load,
+            yield_t0: f64::NAN,
+            absorbing: false,
+        }
+    }
+
+    /// Go on from where the limb is, at rest, with the load as it was (a slower lowering, a
+    /// limb moved off the rest pose, the operator's lowering).
+    pub fn restart(&mut self, x: &JointIn) {
+        self.r = x.q.clamp(x.lo, x.hi);
+        self.rd = 0.0;
+    }
+
+    /// Learn the load now from the observer's torque (a sag: more support at once).
+    pub fn relearn(&mut self, x: &JointIn) {
+        self.load.learn(x.g, -x.tau_ext, 0.5);
+    }
+
+    pub fn yielding(&self) -> bool {
+        self.yield_t0.is_finite()
+    }
+
+    /// One tick of `dt` at time `t`. With `hold`, the reference stays where it is (the limb is
+    /// held, not lowered).
+    pub fn step(&mut self, t: f64, dt: f64, x: &JointIn, k: &Gains, hold: bool) -> JointOut {
+        let now = x.tau_ext + self.load.at(x.g);
+        self.push += dt / (PUSH_FILTER_S + dt) * (now - self.push);
+        let p = self.push;
+        let mut yield_change = None;
+        let over = p.abs() < PUSH_OFF_SHARE * x.limit;
+        if self.yielding() {
+            let too_long = t - self.yield_t0 > YIELD_MAX_S;
+            if over || too_long {
+                self.yield_t0 = f64::NAN;
+                self.absorbing = too_long;
+                if too_long {
+                    // No push lasts this long: what the spring held it with is a load, carried
+                    // by the support from now on (so nothing falls away when the reference moves
+                    // to the limb).
+                    self.load.learn(x.g, -x.tau_ext, 1.0);
+                }
+                self.restart(x);
+                yield_change = Some(false);
+            }
+        } else if over {
+            self.absorbing = false;
+        } else if p.abs() > PUSH_ON_SHARE * x.limit
+            && p.abs() < PUSH_MAX_SHARE * x.limit
+            && !self.absorbing
+        {
+            self.yield_t0 = t;
+            yield_change = Some(true);
+        }
+        let arrived = if self.yielding() {
+            self.follow(p.signum(), dt, x, k);
+            false
+        } else {
+            self.load
+                .learn(x.g, -x.tau_ext, dt / (STOP_LOAD_TAU_S + dt));
+            if hold {
+                self.rd = 0.0;
+                false
+            } else {
+                self.advance(dt, x, k.lower_speed)
+            }
+        };
+        self.support = self.load.at(x.g).clamp(-x.limit, x.limit);
+        let kd = damping(k.kp, k.kd, x.m);
+        let law = x.g + self.support + k.kp * (self.r - x.q) + kd * (self.rd - x.qd);
+        JointOut {
+            tau: law.clamp(-x.limit, x.limit),
+            arrived,
+            yield_change,
+        }
+    }
+
+    /// Yielding: the reference follows the limb the way it is pushed (`s`), at up to the yield
+    /// speed, and never pulls it back: once the limb no longer outruns it, it is at the limb.
+    fn follow(&mut self, s: f64, dt: f64, x: &JointIn, k: &Gains) {
+        let v = YIELD_SPEED_FACTOR * k.lower_speed;
+        let ahead = s * (x.q - self.r);
+        if ahead <= 0.0 || s * x.qd < 0.5 * v {
+            self.r = x.q;
+            self.rd = 0.0;
+        } else {
+            self.r += s * (v * dt).min(ahead);
+            self.rd = s * v;
+        }
+        if self.r < x.lo || self.r > x.hi {
+            self.r = self.r.clamp(x.lo, x.hi);
+            self.rd = 0.0;
+        }
+    }
+
+    /// Move the reference one tick toward the rest pose: bounded deceleration and speed.
+    /// Returns whether it has arrived.
+    fn advance(&mut self, dt: f64, x: &JointIn, v_max: f64) -> bool {
+        let dv = STOP_DECEL * dt;
+        let d = x.rest - self.r;
+        if d.abs() <= (self.rd.abs() * dt).max(1e-9) && self.rd.abs() <= 2.0 * dv {
+            self.r = x.rest;
+            self.rd = 0.0;
+            return true;
+        }
+        let goal = d.signum() * v_max.min((2.0 * STOP_DECEL * d.abs()).sqrt());
+        self.rd += (goal - self.rd).clamp(-dv, dv);
+        // Never faster away from the rest pose than the limb: the stop decelerates a joint, it
+        // does not pull it on (a velocity estimate that spiked, a joint braked by the person).
+        let away = -d.signum();
+        if away * self.rd > (away * x.qd).max(0.0) {
+            self.rd = away * (away * x.qd).max(0.0);
+        }
+        self.r += self.rd * dt;
+        if self.r < x.lo || self.r > x.hi {
+            self.r = self.r.clamp(x.lo, x.hi);
+            self.rd = 0.0;
+        }
+        false
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn the_load_is_what_the_model_does_not_explain_and_follows_the_pose() {
+        // An arm 40 % heavier than the model: −τ_ext = 0.4 g(q), seen over a moving elbow.
+        let mut l = Load::new(9.0);
+        assert_eq!(l.at(3.0), 0.0);
+        // Near its hanging pose the model's gravity says little: an offset, never a huge κ.
+        let mut near = Load::new(9.0);
+        for k in 0..2000 {
+            near.learn(0.02 * (k as f64 * 0.05).sin(), 0.3, 0.004 / 0.3);
+        }
+        assert!(
+            near.kappa.abs() < 0.5 && (near.c - 0.3).abs() < 0.05,
+            "{near:?}"
+        );
+        for k in 0..2000 {
+            let g = 3.0 * (k as f64 * 0.004 * 5.0).sin();
+            l.learn(g, 0.4 * g, 0.004 / 0.3);
+        }
+        assert!((l.kappa - 0.4).abs() < 0.02, "{l:?}");
+        assert!(l.c.abs() < 0.02, "{l:?}");
+        // At a pose it never saw, the load is where the pose puts it.
+        assert!((l.at(2.5) - 1.0).abs() < 0.03);
+        // A joint that carries no weight: an offset.
+        let mut l = Load::new(9.0);
+        for _ in 0..2000 {
+            l.learn(0.0, -0.7, 0.004 / 0.3);
+        }
+        assert!((l.at(0.0) + 0.7).abs() < 0.05, "{l:?}");
+        // Not a number learns nothing.
+        let before = l;
+        l.learn(f64::NAN, 1.0, 0.5);
+        assert_eq!(l, before);
+    }
+
+    fn joint(q: f64, qd: f64, tau_ext: f64) -> JointIn {
+        JointIn {
+            q,
+            qd,
+            g: 2.0 * q.sin(),
+            m: 0.06,
+            tau_ext,
+            limit: 9.0,
+            rest: 0.0,
+            lo: -0.2,
+            hi: 2.6,
+        }
+    }
+
+    const K: Gains = Gains {
+        kp: 20.0,
+        kd: 2.0,
+        lower_speed: 0.26,
+    };
+
+    #[test]
+    fn a_push_is_yielded_to_and_the_lowering_goes_on_from_where_the_limb_is() {
+        let mut s = JointStop::begin(&joint(1.5, 0.0, 0.0), Load::new(9.0));
+        let out = s.step(0.0, 0.004, &joint(1.5, 0.0, 0.0), &K, false);
+        assert_eq!(out.yield_change, None);
+        assert!((out.tau - 2.0 * 1.5f64.sin()).abs() < 0.05, "{out:?}");
+        // A person pushes 4 N·m down (at once: a hand takes longer): yielded to within a few
+        // ticks, and hardly learned meanwhile.
+        let load = s.load;
+        let mut t = 0.004;
+        let mut q = 1.5;
+        while !s.yielding() {
+            q -= 0.004;
+            s.step(t, 0.004, &joint(q, -1.0, -4.0), &K, false);
+            t += 0.004;
+            assert!(t < 0.1, "not yielding after {t} s");
+        }
+        assert!(t < 0.07, "yields after {t} s");
+        let learned = s.load;
+        assert!((learned.at(2.0) - load.at(2.0)).abs() < 0.8, "{learned:?}");
+        // The reference follows the limb down and never pulls it back up.
+        for _ in 0..50 {
+            q -= 0.02;
+            let r0 = s.r;
+            s.step(t, 0.004, &joint(q, -1.0, -4.0), &K, false);
+            assert!(s.r >= q - 1e-12 && s.r <= r0 + 1e-12, "{} vs {q}", s.r);
+            assert_eq!(s.load, learned);
+            t += 0.004;
+        }
+        // Let go, the limb slowing: the reference is at the limb (it moves on by a tick's
+        // lowering at most), and lowering goes on from there.
+        let mut over = None;
+        for _ in 0..100 {
+            let out = s.step(t, 0.004, &joint(q, -0.1, 0.0), &K, false);
+            t += 0.004;
+            if out.yield_change == Some(false) {
+                over = Some(s.r);
+                break;
+            }
+        }
+        let r = over.expect("the push ends");
+        assert!(
+            (r - q).abs() < 1e-3 && s.rd.abs() < 0.03,
+            "{r} {q} {}",
+            s.rd
+        );
+        let out = s.step(t, 0.004, &joint(q, -0.1, 0.0), &K, false);
+        assert!(s.r < q && !out.arrived);
+    }
+
+    #[test]
+    fn a_push_longer_than_a_push_is_a_load() {
+        let mut s = JointStop::begin(&joint(1.0, 0.0, 0.0), Load::new(9.0));
+        let mut t = 0.0;
+        let (mut began, mut ended) = (None, None);
+        while t < 3.0 {
+            let out = s.step(t, 0.004, &joint(1.0, 0.0, -3.0), &K, true);
+            match out.yield_change {
+                Some(true) => began = began.or(Some(t)),
+                Some(false) => ended = ended.or(Some(t)),
+                None => {}
+            }
+            t += 0.004;
+        }
+        let (began, ended) = (began.expect("yields"), ended.expect("the yield ends"));
+        assert!(
+            (ended - began - YIELD_MAX_S).abs() < 0.01,
+            "{began} {ended}"
+        );
+        // Learned: the support now carries the 3 N·m, and it does not yield to it again.
+        assert!((s.support - 3.0).abs() < 0.2, "{}", s.support);
+        assert!(!s.yielding());
+    }
+
+    #[test]
+    fn the_damping_is_enough_for_the_joint() {
+        // The forearm (0.06 kg·m²): the rig's k_d. The whole arm on the shoulder (0.5): at
+        // least a damping ratio of 0.5.
+        assert_eq!(damping(20.0, 2.0, 0.06), 2.0);
+        assert!((damping(20.0, 2.0, 0.5) - 2.0 * 0.5 * 10f64.sqrt()).abs() < 1e-12);
+    }
+}
