@@ -271,7 +271,9 @@ def test_safety_config_is_in_si_units():
         "lower_speed",
         "rest_pose",
         "torque_slew_s",
+        "hold_max_s",
     }
+    assert c["hold_max_s"] == 60.0
     assert c["watchdog_s"] == pytest.approx(0.1) and c["comm_loss_ms"] == 200
     assert isinstance(c["comm_loss_ms"], int) and isinstance(c["overrun_streak"], int)
     assert c["soft_margin"] == pytest.approx(math.radians(5))

@@ -255,7 +255,6 @@ def test_a_real_time_session_logs_every_tick_and_every_sample(tmp_path):
     [
         ("silent:3@1.0", 10, 0.100 + 0.004 + 1e-9),
         ("error:2@1.0:0x1000", 11, 16 * 0.004 + 0.004 + 1e-9),  # each motor read every 16 ticks
-        ("nan@1.0", 13, 0.004 + 1e-9),
     ],
 )
 def test_each_fault_cuts_torque_at_once(tmp_path, fault, cause, within):
@@ -272,6 +271,21 @@ def test_each_fault_cuts_torque_at_once(tmp_path, fault, cause, within):
     assert not any(on for on, _ in motors_off)
     silent = [fault.startswith("silent:3") and m == 2 for m in range(4)]
     assert [tripped for _, tripped in motors_off] == silent
+
+
+def test_a_control_law_that_returns_nan_is_a_controlled_stop(tmp_path):
+    """The control law's torque not a number (``nan@T``): its torque can no longer be used, but
+    the stop's own law can; the arm is lowered to rest and let go there (category 1), never
+    dropped."""
+    summary, log, s = session(tmp_path, faults=[Fault.parse("nan@1.0")], duration=3.0)
+    t = ticks(log)
+    assert summary.exit_status == 3 and summary.category == 1, summary.cause
+    stop = np.flatnonzero(t["state"] == 2)[0]
+    assert t["cause"][stop] == 27 and 1.0 <= t["t"][stop] <= 1.0 + 0.008
+    assert np.isfinite(t["tau4"]).all()
+    ramp = np.flatnonzero(t["stop_phase"] == 2)[0]
+    assert abs(t["q4"][ramp]) < np.radians(2.5)
+    assert not any(s.sim.motor_on(m)[0] for m in range(4))
 
 
 def test_an_exception_in_the_loop_is_category0(tmp_path):

@@ -179,10 +179,13 @@ def simulate_motors(args: argparse.Namespace) -> int:
     ]
     motors = rig.by_joint
     q0 = np.deg2rad(np.asarray(args.pose, dtype=float)) if args.pose else np.zeros(b.model.dof)
-    sim = _core.SimMotors(b.plant, b.disturbances, [m.as_config() for m in motors], q0.tolist())
-    for f in (Fault.parse(x) for x in args.fault):
+    faults = [Fault.parse(x) for x in args.fault]
+    for f in faults:
         if not f.on_motor:
             raise RigError(f"--fault {f.kind}: only for aanexo run (it is the loop's own fault)")
+    plant = Fault.plant(b.plant, faults)
+    sim = _core.SimMotors(plant, b.disturbances, [m.as_config() for m in motors], q0.tolist())
+    for f in faults:
         f.apply(sim, len(motors))
     t0 = time.perf_counter()
 
@@ -293,8 +296,9 @@ def register(sub) -> None:
         action="append",
         default=[],
         metavar="SPEC",
-        help="with --motors sim: silent:M@T, error:M@T[:BITS], stuck:M@T, frozen:M@T, nan@T, "
-        "exception@T (repeatable)",
+        help="with --motors sim: silent:M@T, error:M@T[:BITS], stuck:M@T, frozen:M@T, "
+        "push:J:NM@T[+S] (a person pushes joint J), arm:KG (the arm KG heavier at the wrist), "
+        "nan@T, exception@T (repeatable)",
     )
     run_p.add_argument(
         "--live",
@@ -346,7 +350,8 @@ def register(sub) -> None:
         action="append",
         default=[],
         metavar="SPEC",
-        help="silent:M@T, error:M@T[:BITS], stuck:M@T, frozen:M@T",
+        help="silent:M@T, error:M@T[:BITS], stuck:M@T, frozen:M@T, push:J:NM@T[+S] (a person "
+        "pushes joint J, from the first torque on), arm:KG (the arm KG heavier at the wrist)",
     )
     sm.add_argument("--duration", type=float, metavar="S", help="stop after this long")
     sm.set_defaults(func=simulate_motors)

@@ -28,7 +28,8 @@ from aanexo.runtime.rig import Bus, RigError
 RECORD = struct.Struct("<HBB8s")
 assert RECORD.size == _core.RUNTIME_FRAME_RECORD, "the Rust tick packs frames differently"
 MAX_RX = 256
-REQUESTS = (0x141, 0x160)  # 0x140 + id: where requests go
+_REQUEST_BASE = _core.safety_rules()["request_base"]
+REQUESTS = (_REQUEST_BASE + 1, _REQUEST_BASE + 32)  # where requests go: the base + id 1..32
 
 
 LOOPBACK = "127.0.0.1"

@@ -1,32 +1,35 @@
 """How a session ends, as the Python side sees it: the exit statuses of ``aanexo run``
-(docs/runtime.md, "Exit statuses"), the causes it asks the supervisor to stop for (Ctrl-C or
-``q``, a signal, a log that cannot be written, an exception in the loop), and the rule that turns
-the supervisor's cause and the shutdown's confirmations into the exit status."""
+(docs/safety.md, "Exit statuses"), the causes it asks the supervisor to stop for (Ctrl-C or
+``q``, a signal, a log that cannot be written, an exception in the loop), and the exit status of
+a runtime that stopped. Every number here is Rust's (``_core.safety_rules``): the supervisor
+owns its rules, Python reads them."""
 
 from __future__ import annotations
 
-# The exit statuses of `aanexo run` (docs/runtime.md, "Exit statuses").
-EXIT_END = 0  # the trajectory (or --duration) ended; controlled stop
-EXIT_BAD_INPUT = 2  # a bad file or argument, or a refused start: no torque was ever sent
-EXIT_STOPPED = 3  # a category-1 stop before the end (Ctrl-C, q, a signal, a soft limit, ...)
-EXIT_FAULT = 4  # a category-0 stop (lost feedback, a motor error, a hard limit, NaN, a stall, ...)
-EXIT_UNCONFIRMED = 5  # otherwise 0 or 3, but a motor did not confirm its shutdown (0x80)
+from aanexo import _core
 
-CAUSE_USER, CAUSE_TERM, CAUSE_LOG, CAUSE_EXCEPTION = 2, 3, 7, 15
+_RULES = _core.safety_rules()
+_EXIT = _RULES["exit"]
+_CAUSES = _RULES["causes"]
+
+EXIT_END = _EXIT["end"]  # the trajectory (or --duration) ended; controlled stop
+EXIT_BAD_INPUT = _EXIT["bad_input"]  # bad input or a refused start: no torque was ever sent
+EXIT_STOPPED = _EXIT["stopped"]  # a category-1 stop before the end (Ctrl-C, a signal, ...)
+EXIT_FAULT = _EXIT["fault"]  # a category-0 stop (lost feedback, a motor error, a stall, ...)
+EXIT_UNCONFIRMED = _EXIT["unconfirmed"]  # a motor did not confirm its shutdown (0x80)
+
+#: The causes Python asks the supervisor to stop for.
+CAUSE_USER = _CAUSES["user_stop"]["code"]
+CAUSE_TERM = _CAUSES["terminate"]["code"]
+CAUSE_LOG = _CAUSES["log_failure"]["code"]
+CAUSE_EXCEPTION = _CAUSES["exception"]["code"]
+
+#: The log's state numbers, by name ("enable", "run", "stopping", "off"), and the stop's phases.
+STATES: dict[str, int] = _RULES["states"]
+PHASES: dict[str, int] = _RULES["phases"]
 
 
 def exit_status(rt, unconfirmed: list[int]) -> int:
     """The exit status of a session whose runtime ``rt`` stopped with its cause, and whose
-    shutdown left ``unconfirmed`` motors (1-based) without a confirmed 0x80."""
-    code, _, cat, _ = rt.cause
-    return (
-        EXIT_FAULT
-        if cat == 0
-        else EXIT_BAD_INPUT  # stopped before any torque went out
-        if code and not rt.torque_sent
-        else EXIT_UNCONFIRMED
-        if unconfirmed
-        else EXIT_END
-        if code == 1
-        else EXIT_STOPPED
-    )
+    shutdown left ``unconfirmed`` motors (1-based) without a confirmed 0x80 (Rust's rule)."""
+    return int(rt.exit_status(bool(unconfirmed)))

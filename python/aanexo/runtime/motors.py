@@ -23,12 +23,15 @@ PROBE = (0x9A, 0x92, 0xB5)
 PROBE_S = 0.15
 #: The 0xB3 echoes are awaited this long at most, s (the first tick follows at once).
 ARM_WAIT_S = 0.02
+_RULES = _core.safety_rules()
 #: 0x80 is sent this many times at most, each time to the motors whose echo has not come, with
-#: this wait (s) for the echoes.
-SHUTDOWN_TRIES, SHUTDOWN_WAIT_S = 5, 0.02
+#: this wait (s) for the echoes (Rust's shutdown sequence).
+SHUTDOWN_TRIES, SHUTDOWN_WAIT_S = _RULES["shutdown_tries"], _RULES["shutdown_wait_s"]
 #: A joint that moved more than this (degrees) between the checks and the first torque refuses
-#: the start.
-POSE_MOVED_DEG = 3.0
+#: the start (the tolerance the runtime holds the first fine angle to).
+POSE_MOVED_DEG = _RULES["start_pose_tolerance_deg"]
+#: V3 replies come from ``REPLY_BASE + id``, requests go to ``REQUEST_BASE + id``.
+REPLY_BASE, REQUEST_BASE = _RULES["reply_base"], _RULES["request_base"]
 
 Frame = tuple[int, int, bytes]  # CAN id, bus index (0-based), data
 
@@ -54,7 +57,7 @@ def ask(
             else:
                 frames.request(can_id, bus, data)
             sent.add((can_id, bus, data))
-    want = {(0x240 + mid, bus, cmd) for bus, mid in targets for cmd in cmds}
+    want = {(REPLY_BASE + mid, bus, cmd) for bus, mid in targets for cmd in cmds}
 
     def answered(got) -> bool:
         return want <= {(i, bus, d[0]) for i, bus, d in got if d}

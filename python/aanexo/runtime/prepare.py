@@ -65,11 +65,18 @@ class Prepared:
 
     def simulated_motors(self, q0, faults=()) -> _core.SimMotors:
         """The rig's motors simulated on the scenario's plant (its disturbances and simulated
-        person) from the pose ``q0``, with the motor ``faults`` injected."""
+        person, and the arm ``faults`` add) from the pose ``q0``, with the motor ``faults``
+        injected."""
+        from aanexo.runtime.faults import Fault
+
         b = self.built
         motors = self.rig.by_joint
         sim = _core.SimMotors(
-            b.plant, b.disturbances, [m.as_config() for m in motors], q0, human=b.human
+            Fault.plant(b.plant, faults),
+            b.disturbances,
+            [m.as_config() for m in motors],
+            q0,
+            human=b.human,
         )
         for f in faults:
             f.apply(sim, len(motors))

@@ -20,10 +20,12 @@ import numpy as np
 from aanexo import _core
 from aanexo._files import write_csv
 from aanexo.runtime.errors import SessionError
+from aanexo.runtime.exits import STATES
 from aanexo.runtime.log import read_log
 from aanexo.scenario import Scenario, ScenarioError
 
-STATES = ("enable", "run", "stopping", "off")
+#: Ticks before this state number are the control law's (enable, run), not the stop's.
+STOPPING = STATES["stopping"]
 QUALITY_BITS = {
     "non-finite": _core.EMG_NONFINITE,
     "flat": _core.EMG_FLAT,
@@ -119,7 +121,7 @@ def tracking_result(
     from aanexo.sim import Result
 
     n = sum(1 for k in ticks if k.startswith("q_d") and k[3:].isdigit())
-    run = ticks["state"] <= 1
+    run = ticks["state"] < STOPPING
 
     def col(name: str) -> np.ndarray:
         return np.column_stack([ticks[f"{name}{j + 1}"] for j in range(n)])
@@ -212,7 +214,7 @@ def _figures(rec: Recorded, result, fig_dir: Path) -> list[Path]:
     ax[0].set_yticks(np.arange(len(QUALITY_BITS)) + 0.4, list(QUALITY_BITS))
     ax[0].set_title("sEMG quality flags (full assistance while any is set)")
     ax[1].step(t, tk["state"], where="post", color="k")
-    ax[1].set_yticks(range(4), STATES)
+    ax[1].set_yticks(list(STATES.values()), list(STATES))
     ax[1].set_xlabel("session time (s)")
     ax[1].set_title("supervisor state")
     fig.tight_layout()
@@ -363,8 +365,8 @@ def replay(path: str | Path) -> dict:
         prep.built.emg = logged if logged.ndim == 2 else logged[:, None]
     q0 = rec.joint("q")[0]
     sim = lockstep(prep, q0=q0)
-    run = rec.ticks["state"] <= 1
-    k = min(int(run.sum()), int((sim["state"] <= 1).sum()))
+    run = rec.ticks["state"] < STOPPING
+    k = min(int(run.sum()), int((sim["state"] < STOPPING).sum()))
     real = rec.joint("q")[run][:k]
     simulated = np.column_stack([sim[f"q{j + 1}"] for j in range(rec.n)])[:k]
     diff = real - simulated

@@ -47,22 +47,31 @@ KT_TOLERANCE = 0.10
 #: Without a model name: the largest rated torque (N*m) and the range of Kt (N*m/A) accepted.
 MAX_RATED_TORQUE = 100.0
 KT_RANGE = (0.05, 50.0)
-#: The rig file's defaults, from the one table in Rust (``SafetyConfig::defaults``,
+#: The rules the supervisor enforces, from the one table in Rust (``_core.safety_rules``): the
+#: ``[safety]`` settings' defaults and bounds, the causes, states and exit statuses.
+RULES: dict[str, Any] = _core.safety_rules()
+#: The rig file's defaults, from the same table (``SETTINGS`` in ``hw::supervisor::config``,
 #: ``RuntimeConfig::paper``); docs/runtime.md lists them.
 SAFETY_DEFAULTS: dict[str, float] = _core.rig_defaults()["safety"]
 RUNTIME_DEFAULTS: dict[str, float] = _core.rig_defaults()["runtime"]
 #: The largest ``comm_loss_ms``; its smallest, and the other bounds in ticks, are in
 #: :meth:`Rig.check_rate` (the rate may come from ``aanexo run --rate``).
-MAX_COMM_LOSS_MS = 200
-#: The bounds of the ``[safety]`` and ``[runtime]`` settings that do not depend on the rate;
-#: every other setting must be > 0. The defaults are Rust's.
+MAX_COMM_LOSS_MS = int(RULES["settings"]["comm_loss_ms"]["hi"])
+
+
+def _bounded(rule: dict[str, Any]):
+    """The schema type of one ``[safety]`` setting, with Rust's bounds and unit."""
+    lo = {"gt" if not rule["lo_inclusive"] else "ge": rule["lo"]}
+    hi = {} if rule["hi"] is None else {"lt" if not rule["hi_inclusive"] else "le": rule["hi"]}
+    if rule["integer"]:
+        return integer(**{k: int(v) for k, v in {**lo, **hi}.items()})
+    return number(**lo, **hi, unit=rule["unit"])
+
+
+#: The bounds of the ``[safety]`` settings (Rust's) that do not depend on the rate; those that
+#: do are checked with the rate by :meth:`Rig.check_rate`. Every other setting must be > 0.
 SETTINGS = {
-    "stop_ramp_s": number(gt=0, le=5, unit="s"),
-    "soft_margin_deg": number(ge=0, lt=45, unit="deg"),
-    "max_following_error_deg": number(gt=0, le=45, unit="deg"),
-    "hold_kp": number(ge=0, le=500, unit="N*m/rad"),
-    "hold_kd": number(ge=0, le=50, unit="N*m*s/rad"),
-    "lower_speed_dps": number(ge=1, le=30, unit="deg/s"),
+    name: _bounded(rule) for name, rule in RULES["settings"].items() if not rule["per_tick"]
 }
 #: One angle a joint (degrees): ``rest_pose_deg``.
 ANGLES = "a list of numbers (degrees, one a joint)"
@@ -292,10 +301,10 @@ class Rig:
                 f"{src}: safety.watchdog_ms: must be from {ticks(2)} to below "
                 f"safety.comm_loss_ms ({comm} ms), got {wd}"
             )
-        slew = s["torque_slew_ms"]
-        if not 2 * tick_ms <= slew <= 1000:
+        slew, most = s["torque_slew_ms"], RULES["settings"]["torque_slew_ms"]["hi"]
+        if not 2 * tick_ms <= slew <= most:
             raise RigError(
-                f"{src}: safety.torque_slew_ms: must be from {ticks(2)} to 1000 ms, got {slew}"
+                f"{src}: safety.torque_slew_ms: must be from {ticks(2)} to {most:g} ms, got {slew}"
             )
         half_s = max(1, int(rate / 2))
         if not 1 <= s["overrun_streak"] <= half_s:
@@ -371,6 +380,7 @@ class Rig:
             "lower_speed": min(lower, slowest),
             "rest_pose": rest,
             "torque_slew_s": s["torque_slew_ms"] / 1000.0,
+            "hold_max_s": float(s["hold_max_s"]),
         }
 
     @property

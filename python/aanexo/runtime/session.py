@@ -90,6 +90,8 @@ class Session:
         self.console = Console(status)
         self.confirm = confirm
         self.stop_requests: list[tuple[int, int]] = []
+        #: The operator's commands during a stop (the runtime's method names), from the console.
+        self.operator: list[str] = []
         self.events: list[tuple[float, str, str]] = []
         self.frames: Frames | None = None
         self.server: MotorServer | None = None
@@ -173,7 +175,7 @@ class Session:
         for f in self.faults:
             if f.kind == "nan":
                 p.runtime.inject_nan_torque_at(f.at)
-        signals.watch_keys(self.stop_requests)
+        signals.watch_keys(self.stop_requests, self.operator, self.console.say)
 
     def _announce(self) -> None:
         """The warnings, and whose limits the session runs with."""

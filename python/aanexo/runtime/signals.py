@@ -1,6 +1,8 @@
 """The operator's stops from outside the loop: SIGINT (Ctrl-C), SIGTERM, SIGHUP and SIGQUIT, and
 ``q`` then Enter on a terminal. Each only appends a stop request (cause, index) to a list that
-the next tick hands to the supervisor, which decides what the stop is."""
+the next tick hands to the supervisor, which decides what the stop is. During a controlled stop
+that holds a limb it cannot lower, ``l`` then Enter asks it to lower again, and ``r`` then Enter,
+confirmed by ``y`` then Enter, releases the limb (its torque fades out where it is)."""
 
 from __future__ import annotations
 
@@ -38,19 +40,39 @@ def restore(old: dict) -> None:
         signal.signal(sig, h)
 
 
-def watch_keys(requests: list[tuple[int, int]]) -> None:
-    """On a terminal, a thread that appends the user's stop to ``requests`` at ``q`` then
-    Enter (category 1)."""
+def watch_keys(
+    requests: list[tuple[int, int]], operator: list[str], say: Callable[[str], None]
+) -> None:
+    """On a terminal, a thread that appends the user's stop to ``requests`` at ``q`` then Enter
+    (category 1), and the operator's commands for a held limb to ``operator`` (the runtime's
+    method names): ``l`` lowers it again, ``r`` then ``y`` releases it."""
     if sys.stdin is not None and sys.stdin.isatty():
-        threading.Thread(target=_keys, args=(requests,), daemon=True).start()
+        threading.Thread(
+            target=read_keys, args=(sys.stdin, requests, operator, say), daemon=True
+        ).start()
 
 
-def _keys(requests: list[tuple[int, int]]) -> None:
-    """``q`` then Enter stops (category 1)."""
+def read_keys(lines, requests: list[tuple[int, int]], operator: list[str], say) -> None:
+    """The console's commands, one a line: ``q`` stops (category 1; once: a second ``q`` is not
+    a second Ctrl-C), ``l`` lowers a held limb again, ``r`` asks to release it and ``y``
+    confirms (anything else keeps holding)."""
+    asked = stopped = False
     try:
-        for line in sys.stdin:
-            if line.strip().lower() == "q":
+        for line in lines:
+            key = line.strip().lower()
+            if asked:
+                asked = False
+                if key == "y":
+                    operator.append("operator_release")
+                    continue
+                say("release not confirmed: the limb stays held\n")
+            if key == "q" and not stopped:
+                stopped = True
                 requests.append((CAUSE_USER, -1))
-                return
+            elif key == "l":
+                operator.append("operator_lower")
+            elif key == "r":
+                asked = True
+                say("release the limb? its torque fades out where it is (y then Enter)\n")
     except (OSError, ValueError):
         return

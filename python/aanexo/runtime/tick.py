@@ -11,7 +11,7 @@ import math
 import numpy as np
 
 from aanexo.runtime.bus import Frames
-from aanexo.runtime.exits import CAUSE_EXCEPTION, CAUSE_LOG
+from aanexo.runtime.exits import CAUSE_EXCEPTION, CAUSE_LOG, STATES
 from aanexo.runtime.faults import InjectedFault
 from aanexo.runtime.prepare import Prepared
 from aanexo.runtime.summary import Summary
@@ -49,6 +49,8 @@ class Tick:
             for code, index in s.stop_requests:
                 rt.request_stop(code, index)
             s.stop_requests.clear()
+        while s.operator:  # l, r (confirmed) at the console, during a stop
+            getattr(rt, s.operator.pop(0))()
         if s.logw is not None and s.logw.error and not self.log_failed:
             self.log_failed = True
             rt.request_stop(CAUSE_LOG)
@@ -80,7 +82,7 @@ class Tick:
         # by then must not go; the shutdown goes instead.
         if not self.frames.send(tx, not_after=s.t0 + self.t_start + rt.send_by):
             self.frames.send(rt.host_stalled(s.clock() - self.t_start))
-            row[col["state"]], row[col["cause"]] = 3, rt.cause[0]
+            row[col["state"]], row[col["cause"]] = STATES["off"], rt.cause[0]
             row[col["cause_index"]] = rt.cause[1]
             for j in range(1, self.n + 1):
                 row[col[f"tau{j}"]] = row[col[f"current{j}"]] = 0.0
@@ -92,7 +94,7 @@ class Tick:
         self.miss = timing[3]
         summary.misses += self.miss
         summary.late_replies += int(row[col["late_replies"]])
-        if row[col["state"]] <= 1:  # tracking: enable and run, not the stop
+        if row[col["state"]] < STATES["stopping"]:  # tracking: enable and run, not the stop
             np.maximum(self.max_err, np.abs(row[self.ie[0]] - row[self.ie[1]]), out=self.max_err)
             np.maximum(self.max_tau, np.abs(row[self.it]), out=self.max_tau)
         if s.live is not None:
@@ -101,6 +103,10 @@ class Tick:
             s.logw.tick(row.copy(), timing)
             if len(self.samples):
                 s.logw.emg(t, self.stamps_t, self.stamps, self.samples)
+        if row[col["notice"]]:  # what the controlled stop does, one line, in the log too
+            s.event(
+                t, "stop", rt.notice_text(int(row[col["notice"]]), int(row[col["notice_index"]]))
+            )
         state = rt.state
         if state != self.state_prev:
             code, index, cat, text = rt.cause
