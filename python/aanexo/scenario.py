@@ -33,7 +33,9 @@ from aanexo.errors import AanexoError
 PAPER_SCENARIOS = ("paper-smc", "paper-aan-s1", "paper-aan-s2", "paper-aan-s3", "paper-aan-s4")
 #: The paper's future work: the shoulder and the elbow adapted, four muscles (docs/guide.md).
 MULTI_JOINT_SCENARIOS = tuple(f"shoulder-elbow-s{k}" for k in range(1, 5))
-BUNDLED_SCENARIOS = PAPER_SCENARIOS + MULTI_JOINT_SCENARIOS
+#: A person's own torque that sessions can raise (``aanexo subject simulate``, docs/progress.md).
+VIRTUAL_SCENARIOS = ("virtual-subject",)
+BUNDLED_SCENARIOS = PAPER_SCENARIOS + MULTI_JOINT_SCENARIOS + VIRTUAL_SCENARIOS
 
 
 class ScenarioError(AanexoError):

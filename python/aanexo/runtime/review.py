@@ -98,6 +98,26 @@ def load(path: str | Path) -> Recorded:
     )
 
 
+def metadata(path: str | Path) -> dict:
+    """A session log's ``session`` metadata alone (versions, rate, the subject's id, the start
+    time: what :class:`SessionLog` writes first), without reading its ticks: for a command that
+    checks many logs before it reads them. ``{}`` for a log without one."""
+    from mcap.records import Metadata
+    from mcap.stream_reader import StreamReader
+
+    p = Path(path)
+    if not p.is_file():
+        raise SessionError(f"{p}: no such session log")
+    try:
+        with open(p, "rb") as f:
+            for rec in StreamReader(f, skip_magic=False, emit_chunks=True).records:
+                if isinstance(rec, Metadata) and rec.name == "session":
+                    return dict(rec.metadata)
+    except Exception as e:  # noqa: BLE001 - the mcap reader's errors: one line
+        raise SessionError(f"{p}: not a readable MCAP session log ({e})") from None
+    return {}
+
+
 def to_result(rec: Recorded):
     """The tracking part of the session (enable and run) as a :class:`aanexo.sim.Result`, so it
     gets the simulation's metrics and figures."""
