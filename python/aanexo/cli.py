@@ -12,11 +12,21 @@ import argparse
 import sys
 
 from aanexo import __version__
-from aanexo.commands import emg, fis, identify, model, reproduce, runtime, simulate, study
+from aanexo.commands import (
+    emg,
+    fis,
+    identify,
+    model,
+    reproduce,
+    runtime,
+    simulate,
+    study,
+    subject,
+)
 from aanexo.errors import AanexoError
 
 #: The command groups, in the order ``aanexo --help`` lists them.
-GROUPS = (model, fis, emg, simulate, reproduce, runtime, study, identify)
+GROUPS = (model, fis, emg, simulate, reproduce, runtime, study, identify, subject)
 
 
 def build_parser() -> argparse.ArgumentParser:
