@@ -23,8 +23,9 @@ import pytest
 
 from aanexo.cli import main
 from aanexo.progress import metrics, virtual
-from aanexo.progress.report import FUGL_MEYER_CAVEAT, PAIR_THRESHOLD, report
-from aanexo.progress.trend import trend
+from aanexo.progress.report import report
+from aanexo.progress.series import FUGL_MEYER_CAVEAT
+from aanexo.progress.trend import PAIR_THRESHOLD, trend
 from aanexo.runtime.errors import SessionError
 from aanexo.runtime.log import SessionLog
 from aanexo.runtime.review import load, metadata, to_result

@@ -28,7 +28,9 @@ A person who gets stronger: rising gains (the default); one who does not: one ga
 
 
 def report(args: argparse.Namespace) -> int:
-    from aanexo.progress.report import HEADLINE, report, summary
+    from aanexo.progress.report import report
+    from aanexo.progress.series import HEADLINE
+    from aanexo.progress.text import summary
 
     say = None if args.quiet else (lambda s: print(s, file=sys.stderr, flush=True))
     w = report(args.sessions, args.out, subject=args.subject, progress=say)
@@ -50,7 +52,7 @@ def report(args: argparse.Namespace) -> int:
 
 
 def _said(key: str, line: str) -> bool:
-    from aanexo.progress.report import METRICS
+    from aanexo.progress.series import METRICS
 
     m = next(x for x in METRICS if x.key == key)
     return line.lower().startswith(m.label.lower())
