@@ -67,7 +67,8 @@ def test_cli_only_wires_the_command_groups():
 
 
 #: Code that runs without motors: studies, the paper's report, identification, the session
-#: review, simulation and their commands (a name is the module and everything below it).
+#: review, a subject's progress, simulation and their commands (a name is the module and
+#: everything below it).
 OFFLINE = (
     "aanexo.report",
     "aanexo.study",
@@ -80,6 +81,8 @@ OFFLINE = (
     "aanexo.commands.study",
     "aanexo.commands.identify",
     "aanexo.commands.simulate",
+    "aanexo.progress",
+    "aanexo.commands.subject",
 )
 SESSION = "aanexo.runtime.session"
 
