@@ -311,7 +311,9 @@ def measure(rec: Recorded) -> Session:
         lam = result.lambdas[:, k]
         usable = (result.assists[:, k] == 0) & np.isfinite(result.alphas[:, k])
         row[f"lambda_mean_j{j + 1}"] = float(lam.mean())
-        row[f"assistance_pct_j{j + 1}"] = 100.0 * float(lam.mean() / full[j])
+        row[f"assistance_pct_j{j + 1}"] = (
+            100.0 * float(lam.mean() / full[j]) if full[j] > 0 else math.nan
+        )
         row[f"effort_pct_j{j + 1}"] = (
             100.0 * float(result.alphas[usable, k].mean()) if usable.any() else math.nan
         )
