@@ -23,9 +23,10 @@ from aanexo.cli import main
 from aanexo.identify import IdentifyError, identify, load
 from aanexo.identify import fit as fitmod
 from aanexo.identify import identification as idmod
+from aanexo.runtime.lockstep import lockstep
 from aanexo.runtime.log import SessionLog
+from aanexo.runtime.prepare import prepare
 from aanexo.runtime.rig import Rig
-from aanexo.runtime.session import lockstep, prepare
 from aanexo.scenario import to_toml
 
 
