@@ -68,12 +68,9 @@ def test_bodies_are_physical_and_friction_is_near_the_truth(result):
 
 def test_the_loop_closes_the_session_runs_with_the_identified_model(result, tmp_path):
     """``--set model.controller=DIR/model.toml``: the runtime's checks now see the real arm. The
-    rig's default stop law is too soft for it and is refused, saying what passes; with that, the
+    rig's default stop law passes them on it (its damping is at least a damping ratio of 0.5 on
+    each joint's inertia, the identified one's too: it once had to be raised by hand); the
     session on the true arm tracks far closer than with the prior."""
-    import re
-
-    from aanexo.runtime.errors import RigError
-
     *_, d = result
     base = {
         "model.plant": str(d / "truth.toml"),
@@ -84,16 +81,8 @@ def test_the_loop_closes_the_session_runs_with_the_identified_model(result, tmp_
     sc = aanexo.Scenario.load("paper-smc").with_overrides(
         {**base, "model.controller": str(d / "model.toml")}
     )
-    with pytest.raises(RigError, match=r"hold_kd = [\d.]+ passes") as e:
-        prepare(sc, Rig.load("paper-x8"))
-    kd = re.search(r"hold_kd = ([\d.]+) passes", str(e.value)).group(1)
-    from importlib import resources
-
-    text = (resources.files("aanexo") / "data/rigs/paper-x8.toml").read_text()
-    (tmp_path / "rig.toml").write_text(
-        re.sub(r"^hold_kd = [\d.]+", f"hold_kd = {kd}", text, flags=re.M)
-    )
-    rig = Rig.load(tmp_path / "rig.toml")
+    rig = Rig.load("paper-x8")
+    prepare(sc, rig)  # not refused
     errors = {}
     for which, model in (("identified", str(d / "model.toml")), ("prior", "paper")):
         log = lockstep(prepare(sc.with_overrides({"model.controller": model}), rig))

@@ -232,7 +232,9 @@ def test_the_pose_is_read_immediately_before_the_first_torque(tmp_path):
     computed from is 150 ms old. A forearm lifted 5 deg in that window (33 deg/s) is not
     refused; the estimator starts at the old pose with zero velocity, the first fine angle is
     5 deg away, and the elbow gets 6 N*m within 0.2 s, then a category-0 cut (following
-    error, hard limit or the output guard's stop speed, from run to run; exit 4)."""
+    error, hard limit or the output guard's stop speed, from run to run; exit 4). Now the
+    first fine angle stops the session (category 1): the stop's own law holds the arm where
+    it is and lowers it from there."""
     from aanexo.runtime.errors import SessionError
     from aanexo.runtime.log import read_log
 
@@ -251,6 +253,7 @@ def test_the_pose_is_read_immediately_before_the_first_torque(tmp_path):
         f"the re-read took {s.reread_s * 1e3:.0f} ms; then {tau4:.1f} N*m in the first 0.2 s "
         f"and {summary.cause!r}"
     )
+    assert summary.category == 1 and summary.exit_status == 3, summary.cause
 
 
 # --- 2. the controlled stop ---------------------------------------------------------------
@@ -287,7 +290,11 @@ def test_the_arm_comes_down_no_faster_than_lower_speed_dps():
         p = prepare(scenario(), PAPER_RIG, duration=duration)
         c = lockstep(p)
         i0, _ = stop_rows(c)
-        lowering = (c["stop_phase"] == 1) & (np.arange(len(c["t"])) > i0 + int(0.5 * p.rate))
+        # The lowering, before the torque first fades out at rest (a lowering again, after the
+        # disturbance took the resting arm off the rest pose, starts from where it took it).
+        k = np.arange(len(c["t"]))
+        first_ramp = k[c["stop_phase"] == 2][0]
+        lowering = (c["stop_phase"] == 1) & (k > i0 + int(0.5 * p.rate)) & (k < first_ramp)
         worst.append(max(np.rad2deg(np.abs(c[f"qd{j}"][lowering])).max() for j in range(1, 5)))
     limit = PAPER_RIG.safety["lower_speed_dps"]
     assert max(worst) <= 1.4 * limit, (

@@ -120,6 +120,47 @@ def test_signals_stop_the_way_the_supervisor_says(tmp_path, signals, status, cau
         assert_lowered_then_released(t)
 
 
+@pytest.mark.parametrize("push", [-4.0, 4.0])
+def test_a_push_during_a_stop_on_simulated_motors_is_yielded_to_not_dropped(tmp_path, push):
+    """``aanexo run --motors sim`` with a person's arm 1.5 kg heavier than the model at the
+    wrist (``--fault arm:1.5``): SIGTERM with the forearm raised, then the person pushes it
+    4 N*m down (or up) for 0.6 s during the controlled stop and lets go (``--fault
+    push:4:-4@5+0.6``). The stop yields and says so, then lowers the arm from where it was let
+    go: no cut (exit 3, cause SIGTERM), no throw back faster than 30 deg/s, at rest at the end."""
+    proc = start_run(
+        tmp_path,
+        RIG,
+        "--motors",
+        "sim",
+        "--fault",
+        "arm:1.5",
+        "--fault",
+        f"push:4:{push}@5.0+0.6",
+    )
+    try:
+        wait_for(proc, proc.stderr, "start:")
+        time.sleep(4.5)  # the forearm is up, at some 60 deg
+        proc.send_signal(signal.SIGTERM)
+        assert finish(proc, 40) == 3
+    finally:
+        finish(proc, 1)
+    log = read_log(tmp_path / "s.mcap")
+    rows = log["topics"]["/tick"]
+    t = {
+        k: np.array([r[k] for r in rows]) for k in ("t", "state", "cause", "q4", "qd4", "yielding")
+    }
+    assert t["state"][-1] == 3 and t["cause"][-1] == 3
+    stop = np.flatnonzero(t["state"] == 2)[0]
+    assert np.rad2deg(t["q4"][stop]) > 30 and t["t"][stop] < 5.0
+    pushed = (t["t"] >= 5.0) & (t["t"] <= 5.6)
+    assert (t["yielding"][pushed] != 0).any(), "the stop never yielded to the push"
+    after = t["t"] > 5.6 + 0.25
+    assert np.rad2deg(np.abs(t["qd4"][after])).max() < 30
+    assert abs(np.rad2deg(t["q4"][-1])) < 3
+    texts = [e["text"] for e in log["topics"]["/events"]]
+    assert any("yields to a push" in x for x in texts), texts
+
+
 def test_a_closed_pipe_does_not_cut_the_stop(tmp_path):
     """``aanexo run ... 2>&1 | tee``, and Ctrl-C takes tee too: the session still ends with its
     whole controlled stop and a complete log."""

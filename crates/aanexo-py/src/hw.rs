@@ -805,6 +805,13 @@ fn rig_defaults(py: Python<'_>) -> PyResult<Bound<'_, PyDict>> {
     Ok(out)
 }
 
+/// The controlled stop's damping on a joint of model inertia `m` (kg·m²) with the rig's
+/// `hold_kp`, `hold_kd`: at least a damping ratio of 0.5 (the stop law's own rule).
+#[pyfunction]
+fn stop_law_damping(kp: f64, kd: f64, m: f64) -> f64 {
+    supervisor::stop_law::damping(kp, kd, m)
+}
+
 /// Every rule the supervisor enforces that Python needs to read, from the one place in Rust that
 /// owns it: the `[safety]` settings' defaults and bounds, the causes (code, name, category), the
 /// state and stop-phase numbers of the log, the notices, the exit statuses, the pose tolerances,
@@ -900,6 +907,7 @@ pub fn register(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_function(wrap_pyfunction!(schedule_load, m)?)?;
     m.add_function(wrap_pyfunction!(rig_defaults, m)?)?;
     m.add_function(wrap_pyfunction!(safety_rules, m)?)?;
+    m.add_function(wrap_pyfunction!(stop_law_damping, m)?)?;
     m.add("RUNTIME_FRAME_RECORD", RECORD)?;
     Ok(())
 }

@@ -27,7 +27,8 @@ import numpy as np
 
 from aanexo.progress.smoothness import SPARC_FC_HZ, ldlj, lowpass, sparc
 from aanexo.runtime.errors import SessionError
-from aanexo.runtime.review import QUALITY_BITS, STATES, Recorded, to_result
+from aanexo.runtime.exits import CAUSE_END, STATE_NAMES
+from aanexo.runtime.review import QUALITY_BITS, Recorded, to_result
 
 #: A joint whose reference moves less than this over the run is not reported (held joints).
 MIN_MOVEMENT_DEG = 5.0
@@ -35,9 +36,6 @@ MIN_MOVEMENT_DEG = 5.0
 MIN_MOVEMENT_S = 0.3
 #: The speed's low-pass before SPARC and LDLJ (Hz): SPARC's own largest cut-off.
 SPEED_LOWPASS_HZ = SPARC_FC_HZ
-#: The supervisor's cause code of the planned end (``Cause::EndOfTrajectory`` in
-#: ``crates/aanexo-core/src/hw/supervisor.rs``; ``runtime/exits.py`` reads it the same way).
-CAUSE_END = 1
 
 #: The per-session table's columns: name (``J`` a joint, 1-based) → (what it is, unit). Per-joint
 #: columns appear for the joints the sessions moved or adapted; ``_jJ`` names the joint.
@@ -409,4 +407,4 @@ def measure(rec: Recorded) -> Session:
 def state_name(code: float) -> str:
     """The supervisor's state by its number in the log."""
     k = int(code)
-    return STATES[k] if 0 <= k < len(STATES) else str(k)
+    return STATE_NAMES.get(k, str(k))

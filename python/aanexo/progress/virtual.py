@@ -24,8 +24,8 @@ import numpy as np
 
 from aanexo import __version__
 from aanexo.runtime.errors import SessionError
+from aanexo.runtime.exits import STATE_NAMES, STATES
 from aanexo.runtime.log import SessionLog
-from aanexo.runtime.review import STATES
 from aanexo.scenario import Scenario, to_toml
 
 #: The bundled scenario of the virtual subject.
@@ -124,9 +124,11 @@ def session(
             )
             lo = hi
         if state[k] != prev:
-            kind = "stop" if state[k] >= 2 else "state"
-            why = f": {text} (category {cat})" if code and state[k] >= 2 else ""
-            log.event(float(t[k]), kind, f"{STATES[prev]} -> {STATES[state[k]]}{why}")
+            stopping = state[k] >= STATES["stopping"]
+            kind = "stop" if stopping else "state"
+            why = f": {text} (category {cat})" if code and stopping else ""
+            was, now = STATE_NAMES[int(prev)], STATE_NAMES[int(state[k])]
+            log.event(float(t[k]), kind, f"{was} -> {now}{why}")
             prev = state[k]
     log.event(float(t[-1]), "summary", f"stop: {text} (category {cat}); lock-step")
     log.close()

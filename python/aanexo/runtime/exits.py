@@ -18,7 +18,8 @@ EXIT_STOPPED = _EXIT["stopped"]  # a category-1 stop before the end (Ctrl-C, a s
 EXIT_FAULT = _EXIT["fault"]  # a category-0 stop (lost feedback, a motor error, a stall, ...)
 EXIT_UNCONFIRMED = _EXIT["unconfirmed"]  # a motor did not confirm its shutdown (0x80)
 
-#: The causes Python asks the supervisor to stop for.
+#: The causes Python asks the supervisor to stop for, and the planned end.
+CAUSE_END = _CAUSES["end_of_trajectory"]["code"]
 CAUSE_USER = _CAUSES["user_stop"]["code"]
 CAUSE_TERM = _CAUSES["terminate"]["code"]
 CAUSE_LOG = _CAUSES["log_failure"]["code"]
@@ -26,6 +27,8 @@ CAUSE_EXCEPTION = _CAUSES["exception"]["code"]
 
 #: The log's state numbers, by name ("enable", "run", "stopping", "off"), and the stop's phases.
 STATES: dict[str, int] = _RULES["states"]
+#: The state names by number.
+STATE_NAMES: dict[int, str] = {v: k for k, v in STATES.items()}
 PHASES: dict[str, int] = _RULES["phases"]
 
 

@@ -160,9 +160,13 @@ def check(model, theta, eta, dist, lam, rho, traj, rate: float, bandwidth_hz: fl
 
 
 def stop_law_check(model, kp: float, kd: float, poses, rate, bandwidth_hz, fine_every=1):
-    """The controlled stop's position law ``k_p (r − q) + k_d (ṙ − q̇)`` (gravity compensated)
-    on every joint at its lightest and heaviest ``M_jj`` over ``poses``: per joint
-    ``(joint, radius, damping)`` of the worst, for those below ``MIN_DAMPING`` or unstable."""
+    """The controlled stop's position law ``k_p (r − q) + k_d' (ṙ − q̇)`` (gravity compensated;
+    ``k_d'`` the stop law's own damping of ``k_d`` on that inertia,
+    :func:`aanexo._core.stop_law_damping`) on every joint at its lightest and heaviest ``M_jj``
+    over ``poses``: per joint ``(joint, radius, damping)`` of the worst, for those below
+    ``MIN_DAMPING`` or unstable."""
+    from aanexo import _core
+
     n = model.dof
     m_lo, m_hi = np.full(n, np.inf), np.zeros(n)
     for q in poses:
@@ -173,8 +177,9 @@ def stop_law_check(model, kp: float, kd: float, poses, rate, bandwidth_hz, fine_
     for j in range(n):
         worst = (2.0, 1.0)
         for mass in (m_lo[j], m_hi[j]):
+            damp = _core.stop_law_damping(kp, kd, float(mass))
             radius, zeta = poles_damping(
-                law_matrix(kp / mass, kd / mass, dt, bandwidth_hz, m), m * dt
+                law_matrix(kp / mass, damp / mass, dt, bandwidth_hz, m), m * dt
             )
             if (radius, -zeta) > (worst[0], -worst[1]) or worst[0] == 2.0:
                 worst = (radius, zeta)

@@ -698,7 +698,12 @@ impl Runtime {
             self.fine_step[m] = f64::NAN;
             if let Some(q) = self.fresh[m] {
                 match self.start_pose[j].take() {
-                    Some(q0) => self.pose_moved[j] = (q - q0).abs().to_degrees(),
+                    Some(q0) => {
+                        // The first fine angle is the pose: the joint state starts there, at
+                        // rest (not at a velocity made of the distance from the start pose).
+                        self.pose_moved[j] = (q - q0).abs().to_degrees();
+                        self.est[m].reset(q);
+                    }
                     None => self.fine_step[m] = (q - self.est[m].predict()).abs().to_degrees(),
                 }
             }

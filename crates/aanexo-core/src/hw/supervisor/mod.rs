@@ -2,7 +2,7 @@
 //!
 //! Its modes are [`Mode`]: the lead-in (`Enable`), the control law (`Run`), the controlled stop
 //! (`Stopping`, in one of its [`StopPhase`]s) and `Off`. [`TRANSITIONS`] is its one table of
-//! modes, events and transitions, and [`Supervisor::fire`] the only writer of the mode; the
+//! modes, events and transitions, and `Supervisor::fire` the only writer of the mode; the
 //! table below is that table, rendered ([`transition_table`]; a test keeps the two the same).
 //!
 //! <!-- transitions -->

@@ -28,6 +28,9 @@ pub const STOP_DECEL: f64 = 5.0;
 pub const STOP_LOAD_TAU_S: f64 = 0.3;
 /// …and while the control law runs (s): what the stop starts from.
 pub const RUN_LOAD_TAU_S: f64 = 1.0;
+/// The observer has settled once the load's fit holds this much of a memory's data (50 ms of
+/// the session: the observer's own time constant).
+pub const OBSERVER_SETTLED: f64 = 0.05;
 /// A person's torque beyond this share of the joint's torque limit is a push: the joint yields…
 pub const PUSH_ON_SHARE: f64 = 0.2;
 /// …until it falls below this share: the push is over.
@@ -172,9 +175,10 @@ pub struct JointOut {
 impl JointStop {
     /// Begin at the joint's state with the load learned so far: the reference there at its
     /// velocity. With less than half a memory's worth of data (a stop in the first second), the
-    /// load is what the arm needs now, from the observer.
+    /// load is what the arm needs now, from the observer — once the observer has run for
+    /// [`OBSERVER_SETTLED`] of a memory (its first ticks are its own start, not the arm's).
     pub fn begin(x: &JointIn, mut load: Load) -> JointStop {
-        if load.weight() < 0.5 {
+        if (OBSERVER_SETTLED..0.5).contains(&load.weight()) {
             load.learn(x.g, -x.tau_ext, 1.0 - load.weight());
         }
         JointStop {
@@ -355,6 +359,15 @@ mod tests {
         }
     }
 
+    /// A load that has seen a second of an arm the model explains.
+    fn settled() -> Load {
+        let mut l = Load::new(9.0);
+        for _ in 0..250 {
+            l.learn(2.0, 0.0, 0.004 / 0.304);
+        }
+        l
+    }
+
     const K: Gains = Gains {
         kp: 20.0,
         kd: 2.0,
@@ -363,7 +376,7 @@ mod tests {
 
     #[test]
     fn a_push_is_yielded_to_and_the_lowering_goes_on_from_where_the_limb_is() {
-        let mut s = JointStop::begin(&joint(1.5, 0.0, 0.0), Load::new(9.0));
+        let mut s = JointStop::begin(&joint(1.5, 0.0, 0.0), settled());
         let out = s.step(0.0, 0.004, &joint(1.5, 0.0, 0.0), &K, false);
         assert_eq!(out.yield_change, None);
         assert!((out.tau - 2.0 * 1.5f64.sin()).abs() < 0.05, "{out:?}");
@@ -413,7 +426,7 @@ mod tests {
 
     #[test]
     fn a_push_longer_than_a_push_is_a_load() {
-        let mut s = JointStop::begin(&joint(1.0, 0.0, 0.0), Load::new(9.0));
+        let mut s = JointStop::begin(&joint(1.0, 0.0, 0.0), settled());
         let mut t = 0.0;
         let (mut began, mut ended) = (None, None);
         while t < 3.0 {
