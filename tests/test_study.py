@@ -220,7 +220,7 @@ def test_a_run_redone_from_its_id_is_bit_identical_to_the_study(tmp_path):
     run_study(s, out, workers=1)
     _, runs, _ = load_results(out)
     for run_id in (1, 4):
-        again = run_one(s, Task(run_id, s.overrides(run_id), True))
+        again = run_one(s, Task(run_id, s.overrides(run_id), True, s.parameters(run_id)))
         row = again["row"]
         i = int(np.flatnonzero(runs["run_id"] == run_id)[0])
         for k, v in row.items():

@@ -355,6 +355,34 @@ class Controller:
         self, t: float, q: ArrayLike, qd: ArrayLike, emg: ArrayLike
     ) -> tuple[_F64, float, int]: ...
 
+class _PersonSettings(TypedDict):
+    """The simulated person by name (``aanexo.assemble.person``): per joint lists, joints
+    0-based; ``muscles`` (joint, flexor) pairs; ``arm`` the controller's model with their arm;
+    ``carrier`` the sEMG noise's band-pass, second-order sections."""
+
+    kind: str
+    capability: list[float]
+    max_torque: list[float]
+    stiffness: list[float]
+    damping: list[float]
+    kp: list[float]
+    kd: list[float]
+    delay_s: float
+    noise: float
+    spasticity: list[float]
+    spasticity_speed: float
+    fatigue_rate: float
+    recovery_rate: float
+    forgetting: float
+    learning: float
+    muscles: list[tuple[int, bool]]
+    cocontraction: float
+    emg_mv: float
+    emg_floor_mv: float
+    seed: int
+    arm: Model
+    carrier: list[list[float]]
+
 @final
 class Simulation:
     def __new__(
@@ -369,6 +397,7 @@ class Simulation:
         duration: float,
         emg: _F64,
         emg_fs: float,
+        person: _PersonSettings | None = None,
     ) -> Self: ...
     @property
     def ticks(self) -> int: ...

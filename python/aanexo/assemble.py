@@ -27,9 +27,11 @@ import numpy as np
 
 from aanexo import _core, laws
 from aanexo.emg import MuscleEffort, RecordingError, load, synthetic
+from aanexo.emg.recording import Recording
+from aanexo.emg.synthetic import carrier_sos, muscle_table, subject_profiles
 from aanexo.fuzzy import load_fis
 from aanexo.model import Model, load_model
-from aanexo.scenario import Scenario, ScenarioError, synthetic_subject
+from aanexo.scenario import PERSON_EMG, PERSON_PER_JOINT, Scenario, ScenarioError, synthetic_subject
 from aanexo.trajectory import Trajectory
 
 #: How long without an sEMG sample counts as lost when the scenario has no ``[emg]``, s.
@@ -56,6 +58,8 @@ class Built:
     disturbances: list[dict[str, Any]]
     #: The human's torque by name: ``{"joint": 0-based, "gain": N·m}`` each.
     human: list[dict[str, Any]]
+    #: The simulated person (``_core.Simulation``'s ``person``), None without ``[person]``.
+    person: dict[str, Any] | None
     #: The sEMG the pipelines replay, ``(samples, pipelines)`` (no rows without ``[emg]``).
     emg: np.ndarray
     emg_fs: float
@@ -89,6 +93,8 @@ def build(sc: Scenario, plant: Model | None = None, law_dt: float | None = None)
         emg, emg_fs, rails, efforts = np.zeros((0, 1)), 0.0, [], []
     else:
         emg, emg_fs = rec.samples[:, wired.columns].astype(float), rec.fs
+        if rec.n_samples == 0:  # the person's muscles give it as the loop runs
+            emg = np.zeros((0, max(1, len(wired.columns))))
         rails = [rec.rails_of(c) for c in wired.columns]
         try:
             efforts = [muscle_effort(sc, emg_fs, r).pipeline() for r in rails]
@@ -97,6 +103,10 @@ def build(sc: Scenario, plant: Model | None = None, law_dt: float | None = None)
     stale = float(sc.raw["emg"]["stale_s"]) if sc.has_emg else DEFAULT_STALE_S
     dist = disturbances(sc)
     human = human_torques(sc)
+    muscles = [rec.channels[c] for c in wired.columns] if rec is not None else []
+    who = person(
+        sc, model, dt, emg_fs, muscles if sc.raw.get("emg", {}).get("source") == PERSON_EMG else []
+    )
     law = control_law(sc, model, dt if law_dt is None else law_dt)
     try:
         ctrl = _core.Controller(
@@ -118,6 +128,7 @@ def build(sc: Scenario, plant: Model | None = None, law_dt: float | None = None)
             duration=sc.duration,
             emg=emg,
             emg_fs=emg_fs,
+            person=who,
         )
     except ValueError as err:
         raise ScenarioError(f"{sc.source}: {err}") from None
@@ -127,6 +138,7 @@ def build(sc: Scenario, plant: Model | None = None, law_dt: float | None = None)
         plant=plant,
         disturbances=dist,
         human=human,
+        person=who,
         emg=emg,
         emg_fs=emg_fs,
         dt=dt,
@@ -166,16 +178,72 @@ def plant_model(sc: Scenario, controller: Model) -> Model:
     return with_limbs(sc, plant)
 
 
-def with_limbs(sc: Scenario, plant: Model) -> Model:
-    """The plant carrying the human's limb segments (``[human] limbs``) as point masses; the
-    controller does not know them (an unmodelled load)."""
-    for k, limb in enumerate(sc.raw.get("human", {}).get("limbs", [])):
-        com = [float(c) for c in limb.get("com", [0.0, 0.0, 0.0])]
-        try:
-            plant = plant.with_point_mass(int(limb["link"]) - 1, float(limb["mass"]), com)
-        except ValueError as err:  # the link is not one of the plant's
-            raise ScenarioError(f"{sc.source}: human.limbs[{k}]: {err}") from None
+def with_limbs(sc: Scenario, plant: Model, tables=("human", "person")) -> Model:
+    """The plant carrying the human's limb segments (``[human] limbs`` and the person's arm,
+    ``[person] limbs``) as point masses; the controller does not know them (an unmodelled
+    load)."""
+    for table in tables:
+        for k, limb in enumerate(sc.raw.get(table, {}).get("limbs", [])):
+            com = [float(c) for c in limb.get("com", [0.0, 0.0, 0.0])]
+            try:
+                plant = plant.with_point_mass(int(limb["link"]) - 1, float(limb["mass"]), com)
+            except ValueError as err:  # the link is not one of the plant's
+                raise ScenarioError(f"{sc.source}: {table}.limbs[{k}]: {err}") from None
     return plant
+
+
+def person(
+    sc: Scenario, model: Model, dt: float, emg_fs: float, muscles: list[str]
+) -> dict[str, Any] | None:
+    """``[person]`` as ``_core.Simulation`` takes it (None without one): per-joint settings as
+    arrays of the model's joints, their arm on the controller's model, and ``muscles`` (the
+    sEMG channels their muscles give, by name in ``data/subjects.toml``) as joint and role
+    with the carrier's band-pass at ``emg_fs``."""
+    p = sc.raw.get("person")
+    if p is None:
+        return None
+    n = model.dof
+    out: dict[str, Any] = {
+        k: p[k]
+        for k in (
+            "kind",
+            "delay_s",
+            "noise",
+            "spasticity_speed",
+            "fatigue_rate",
+            "recovery_rate",
+            "forgetting",
+            "learning",
+            "cocontraction",
+            "seed",
+        )
+    }
+    for key in PERSON_PER_JOINT:
+        if key == "max_torque" and p.get(key) is None:
+            out[key] = np.asarray(model.effort_limits, dtype=float).tolist()
+        else:
+            out[key] = sc.vector("person", key, n).tolist()
+    out["seed"] = int(p["seed"]) & (2**64 - 1)
+    out["arm"] = with_limbs(sc, model, ("person",))
+    table = muscle_table()
+    profile = subject_profiles()[1]
+    wired = []
+    for name in muscles:
+        if name not in table:
+            raise ScenarioError(
+                f"{sc.source}: emg.muscles: unknown muscle '{name}' (known: {', '.join(table)})"
+            )
+        j = int(table[name]["joint"]) - 1
+        if not 0 <= j < n:
+            raise ScenarioError(
+                f"{sc.source}: emg.muscles: {name} moves joint {j + 1}, the model has {n}"
+            )
+        wired.append((j, table[name]["role"] == "flexor"))
+    out["muscles"] = wired
+    out["emg_mv"] = float(profile["amplitude_mv"])
+    out["emg_floor_mv"] = 1e-3 * float(profile["noise_floor_uv"])
+    out["carrier"] = carrier_sos(profile, emg_fs).tolist() if wired else []
+    return out
 
 
 def trajectory(sc: Scenario, n: int) -> Trajectory:
@@ -270,6 +338,13 @@ def emg_recording(sc: Scenario, duration: float, trajectory: Trajectory):
     """The scenario's sEMG, every channel: a synthetic subject (``emg.muscles``: one channel per
     muscle) or a recording."""
     e = sc.raw["emg"]
+    if e["source"] == PERSON_EMG:
+        # No samples yet: the simulated person's muscles give them as the loop runs.
+        names = list(e["muscles"]) or ["biceps"]
+        fs = float(e["fs"])
+        return Recording(
+            np.zeros((0, len(names))), fs, names, ["mV"] * len(names), None, PERSON_EMG
+        )
     subject = synthetic_subject(e["source"], sc.source)
     if subject is not None:
         try:

@@ -37,7 +37,9 @@ PAPER_SCENARIOS = ("paper-smc", "paper-aan-s1", "paper-aan-s2", "paper-aan-s3", 
 MULTI_JOINT_SCENARIOS = tuple(f"shoulder-elbow-s{k}" for k in range(1, 5))
 #: A person's own torque that sessions can raise (``aanexo subject simulate``, docs/progress.md).
 VIRTUAL_SCENARIOS = ("virtual-subject",)
-BUNDLED_SCENARIOS = PAPER_SCENARIOS + MULTI_JOINT_SCENARIOS + VIRTUAL_SCENARIOS
+#: The base of the aan-bench study: a law and a simulated person (docs/persons.md).
+BENCH_SCENARIOS = ("aan-bench",)
+BUNDLED_SCENARIOS = PAPER_SCENARIOS + MULTI_JOINT_SCENARIOS + VIRTUAL_SCENARIOS + BENCH_SCENARIOS
 
 
 class ScenarioError(AanexoError):
@@ -188,6 +190,35 @@ class HumanTable(Table):
     limbs: list[described(Limb, expected="{ link, mass, com }")] = []
 
 
+class PersonTable(Table):
+    """The simulated person in the exoskeleton (docs/persons.md): ``kind`` passive, tracking or
+    slacking; per joint their ``capability`` (0 paralysed … 1 healthy) of ``max_torque`` (N·m;
+    default the controller's model's effort limits), their muscles' impedance toward the target
+    (``stiffness``, ``damping``) and their voluntary PD on the state they perceived ``delay_s``
+    ago, motor noise, spasticity, fatigue, the slacking learner's forgetting and
+    learning, their arm (``limbs``: carried by the plant, compensated by the person) and the
+    muscles' co-contraction. With ``emg.source = "person"`` their muscles give the sEMG."""
+
+    kind: Literal["passive", "tracking", "slacking"] = "tracking"
+    capability: PerJoint = 1.0
+    max_torque: PerJoint | None = None
+    stiffness: PerJoint = 10.0
+    damping: PerJoint = 1.0
+    kp: PerJoint = 2.0
+    kd: PerJoint = 0.3
+    delay_s: number(ge=0) = 0.15
+    noise: number(ge=0) = 0.05
+    spasticity: PerJoint = 0.0
+    spasticity_speed: number(ge=0) = 1.0
+    fatigue_rate: number(ge=0) = 0.0
+    recovery_rate: number(ge=0) = 0.0
+    forgetting: number(ge=0, le=1) = 0.8
+    learning: number(ge=0) = 20.0
+    cocontraction: number(ge=0, le=1) = 0.15
+    limbs: list[described(Limb, expected="{ link, mass, com }")] = []
+    seed: int = 0
+
+
 class IntegratorTable(Table):
     substeps: integer(ge=1) = 1
 
@@ -205,12 +236,32 @@ class ScenarioFile(Table):
     disturbance: list[DisturbanceTable] | None = None
     emg: EmgTable | None = None
     human: HumanTable | None = None
+    person: PersonTable | None = None
     integrator: IntegratorTable = msgspec.field(default_factory=IntegratorTable)
     observer: ObserverTable = msgspec.field(default_factory=ObserverTable)
 
 
 #: The single tables a scenario may leave out, which ``--set TABLE.KEY=…`` begins.
-OPTIONAL_TABLES: dict[str, type] = {"aan": AanTable, "emg": EmgTable, "human": HumanTable}
+OPTIONAL_TABLES: dict[str, type] = {
+    "aan": AanTable,
+    "emg": EmgTable,
+    "human": HumanTable,
+    "person": PersonTable,
+}
+
+#: ``emg.source`` for the sEMG of the simulated person's muscles (``[person]``).
+PERSON_EMG = "person"
+
+#: ``[person]``'s per-joint settings.
+PERSON_PER_JOINT = (
+    "capability",
+    "max_torque",
+    "stiffness",
+    "damping",
+    "kp",
+    "kd",
+    "spasticity",
+)
 
 #: The per-joint settings (a number for every joint, or one per joint), by table and key,
 #: beside the law's own (:meth:`Scenario.law_params`).
@@ -293,6 +344,13 @@ def _check(f: ScenarioFile, source: str) -> None:
             raise ScenarioError(f'{where}: combine = "direction" needs agonist and antagonist')
     if f.emg is not None:
         synthetic_subject(f.emg.source, source)
+        if f.emg.source == PERSON_EMG and f.person is None:
+            raise ScenarioError(f'{source}: emg.source = "person" needs a [person]')
+    if f.person is not None:
+        for k, limb in enumerate(f.person.limbs):
+            for key in ("link", "mass"):
+                if getattr(limb, key) is None:
+                    raise ScenarioError(f"{source}: person.limbs[{k}]: {key!r}")
     tr = f.trajectory
     if tr.kind == "fourier":
         if not (tr.offset_deg and tr.a and tr.b):
@@ -478,7 +536,9 @@ class Scenario:
         names (``[aan]``, ``[[disturbance]]``, ``[human]``) is one of the model's. (A limb's
         link is the plant's to refuse, which may be another model.)
         :func:`aanexo.assemble.build` calls it before it builds anything."""
-        for table, key in PER_JOINT + [("controller", k) for k in self.law_params(per_joint=True)]:
+        person = [("person", k) for k in PERSON_PER_JOINT if self.raw.get("person", {}).get(k)]
+        laws = [("controller", k) for k in self.law_params(per_joint=True)]
+        for table, key in PER_JOINT + laws + person:
             if table in self.raw:
                 self.vector(table, key, n)
         tr = self.raw["trajectory"]

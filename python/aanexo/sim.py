@@ -181,8 +181,28 @@ class Result:
             "wall_time_s": float(self.wall_time_s),
         }
         m.update(self.sharing_metrics())
+        m.update(self.movement_metrics())
         self.metrics = m
         return m
+
+    def movement_metrics(self) -> dict:
+        """Per joint: the human's torque RMS (the person's effort, N·m; None without one) and
+        the movement's smoothness, SPARC and LDLJ (median over the movements; None where the
+        joint does not move)."""
+        from aanexo.progress.smoothness import smoothness
+
+        n = self.q.shape[1]
+        fs = 1.0 / float(self.t[1] - self.t[0]) if len(self.t) > 1 else 1.0
+        th = self.tau_human
+        rms = (
+            np.sqrt(np.mean(th**2, axis=0)).tolist() if th is not None and th.any() else [None] * n
+        )
+        sp, lj = [], []
+        for j in range(n):
+            a, b = smoothness(self.q_d[:, j], self.qd_d[:, j], self.qd[:, j], fs)
+            sp.append(a if math.isfinite(a) else None)
+            lj.append(b if math.isfinite(b) else None)
+        return {"human_torque_rms": rms, "sparc": sp, "ldlj": lj}
 
     def sharing_metrics(self) -> dict:
         """Who did the work, per joint: the exoskeleton's share of the positive work and of the
@@ -356,11 +376,12 @@ def simulate(scenario: Scenario | str, progress: Callable[[float], None] | None 
             progress(sim.done / sim.ticks)
     wall = time.perf_counter() - t0
     log = sim.log()
+    emg = log.pop("emg", b.emg)  # the person's muscles' sEMG, else the recording replayed
     return Result.from_log(
         sc,
         log,
         emg_fs=b.emg_fs,
-        emg_raw=b.emg[: len(log["emg_filtered"]), 0] if len(b.emg) else np.zeros(0),
+        emg_raw=emg[: len(log["emg_filtered"]), 0] if len(emg) else np.zeros(0),
         wall_time_s=wall,
         aan_joint=b.aan_joint,
         adapted_joints=b.controller.adapted_joints,

@@ -6,7 +6,10 @@ use aanexo_core::control::trajectory::Fourier;
 use aanexo_core::control::{
     AanUnit, BuiltIn, Combine, Controller, EffortStage, LawParams, Trajectory,
 };
-use aanexo_core::sim::{ClosedLoop, Disturbance, HumanTorque, Plant};
+use aanexo_core::model::Model;
+use aanexo_core::sim::{
+    ClosedLoop, Disturbance, HumanTorque, Muscle, Person, PersonConfig, PersonKind, Plant,
+};
 use numpy::ndarray::Array2;
 use numpy::{IntoPyArray, PyArray1, PyReadonlyArray1, PyReadonlyArray2, PyUntypedArrayMethods};
 use pyo3::exceptions::PyValueError;
@@ -371,6 +374,71 @@ impl From<HumanArgs> for HumanTorque {
     }
 }
 
+/// The simulated person by name, the fields of [`PersonConfig`] (`kind` one of passive,
+/// tracking, slacking; `muscles` `(joint 0-based, flexor)` pairs), `arm` the controller's model
+/// with the person's arm on it, and `carrier` the sEMG noise's band-pass as second-order
+/// sections at the sEMG rate.
+#[derive(FromPyObject)]
+#[pyo3(from_item_all)]
+pub(crate) struct PersonArgs {
+    kind: String,
+    capability: Vec<f64>,
+    max_torque: Vec<f64>,
+    stiffness: Vec<f64>,
+    damping: Vec<f64>,
+    kp: Vec<f64>,
+    kd: Vec<f64>,
+    delay_s: f64,
+    noise: f64,
+    spasticity: Vec<f64>,
+    spasticity_speed: f64,
+    fatigue_rate: f64,
+    recovery_rate: f64,
+    forgetting: f64,
+    learning: f64,
+    muscles: Vec<(usize, bool)>,
+    cocontraction: f64,
+    emg_mv: f64,
+    emg_floor_mv: f64,
+    seed: u64,
+    arm: Py<PyModel>,
+    carrier: Vec<[f64; 6]>,
+}
+
+impl PersonArgs {
+    /// The person deciding every `dt` s, their arm what `arm` has beyond `bare`.
+    pub(crate) fn build(self, py: Python<'_>, bare: &Model, dt: f64) -> PyResult<Person> {
+        let cfg = PersonConfig {
+            kind: PersonKind::parse(&self.kind).map_err(PyValueError::new_err)?,
+            capability: self.capability,
+            max_torque: self.max_torque,
+            stiffness: self.stiffness,
+            damping: self.damping,
+            kp: self.kp,
+            kd: self.kd,
+            delay_s: self.delay_s,
+            noise: self.noise,
+            spasticity: self.spasticity,
+            spasticity_speed: self.spasticity_speed,
+            fatigue_rate: self.fatigue_rate,
+            recovery_rate: self.recovery_rate,
+            forgetting: self.forgetting,
+            learning: self.learning,
+            muscles: self
+                .muscles
+                .into_iter()
+                .map(|(joint, flexor)| Muscle { joint, flexor })
+                .collect(),
+            cocontraction: self.cocontraction,
+            emg_mv: self.emg_mv,
+            emg_floor_mv: self.emg_floor_mv,
+            seed: self.seed,
+        };
+        let arm = self.arm.borrow(py).model.clone();
+        Person::new(cfg, arm, bare.clone(), dt, &self.carrier).map_err(PyValueError::new_err)
+    }
+}
+
 /// A closed-loop simulation (aanexo-core `sim::ClosedLoop`), run in chunks of ticks.
 #[pyclass(module = "aanexo._core", name = "Simulation")]
 pub(crate) struct PySimulation {
@@ -382,11 +450,14 @@ pub(crate) struct PySimulation {
 impl PySimulation {
     /// `disturbances` and `human` one mapping each (the fields of [`Disturbance`] and
     /// [`HumanTorque`]); `emg` the samples as a `(samples, channels)` array, the controller's
-    /// channels, at `emg_fs`; `dt` the control period, `substeps` RK4 steps of the plant each.
+    /// channels, at `emg_fs`; `dt` the control period, `substeps` RK4 steps of the plant each;
+    /// `person` the simulated person ([`PersonArgs`]), whose muscles, if any, give the sEMG
+    /// (then `emg` has no rows).
     #[new]
-    #[pyo3(signature = (controller, plant, *, disturbances, human, dt, substeps, duration, emg, emg_fs))]
+    #[pyo3(signature = (controller, plant, *, disturbances, human, dt, substeps, duration, emg, emg_fs, person = None))]
     #[allow(clippy::too_many_arguments)]
     fn new(
+        py: Python<'_>,
         controller: PyRef<'_, PyController>,
         plant: PyRef<'_, PyModel>,
         disturbances: Vec<DisturbanceArgs>,
@@ -396,6 +467,7 @@ impl PySimulation {
         duration: f64,
         emg: PyReadonlyArray2<'_, f64>,
         emg_fs: f64,
+        person: Option<PersonArgs>,
     ) -> PyResult<Self> {
         let samples = sample_rows(&emg, controller.inner.channels(), "controller")?;
         let plant = Plant::new(
@@ -415,6 +487,13 @@ impl PySimulation {
             emg_fs,
         )
         .map_err(PyValueError::new_err)?;
+        let inner = match person {
+            Some(p) => {
+                let person = p.build(py, controller.inner.model(), dt)?;
+                inner.with_person(person).map_err(PyValueError::new_err)?
+            }
+            None => inner,
+        };
         Ok(PySimulation { inner, n })
     }
 
@@ -460,6 +539,14 @@ impl PySimulation {
         d.set_item("assist", PyArray1::from_slice(py, &l.assist))?;
         d.set_item("fis_flags", PyArray1::from_slice(py, &l.fis_flags))?;
         d.set_item("emg_filtered", PyArray1::from_slice(py, &l.emg_filtered))?;
+        if let Some(p) = self.inner.person().filter(|p| p.muscles() > 0) {
+            // The sEMG the person's muscles gave, recorded up to the last tick.
+            let raw = self.inner.emg();
+            let rows = raw.len() / p.muscles();
+            let a = Array2::from_shape_vec((rows, p.muscles()), raw[..rows * p.muscles()].to_vec())
+                .expect("samples × muscles");
+            d.set_item("emg", a.into_pyarray(py))?;
+        }
         d.set_item("tau_human", mat(&l.tau_human))?;
         d.set_item("tau_ext", mat(&l.tau_ext))?;
         let units = l.lambdas.len().checked_div(m).unwrap_or(0);

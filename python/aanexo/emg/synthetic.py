@@ -111,15 +111,22 @@ def muscle_activation(
     return np.clip(prof["extensor_level"] * mirrored + prof["cocontraction"] * flexor, 0.0, 1.0)
 
 
+def carrier_sos(prof: dict, fs: float) -> np.ndarray:
+    """The band-pass that shapes the sEMG's noise carrier (the profile's ``band_hz``, fourth
+    order) as second-order sections at ``fs``, for a causal generator (the simulated person)."""
+    from scipy import signal as sps  # loaded only when needed
+
+    hi = min(prof["band_hz"][1], 0.45 * fs)
+    return sps.butter(4, [prof["band_hz"][0], hi], "bandpass", fs=fs, output="sos")
+
+
 def _signal(prof: dict, a: np.ndarray, t: np.ndarray, qd: np.ndarray, rng, fs: float):
     """sEMG (mV) for activation ``a``: band-limited noise, noise floor, mains, motion artefacts
     where ``qd`` starts to move, DC offset."""
     from scipy import signal as sps  # loaded only when needed
 
     n = len(t)
-    carrier = sps.sosfiltfilt(
-        sps.butter(4, prof["band_hz"], "bandpass", fs=fs, output="sos"), rng.standard_normal(n)
-    )
+    carrier = sps.sosfiltfilt(carrier_sos(prof, fs), rng.standard_normal(n))
     carrier /= carrier.std()
     emg = prof["amplitude_mv"] * a * carrier
     emg += 1e-3 * prof["noise_floor_uv"] * rng.standard_normal(n)

@@ -25,15 +25,18 @@ from datetime import datetime
 
 import numpy as np
 
-from aanexo.progress.smoothness import SPARC_FC_HZ, ldlj, lowpass, sparc
+from aanexo.progress.smoothness import (
+    MIN_MOVEMENT_DEG,
+    SPARC_FC_HZ,
+    ldlj,
+    lowpass,
+    movements,
+    sparc,
+)
 from aanexo.runtime.errors import SessionError
 from aanexo.runtime.exits import CAUSE_END, STATE_NAMES
 from aanexo.runtime.review import QUALITY_BITS, Recorded, to_result
 
-#: A joint whose reference moves less than this over the run is not reported (held joints).
-MIN_MOVEMENT_DEG = 5.0
-#: The shortest movement measured (s).
-MIN_MOVEMENT_S = 0.3
 #: The speed's low-pass before SPARC and LDLJ (Hz): SPARC's own largest cut-off.
 SPEED_LOWPASS_HZ = SPARC_FC_HZ
 
@@ -160,48 +163,6 @@ def joint_names(rec: Recorded) -> list[str]:
     for j in range(rec.n):
         nm = names[j].replace("_", " ") if j < len(names) and names[j] else ""
         out.append(f"{nm} (joint {j + 1})" if nm else f"joint {j + 1}")
-    return out
-
-
-def movements(qd_d: np.ndarray, q_d: np.ndarray, qd: np.ndarray, fs: float) -> list[slice]:
-    """The movements of one joint: each a stroke of the reference (one sign of ``qd_d``,
-    moving at least :data:`MIN_MOVEMENT_DEG`), from where the measured velocity ``qd`` took the
-    stroke's sign to where it left it; slices into the arrays, in order."""
-    n = len(qd_d)
-    if n < 3:
-        return []
-    peak = float(np.max(np.abs(qd_d)))
-    if peak <= 0:
-        return []
-    sign = np.where(np.abs(qd_d) > 0.01 * peak, np.sign(qd_d), 0.0)
-    edges = np.flatnonzero(np.diff(sign) != 0) + 1
-    bounds = np.concatenate(([0], edges, [n]))
-    strokes = []
-    for a, b in zip(bounds[:-1], bounds[1:], strict=True):
-        s = sign[a]
-        if s == 0 or b - a < 2:
-            continue
-        if abs(math.degrees(q_d[b - 1] - q_d[a])) < MIN_MOVEMENT_DEG:
-            continue
-        strokes.append((int(a), int(b), s))
-    out = []
-    for k, (a, b, s) in enumerate(strokes):
-        lo = strokes[k - 1][0] + 1 if k else 0  # within the strokes on either side
-        hi = strokes[k + 1][1] - 1 if k + 1 < len(strokes) else n
-        # From where the arm's measured velocity turned this way to where it turned back: back
-        # (or on, if the arm lags the reference) to the start, on (or back) to the end.
-        start = a
-        while start > lo and s * qd[start - 1] > 0:
-            start -= 1
-        while start < b - 1 and s * qd[start] <= 0:
-            start += 1
-        end = b
-        while end < hi and s * qd[end] > 0:
-            end += 1
-        while end > start + 1 and s * qd[end - 1] <= 0:
-            end -= 1
-        if (end - start) / fs >= MIN_MOVEMENT_S:
-            out.append(slice(start, end))
     return out
 
 

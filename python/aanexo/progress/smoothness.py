@@ -24,6 +24,8 @@ keeps it robust to noise above ``fc``.
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 
 #: SPARC's defaults (Balasubramanian et al. 2015, and their reference code): the largest
@@ -132,3 +134,66 @@ def lowpass(x, fs: float, cutoff_hz: float, order: int = 2) -> np.ndarray:
     if len(x) <= pad:
         return x.copy()
     return sosfiltfilt(sos, x)
+
+
+#: A joint whose reference moves less than this over the run is not reported (held joints).
+MIN_MOVEMENT_DEG = 5.0
+
+#: The shortest movement measured (s).
+MIN_MOVEMENT_S = 0.3
+
+
+def movements(qd_d: np.ndarray, q_d: np.ndarray, qd: np.ndarray, fs: float) -> list[slice]:
+    """The movements of one joint: each a stroke of the reference (one sign of ``qd_d``,
+    moving at least :data:`MIN_MOVEMENT_DEG`), from where the measured velocity ``qd`` took the
+    stroke's sign to where it left it; slices into the arrays, in order."""
+    n = len(qd_d)
+    if n < 3:
+        return []
+    peak = float(np.max(np.abs(qd_d)))
+    if peak <= 0:
+        return []
+    sign = np.where(np.abs(qd_d) > 0.01 * peak, np.sign(qd_d), 0.0)
+    edges = np.flatnonzero(np.diff(sign) != 0) + 1
+    bounds = np.concatenate(([0], edges, [n]))
+    strokes = []
+    for a, b in zip(bounds[:-1], bounds[1:], strict=True):
+        s = sign[a]
+        if s == 0 or b - a < 2:
+            continue
+        if abs(math.degrees(q_d[b - 1] - q_d[a])) < MIN_MOVEMENT_DEG:
+            continue
+        strokes.append((int(a), int(b), s))
+    out = []
+    for k, (a, b, s) in enumerate(strokes):
+        lo = strokes[k - 1][0] + 1 if k else 0  # within the strokes on either side
+        hi = strokes[k + 1][1] - 1 if k + 1 < len(strokes) else n
+        # From where the arm's measured velocity turned this way to where it turned back: back
+        # (or on, if the arm lags the reference) to the start, on (or back) to the end.
+        start = a
+        while start > lo and s * qd[start - 1] > 0:
+            start -= 1
+        while start < b - 1 and s * qd[start] <= 0:
+            start += 1
+        end = b
+        while end < hi and s * qd[end] > 0:
+            end += 1
+        while end > start + 1 and s * qd[end - 1] <= 0:
+            end -= 1
+        if (end - start) / fs >= MIN_MOVEMENT_S:
+            out.append(slice(start, end))
+    return out
+
+
+def smoothness(q_d: np.ndarray, qd_d: np.ndarray, qd: np.ndarray, fs: float) -> tuple[float, float]:
+    """One joint's SPARC and LDLJ, each the median over its movements (:func:`movements`) of
+    the speed low-passed at SPARC's cut-off; NaN without a movement."""
+    vel = lowpass(qd, fs, SPARC_FC_HZ)
+    sp, lj = [], []
+    for s in movements(qd_d, q_d, vel, fs):
+        direction = 1 if q_d[s.stop - 1] >= q_d[s.start] else -1
+        speed = np.clip(direction * vel[s], 0.0, None)
+        if speed.max() > 0:
+            sp.append(sparc(speed, fs))
+            lj.append(ldlj(speed, fs))
+    return (float(np.median(sp)) if sp else math.nan, float(np.median(lj)) if lj else math.nan)

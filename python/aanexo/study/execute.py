@@ -22,7 +22,7 @@ import os
 import sys
 import time
 from collections.abc import Callable, Iterable
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
@@ -40,6 +40,8 @@ class Task:
     run_id: int
     overrides: dict[str, Any]
     keep_series: bool
+    #: The run's value of each of the study's parameter columns.
+    parameters: dict[str, Any] = field(default_factory=dict)
 
 
 @dataclass
@@ -59,7 +61,7 @@ def run_one(study: Study, task: Task) -> dict[str, Any]:
     row: dict[str, Any] = {"run_id": task.run_id, "grid": task.run_id // study.runs}
     row["draw"] = task.run_id % study.runs
     for key in study.parameter_keys:
-        row[key] = task.overrides.get(key)
+        row[key] = task.parameters.get(key)
     t0 = time.perf_counter()
     try:
         r = simulate(study.scenario_for(task.overrides))
@@ -232,7 +234,7 @@ def batches(study: Study, ids: list[int], workers: int) -> list[Batch]:
     """``ids`` in batches of :func:`batch_sizes`, in order."""
     keep = set(study.series_ids)
     base_dir = str(study.base_dir)
-    tasks = [Task(i, study.overrides(i), i in keep) for i in ids]
+    tasks = [Task(i, study.overrides(i), i in keep, study.parameters(i)) for i in ids]
     out, k = [], 0
     for size in batch_sizes(len(tasks), workers):
         out.append(Batch(study.text, study.source, base_dir, tasks[k : k + size]))

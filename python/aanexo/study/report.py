@@ -196,6 +196,11 @@ def report(out: str | Path) -> Path:
                     f"{np.median(runs['max_abs_error'][sel].astype(float)):.4g} |"
                 )
     lines.append("")
+    if study.bench is not None:
+        from aanexo.study.bench import section
+
+        bench_lines, summary["bench"] = section(study, runs, fig_dir)
+        lines += bench_lines
     (out / "summary.json").write_text(json.dumps(summary, indent=1, default=float))
     path = out / "report.md"
     path.write_text("\n".join(lines), encoding="utf-8")

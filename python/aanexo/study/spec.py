@@ -108,6 +108,15 @@ class PlantTable(Table):
     rho: number(ge=0, lt=1, expected="0 ≤ rho < 1") = 0.2
 
 
+class BenchTable(Table):
+    """``[bench]``: the axes the bench report reads (:mod:`aanexo.study.bench`)."""
+
+    law: str = "controller.law"
+    person: str = "person"
+    task: str | None = None
+    joint: integer(ge=1, expected="a joint, 1-based") = 4
+
+
 class StudyFile(Table, kw_only=True):
     study: described(StudyTable, missing="scenario = NAME or PATH")
     criteria: list[CriterionTable] | None = None
@@ -115,6 +124,7 @@ class StudyFile(Table, kw_only=True):
     plant: PlantTable | None = None
     grid: list[GridAxis] = []
     random: list[RandomAxis] = []
+    bench: BenchTable | None = None
 
 
 def _label(table: str, k: int, entry: Any) -> str | None:
@@ -127,7 +137,9 @@ def _label(table: str, k: int, entry: Any) -> str | None:
 
 @dataclass
 class Axis:
-    """One thing varied: a scenario key and its values (grid) or distribution (random)."""
+    """One thing varied: a scenario key and its values (grid) or distribution (random). A grid
+    axis whose values are tables sets several keys together (``sets``): its ``key`` names the
+    results' column, each value is the table's ``label`` (or its keys and values)."""
 
     label: str  # "[[grid]] 1 (controller.theta)", for errors
     key: str
@@ -135,6 +147,11 @@ class Axis:
     values: list = field(default_factory=list)
     dist: str = ""
     params: dict = field(default_factory=dict)
+    sets: dict[str, dict[str, Any]] | None = None
+
+    def assign(self, value: Any) -> dict[str, Any]:
+        """The scenario overrides of one of the axis's values."""
+        return dict(self.sets[value]) if self.sets is not None else {self.key: value}
 
     def draw(self, rng: np.random.Generator) -> Any:
         p = self.params
@@ -188,6 +205,8 @@ class Study:
     decimate: int
     envelope_s: float
     base_dir: Path  # where the study file's relative paths start
+    #: ``[bench]``: the law, person and task axes, and the index's joint (None: no bench).
+    bench: dict[str, Any] | None = None
 
     # --- the plan ---------------------------------------------------------------------------
     @property
@@ -212,22 +231,32 @@ class Study:
 
     def overrides(self, run_id: int) -> dict[str, Any]:
         """Run ``run_id``'s scenario overrides: the fixed ones, its grid point, its draw."""
+        return self._plan(run_id)[0]
+
+    def parameters(self, run_id: int) -> dict[str, Any]:
+        """Run ``run_id``'s value of each of :attr:`parameter_keys` (a grid axis of tables: the
+        table's label)."""
+        return self._plan(run_id)[1]
+
+    def _plan(self, run_id: int) -> tuple[dict[str, Any], dict[str, Any]]:
         if not 0 <= run_id < self.n_runs:
             last = self.n_runs - 1
             raise StudyError(f"{self.source}: run {run_id}: the study has runs 0..{last}")
         g, d = divmod(run_id, self.runs)
         out = dict(self.fixed)
+        params: dict[str, Any] = {}
         sizes = [len(a.values) for a in self.grid]
         for axis, k in zip(self.grid, _digits(g, sizes), strict=True):
-            out[axis.key] = axis.values[k]
+            params[axis.key] = axis.values[k]
+            out.update(axis.assign(axis.values[k]))
         rng = np.random.default_rng([self.seed, d])
         for axis in self.random:
-            out[axis.key] = axis.draw(rng)
+            params[axis.key] = out[axis.key] = axis.draw(rng)
         if self.plant_rho is not None:
             out["model.uncertainty"] = "parameters"
             out["model.rho"] = self.plant_rho
-            out["model.seed"] = int(rng.integers(0, 2**31 - 1))
-        return out
+            params["model.seed"] = out["model.seed"] = int(rng.integers(0, 2**31 - 1))
+        return out, params
 
     def scenario(self, run_id: int) -> Scenario:
         """Run ``run_id``'s scenario."""
@@ -282,7 +311,7 @@ class Study:
                 except (ScenarioError, ValueError) as e:
                     raise StudyError(f"{self.source}: [plant] (run {run_id}): {e}") from None
         for axis in self.axes:
-            values = [self.overrides(r)[axis.key] for r in range(0, self.n_runs)]
+            values = [self.parameters(r)[axis.key] for r in range(0, self.n_runs)]
             for v in _extremes(values):
                 sc = self._alone(axis, v)
                 try:
@@ -292,7 +321,7 @@ class Study:
 
     def _alone(self, axis: Axis, value: Any) -> Scenario:
         try:
-            return self.base.with_overrides({**self.fixed, axis.key: value})
+            return self.base.with_overrides({**self.fixed, **axis.assign(value)})
         except ScenarioError as e:
             raise StudyError(f"{self.source}: {axis.label}: {e}") from None
 
@@ -318,7 +347,7 @@ def _extremes(values: list) -> list:
 
 
 #: Studies shipped with aanexo (``data/studies/``), by name.
-BUNDLED_STUDIES = ("paper-smc-robustness", "theta-sweep", "cohort")
+BUNDLED_STUDIES = ("paper-smc-robustness", "theta-sweep", "cohort", "aan-bench")
 
 
 def bundled_text(name: str) -> str:
@@ -363,10 +392,7 @@ def parse(text: str, source: str = "<study>", base_dir: Path | None = None) -> S
         base.base_dir = base_dir
     fixed = st.set
 
-    grid = [
-        Axis(_label("grid", k, {"key": g.key}), g.key, "grid", list(g.values))
-        for k, g in enumerate(f.grid)
-    ]
+    grid = [_grid_axis(k, g, source) for k, g in enumerate(f.grid)]
     rand = []
     for k, r in enumerate(f.random):
         label = _label("random", k, {"key": r.key})
@@ -376,7 +402,9 @@ def parse(text: str, source: str = "<study>", base_dir: Path | None = None) -> S
         dist = r.__struct_config__.tag
         rand.append(Axis(label, r.key, "random", dist=dist, params=params))
 
-    keys = [a.key for a in grid + rand]
+    keys = [a.key for a in grid + rand] + [
+        k for a in grid if a.sets for k in {k for v in a.sets.values() for k in v}
+    ]
     dup = {k for k in keys if keys.count(k) > 1} | (set(keys) & set(fixed))
     if dup:
         raise StudyError(f"{source}: {sorted(dup)[0]} is varied twice")
@@ -417,11 +445,52 @@ def parse(text: str, source: str = "<study>", base_dir: Path | None = None) -> S
         out.decimate,
         out.envelope_s,
         base_dir,
+        _bench(f.bench, grid, source, n_joints),
     )
     bad = [i for i in study.series_ids if not 0 <= i < study.n_runs]
     if bad:
         raise StudyError(f"{source}: output.series: run {bad[0]} not in 0..{study.n_runs - 1}")
     return study
+
+
+def _bench(b: BenchTable | None, grid: list[Axis], source: str, n: int) -> dict | None:
+    """``[bench]`` checked: its law and person axes (and task, if named) are grid axes, the
+    person axis sets its values together, the joint is the model's."""
+    if b is None:
+        return None
+    keys = {a.key: a for a in grid}
+    for name in ("law", "person", "task"):
+        key = getattr(b, name)
+        if key is not None and key not in keys:
+            raise StudyError(f"{source}: bench.{name}: {key!r} is not a [[grid]] axis's key")
+    if keys[b.person].sets is None:
+        raise StudyError(
+            f"{source}: bench.person: the axis {b.person!r} must set tables of person keys"
+        )
+    if not 1 <= b.joint <= n:
+        raise StudyError(f"{source}: bench.joint: expected 1..{n}, got {b.joint}")
+    return {"law": b.law, "person": b.person, "task": b.task, "joint": b.joint}
+
+
+def _grid_axis(k: int, g: GridAxis, source: str) -> Axis:
+    """A ``[[grid]]`` axis: values, or tables of dotted keys set together (each with an
+    optional ``label``, the results' value; otherwise its keys and values)."""
+    label = _label("grid", k, {"key": g.key})
+    tables = [v for v in g.values if isinstance(v, dict)]
+    if not tables:
+        return Axis(label, g.key, "grid", list(g.values))
+    if len(tables) != len(g.values):
+        raise StudyError(f"{source}: {label}: values: all tables or none")
+    sets: dict[str, dict[str, Any]] = {}
+    for v in tables:
+        keys = {key: x for key, x in v.items() if key != "label"}
+        if not keys:
+            raise StudyError(f"{source}: {label}: a value's table sets no key")
+        name = str(v.get("label") or ", ".join(f"{key}={x}" for key, x in keys.items()))
+        if name in sets:
+            raise StudyError(f"{source}: {label}: two values labelled {name!r}")
+        sets[name] = keys
+    return Axis(label, g.key, "grid", list(sets), sets=sets)
 
 
 def _criteria(given: list[CriterionTable] | None, source: str, n: int) -> list[Criterion]:

@@ -3,6 +3,7 @@
 //! hold) while the plant is integrated to the next tick with RK4 (`substeps` per tick).
 
 use super::integrate::Rk4;
+use super::person::Person;
 use super::plant::Plant;
 use crate::control::{ControlLaw, Controller};
 
@@ -27,7 +28,8 @@ pub struct Log {
     pub lambdas: Vec<f64>,
     pub assists: Vec<u32>,
     pub alphas: Vec<f64>,
-    /// Row-major `ticks × n`: the human's torque (held over the tick, as its effort is).
+    /// Row-major `ticks × n`: the human's torque (held over the tick, as its effort is): the
+    /// simulated person's and `[human]`'s.
     pub tau_human: Vec<f64>,
     /// Row-major `ticks × n`: the momentum observer's external torque, from the state at the
     /// tick and the torque applied up to it (so it trails `tau_human` by its filter and a tick).
@@ -55,6 +57,10 @@ pub struct ClosedLoop<L> {
     human_unit: Vec<Option<usize>>,
     human_alpha: Vec<f64>,
     tau_human: Vec<f64>,
+    /// The simulated person, if any, and the torque on the plant (the motors' and theirs).
+    person: Option<Person>,
+    tau_total: Vec<f64>,
+    reference: [Vec<f64>; 3],
     pub log: Log,
 }
 
@@ -144,8 +150,73 @@ impl<L: ControlLaw> ClosedLoop<L> {
             human_unit,
             human_alpha: vec![0.0; humans],
             tau_human: vec![0.0; n],
+            person: None,
+            tau_total: vec![0.0; n],
+            reference: [vec![0.0; n], vec![0.0; n], vec![0.0; n]],
             log,
         })
+    }
+
+    /// The simulated person in the exoskeleton. A person with muscles records the sEMG the
+    /// controller sees at `emg_fs` (one channel per muscle, in the controller's channel order):
+    /// then the loop must have been given no sEMG to replay.
+    pub fn with_person(mut self, person: Person) -> Result<ClosedLoop<L>, String> {
+        let n = self.controller.dof();
+        if person.torque().len() != n {
+            return Err(format!(
+                "person: {} joints, the controller has {n}",
+                person.torque().len()
+            ));
+        }
+        if person.muscles() > 0 {
+            if !self.emg.is_empty() {
+                return Err("person: the person's muscles give the sEMG; no recording too".into());
+            }
+            if person.muscles() != self.controller.channels() {
+                return Err(format!(
+                    "person: {} muscles for the controller's {} sEMG channels",
+                    person.muscles(),
+                    self.controller.channels()
+                ));
+            }
+            if !(self.emg_fs.is_finite() && self.emg_fs > 0.0) {
+                return Err("person: the sEMG rate must be > 0".into());
+            }
+            let samples = (self.n_ticks as f64 * self.dt * self.emg_fs) as usize + 2;
+            self.emg.reserve(samples * person.muscles());
+        }
+        self.person = Some(person);
+        Ok(self)
+    }
+
+    /// The sEMG replayed or recorded from the person's muscles (row-major, the controller's
+    /// channels a sample).
+    pub fn emg(&self) -> &[f64] {
+        &self.emg
+    }
+
+    pub fn person(&self) -> Option<&Person> {
+        self.person.as_ref()
+    }
+
+    /// The person decides their torque for the tick at `t` and, with muscles, records the sEMG
+    /// up to `t`.
+    fn person_step(&mut self, t: f64) {
+        let Some(p) = self.person.as_mut() else {
+            return;
+        };
+        let traj = self.controller.trajectory();
+        let [q_ref, qd_ref, qdd_ref] = &mut self.reference;
+        traj.sample(t, q_ref, qd_ref, qdd_ref);
+        let (trial, into) = traj.trial_at(t);
+        let trial_tick = (into >= 0.0 && !traj.trials().is_empty())
+            .then(|| (into / self.dt).round() as usize)
+            .filter(|_| trial < traj.trials().len());
+        p.step(&self.q, &self.qd, [q_ref, qd_ref, qdd_ref], trial_tick);
+        if let Some(have) = self.emg.len().checked_div(p.muscles()) {
+            let upto = (t * self.emg_fs + 1e-9).floor() as usize + 1;
+            p.emg(upto.saturating_sub(have), &mut self.emg);
+        }
     }
 
     pub fn ticks(&self) -> usize {
@@ -167,6 +238,7 @@ impl<L: ControlLaw> ClosedLoop<L> {
         let start = self.tick;
         while self.tick < end {
             let t = self.tick as f64 * self.dt;
+            self.person_step(t);
             // The sEMG samples recorded up to now.
             let width = self.controller.channels();
             let samples = self.emg.len() / width;
@@ -218,9 +290,20 @@ impl<L: ControlLaw> ClosedLoop<L> {
             }
             self.tau_human.fill(0.0);
             self.plant.add_human(&self.human_alpha, &mut self.tau_human);
+            self.tau_total.copy_from_slice(&self.controller.out.tau);
+            if let Some(p) = &self.person {
+                for ((h, o), v) in self
+                    .tau_human
+                    .iter_mut()
+                    .zip(&mut self.tau_total)
+                    .zip(p.torque())
+                {
+                    *h += v;
+                    *o += v;
+                }
+            }
             log.tau_human.extend_from_slice(&self.tau_human);
             let h = self.dt / self.substeps as f64;
-            let tau = &self.controller.out.tau;
             for s in 0..self.substeps {
                 self.rk.step(
                     &mut self.plant,
@@ -228,7 +311,7 @@ impl<L: ControlLaw> ClosedLoop<L> {
                     h,
                     &mut self.q,
                     &mut self.qd,
-                    tau,
+                    &self.tau_total,
                     &self.human_alpha,
                 );
             }

@@ -2,7 +2,10 @@
 
 pub mod closed_loop;
 pub mod integrate;
+pub mod noise;
+pub mod person;
 pub mod plant;
 
 pub use closed_loop::{ClosedLoop, Log};
+pub use person::{Muscle, Person, PersonConfig, PersonKind};
 pub use plant::{Disturbance, HumanTorque, Plant};

@@ -1,0 +1,132 @@
+"""Virtual patients ([person]) and the bench (the aan-bench study): the person does part of
+the work, their muscles give the sEMG the laws see, and the bench ranks the laws."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from aanexo import sim
+from aanexo.scenario import Scenario, ScenarioError
+from aanexo.study import report, run_study
+from aanexo.study.spec import StudyError, load, parse
+
+ELBOW = 3
+
+
+def run(law: str = "pd-gravity", **person) -> sim.Result:
+    sets = {"controller.law": law, "scenario.duration": 15.2}
+    sets.update({f"person.{k}": v for k, v in person.items()})
+    return sim.simulate(Scenario.load("aan-bench").with_overrides(sets))
+
+
+def test_the_robot_does_less_as_the_person_can_do_more_and_everything_for_a_passive_one():
+    shares = [run(capability=c).metrics["exo_work_share"][ELBOW] for c in (0.25, 0.5, 1.0)]
+    assert shares[0] > shares[1] > shares[2], shares
+    passive = run(kind="passive")
+    assert passive.metrics["exo_work_share"][ELBOW] == 1.0
+    assert not passive.tau_human.any()
+    # A person at capability 0.25 gives at most a quarter of their 6 N·m.
+    weak = run(capability=0.25)
+    assert np.abs(weak.tau_human[:, ELBOW]).max() <= 0.25 * 6.0 + 1e-9
+    assert weak.metrics["human_torque_rms"][ELBOW] > 0.5
+
+
+def test_the_person_s_muscles_give_the_semg_the_paper_s_law_sees():
+    weak, strong = run("aan-fuzzy-smc", capability=0.25), run("aan-fuzzy-smc", capability=1.0)
+    # Recorded at 2 kHz as the loop ran (the biceps: the first channel).
+    assert abs(len(weak.emg_raw) / 2000.0 - 15.2) < 0.01
+    # A weak person works near their maximum: more effort (relative to their own maximum).
+    ok = np.isfinite(weak.alphas[:, 1]) & np.isfinite(strong.alphas[:, 1])
+    assert weak.alphas[ok, 1].mean() > strong.alphas[ok, 1].mean() + 0.05
+    # A passive person's sEMG is the noise floor alone: far below a working person's.
+    passive = run("aan-fuzzy-smc", kind="passive")
+    assert passive.emg_raw.std() < 0.2 * weak.emg_raw.std()
+
+
+def test_a_slacking_person_does_less_over_the_trials_while_the_robot_holds_the_error_small():
+    r = run("smc", kind="slacking", capability=1.0)
+    trial = 7.6
+    per = [
+        np.sqrt(np.mean(r.tau_human[(r.t >= k * trial) & (r.t < (k + 1) * trial), ELBOW] ** 2))
+        for k in range(2)
+    ]
+    assert per[1] < 0.9 * per[0], per
+
+
+def test_a_fatiguing_person_gives_less_as_the_session_goes_on():
+    r = run(capability=0.25, fatigue_rate=0.2, recovery_rate=0.0)
+    first, last = r.tau_human[r.t < 3.0, ELBOW], r.tau_human[r.t > 12.0, ELBOW]
+    assert np.abs(last).max() < 0.8 * np.abs(first).max()
+
+
+def test_bad_person_settings_are_one_line_naming_the_key():
+    with pytest.raises(ScenarioError, match="person.capability"):
+        run(capability=1.5)
+    with pytest.raises(ScenarioError, match=r"person\.kp: expected 4"):
+        run(kp=[1.0, 2.0])
+    text = Scenario.load("aan-bench").raw
+    assert text["emg"]["source"] == "person"
+    with pytest.raises(ScenarioError, match=r'emg.source = "person" needs a \[person\]'):
+        Scenario.from_text('[scenario]\nname = "x"\n[emg]\nsource = "person"\n')
+
+
+BENCH = """
+[study]
+scenario = "aan-bench"
+runs = 1
+set = { "scenario.duration" = 7.6 }
+
+[[grid]]
+key = "controller.law"
+values = ["pd-gravity", "banala-2009"]
+
+[[grid]]
+key = "person"
+values = [
+    { label = "passive", "person.kind" = "passive" },
+    { label = "weak", "person.capability" = 0.25 },
+    { label = "strong", "person.capability" = 1.0 },
+]
+
+[bench]
+"""
+
+
+def test_the_bench_ranks_the_laws_by_how_they_step_back(tmp_path):
+    s = parse(BENCH, str(tmp_path / "bench.toml"), tmp_path)
+    assert s.n_runs == 6
+    assert s.parameters(1) == {"controller.law": "pd-gravity", "person": "weak"}
+    assert s.overrides(1)["person.capability"] == 0.25
+    run_study(s, tmp_path / "out", workers=1)
+    path = report(tmp_path / "out")
+    text = path.read_text()
+    assert "## The bench: which law assists as needed" in text
+    assert (tmp_path / "out" / "figures" / "bench_share_all.png").exists()
+    import json
+
+    bench = json.loads((tmp_path / "out" / "summary.json").read_text())["bench"]
+    laws = bench["tasks"]["all"]["laws"]
+    for law in ("pd-gravity", "banala-2009"):
+        r = laws[law]
+        weak, strong = r["persons"]["weak"]["share"], r["persons"]["strong"]["share"]
+        assert strong < weak and r["slope"] < 0 and r["ratio"] == pytest.approx(strong / weak)
+    assert set(bench["tasks"]["all"]["ranking"]) == {"pd-gravity", "banala-2009"}
+
+
+def test_the_bundled_bench_covers_every_built_in_law_and_person():
+    from aanexo.laws import BUILT_IN
+
+    s = load("aan-bench")
+    laws = next(a for a in s.grid if a.key == "controller.law").values
+    assert set(laws) == set(BUILT_IN)
+    persons = next(a for a in s.grid if a.key == "person").values
+    assert persons[0] == "passive" and {"slacking", "fatiguing"} <= set(persons)
+
+
+def test_bench_and_table_axes_are_checked():
+    with pytest.raises(StudyError, match="bench.law: 'controller.theta'"):
+        parse(BENCH + 'law = "controller.theta"\n')
+    bad = BENCH.replace('{ label = "passive", "person.kind" = "passive" },', "0.5,")
+    with pytest.raises(StudyError, match="all tables or none"):
+        parse(bad)
