@@ -84,6 +84,8 @@ class Result:
     tau_ext: np.ndarray | None = None
     #: The law's own signals per tick, by name (``ControlLaw.signals``; logged as ``law_NAME``).
     signals: dict[str, np.ndarray] = field(default_factory=dict)
+    #: Times the figures mark, by label (a session's "stop began").
+    marks: dict[str, float] = field(default_factory=dict)
 
     @classmethod
     def from_log(
@@ -141,6 +143,21 @@ class Result:
         return self.q - self.q_d
 
     @property
+    def dt(self) -> float:
+        """The tick (s; 0 for fewer than two ticks): the most common step between ticks, so a
+        session's tick that overran and swallowed deadlines (a longer step) does not count."""
+        if len(self.t) < 2:
+            return 0.0
+        steps, counts = np.unique(np.round(np.diff(self.t), 12), return_counts=True)
+        return float(steps[np.argmax(counts)])
+
+    @property
+    def duration_s(self) -> float:
+        """The time the ticks cover: from the first to one tick after the last (a simulation's
+        length; a session's, whatever ticks an overrun swallowed)."""
+        return float(self.t[-1] - self.t[0] + self.dt) if len(self.t) else 0.0
+
+    @property
     def emg_t(self) -> np.ndarray:
         return np.arange(len(self.emg_raw)) / self.emg_fs if self.emg_fs else np.zeros(0)
 
@@ -154,7 +171,7 @@ class Result:
     def compute_metrics(self) -> dict:
         e, tau = self.e, self.tau
         j = self.aan_joint
-        dt = float(self.t[1] - self.t[0]) if len(self.t) > 1 else 1.0
+        dt = self.dt or 1.0
         usable = (self.flags == 0) & np.isfinite(self.alpha)
         m = {
             "error_min": e.min(axis=0).tolist(),
@@ -177,7 +194,7 @@ class Result:
             "full_assistance_fraction": float(np.mean(self.flags != 0))
             if self.scenario.aan
             else 1.0,
-            "sim_time_s": float(len(self.t) * dt),
+            "sim_time_s": self.duration_s,
             "wall_time_s": float(self.wall_time_s),
         }
         m.update(self.sharing_metrics())
@@ -193,7 +210,7 @@ class Result:
         observer's estimate (``work_share_source`` says which; "unknown" without either), on the
         joints where it exceeds :data:`OBSERVER_FLOOR`."""
         n = self.q.shape[1]
-        dt = float(self.t[1] - self.t[0]) if len(self.t) > 1 else 0.0
+        dt = self.dt
         if self.tau_human is not None:
             source, th = "simulated", self.tau_human
         elif self.tau_ext is not None and len(self.tau_ext) > 1:
