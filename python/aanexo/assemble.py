@@ -166,6 +166,29 @@ def plant_model(sc: Scenario, controller: Model) -> Model:
     return with_limbs(sc, plant)
 
 
+def model_text(spec: str, model: Model) -> str:
+    """A model in words, for a log or a report: where it came from and what it is
+    (``paper ('paper', 4 joints)``)."""
+    return f"{spec} ({model.name!r}, {model.dof} joints)"
+
+
+def plant_text(sc: Scenario, plant: Model) -> str:
+    """The simulated robot in words, as :func:`plant_model` builds it: its model, the
+    uncertainty applied to it and the human's limbs it carries."""
+    m = sc.raw["model"]
+    rho, seed = float(m["rho"]), m["seed"]
+    parts = [model_text(sc.path(m["plant"] or m["controller"]), plant)]
+    if m["uncertainty"] == "scaled":
+        parts.append(f"masses and inertias / (1 + {rho:g})")
+    elif m["uncertainty"] == "random":
+        parts.append(f"each link's mass and inertia × U[1 − {rho:g}, 1 + {rho:g}] (seed {seed})")
+    elif m["uncertainty"] == "parameters":
+        parts.append(f"every link's mass, COM and inertia perturbed by up to {rho:g} (seed {seed})")
+    for limb in sc.raw.get("human", {}).get("limbs", []):
+        parts.append(f"{float(limb['mass']):g} kg of limb on link {int(limb['link'])}")
+    return ", ".join(parts)
+
+
 def with_limbs(sc: Scenario, plant: Model) -> Model:
     """The plant carrying the human's limb segments (``[human] limbs``) as point masses; the
     controller does not know them (an unmodelled load)."""

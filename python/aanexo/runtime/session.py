@@ -334,6 +334,7 @@ class Session:
             "schedule": f"fine_every={p.rig.runtime['fine_every']} "
             f"status_every={p.rig.runtime['status_every']}",
             "law": p.law,
+            **self._models(),
             "law_budget_ms": "" if p.law_budget_s is None else f"{1e3 * p.law_budget_s:g}",
             "faults": " ".join(f"{f.kind}:{f.motor}@{f.at}" for f in self.faults),
             "started": time.strftime("%Y-%m-%dT%H:%M:%S%z"),
@@ -341,6 +342,23 @@ class Session:
             "torque_limits_nm": " ".join(f"{x:g}" for x in p.runtime.torque_limits),
             **(p.subject.meta() if p.subject is not None else {"subject": "none"}),
         }
+
+    def _models(self) -> dict[str, str]:
+        """The controller's model in words, and on simulated motors their plant (with the arm
+        the faults add): what the session report names."""
+        from aanexo.assemble import model_text, plant_text
+
+        p = self.p
+        sc = p.scenario
+        out = {"model": model_text(sc.path(sc.raw["model"]["controller"]), p.built.model)}
+        if self.motors == "sim":
+            arm = [
+                f"{f.kg:g} kg more at the wrist (--fault arm)"
+                for f in self.faults
+                if f.kind == "arm"
+            ]
+            out["plant"] = ", ".join([plant_text(sc, p.built.plant), *arm])
+        return out
 
     def _attachments(self) -> dict[str, str]:
         p = self.p
