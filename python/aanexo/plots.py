@@ -165,7 +165,20 @@ def save_figure(fig, path, dpi: int = 110):
     return path
 
 
-def _save(fig, path):
+def mark(fig, marks: dict[str, float]) -> None:
+    """A dotted vertical line at each of ``marks`` (times by label: a session's "stop began") on
+    every axes of ``fig``, named at the top of the first."""
+    for k, ax in enumerate(fig.axes):
+        for label, t in marks.items():
+            ax.axvline(t, color="k", ls=":", lw=1.0, label=label)
+            if k == 0:
+                ax.text(
+                    t, 1.0, f" {label}", transform=ax.get_xaxis_transform(), fontsize=8, va="bottom"
+                )
+
+
+def _save(fig, path, marks: dict[str, float] | None = None):
+    mark(fig, marks or {})
     if path is not None:
         save_figure(fig, path)
     return fig
@@ -185,7 +198,7 @@ def plot_trajectory(result, path=None):
         ax.legend(fontsize=8, loc="upper right")
     fig.suptitle(f"{result.scenario.name}: desired trajectory (a) q_d, (b) q̇_d")
     fig.tight_layout()
-    return _save(fig, path)
+    return _save(fig, path, result.marks)
 
 
 def _per_joint(result, data, ylabel, title, path, band=None):
@@ -201,7 +214,7 @@ def _per_joint(result, data, ylabel, title, path, band=None):
     axes[-1, 0].set_xlabel("time (s)")
     fig.suptitle(f"{result.scenario.name}: {title}")
     fig.tight_layout()
-    return _save(fig, path)
+    return _save(fig, path, result.marks)
 
 
 def plot_errors(result, path=None):
@@ -214,31 +227,55 @@ def plot_torques(result, path=None):
     return _per_joint(result, result.tau, "τ (N·m)", "required torque τ(t)", path)
 
 
+def plot_tau_ext(result, path=None, true=None):
+    """The person's torque per joint as the momentum observer estimated it (``τ_ext``: all the
+    controller's model does not explain), with the simulated person's true torque beside it
+    when there is one (``true``, one column a joint; else ``result.tau_human``)."""
+    true = result.tau_human if true is None else true
+    n = result.tau_ext.shape[1]
+    fig, axes = plt.subplots(n, 1, figsize=(10, 1.9 * n + 1), sharex=True, squeeze=False)
+    for k, ax in enumerate(axes[:, 0]):
+        if true is not None:
+            ax.plot(result.t, true[:, k], lw=1.6, color="0.7", label="simulated person (true)")
+        ax.plot(result.t, result.tau_ext[:, k], lw=0.8, color="tab:blue", label="τ_ext (observer)")
+        ax.set_ylabel(f"joint {k + 1}\nτ_ext (N·m)")
+        ax.grid(alpha=0.3)
+    axes[0, 0].legend(fontsize=8, loc="upper right")
+    axes[-1, 0].set_xlabel("time (s)")
+    fig.suptitle(f"{result.scenario.name}: the person's torque, estimated by the observer")
+    fig.tight_layout()
+    return _save(fig, path, result.marks)
+
+
 def plot_aan(result, path=None):
-    """The assist-as-needed panels of Figures 10–13: joint error and torque, the effort α and
-    the controller parameter λ, full-assistance stretches shaded."""
+    """The assist-as-needed panels of Figures 10–13: joint error and torque, the effort α (left
+    out when there was no sEMG: a session without it) and the controller parameter λ,
+    full-assistance stretches shaded."""
     j = result.aan_joint
     t = result.t
-    fig, axes = plt.subplots(4, 1, figsize=(10, 9), sharex=True)
+    effort = bool(np.isfinite(result.alpha).any())
+    fig, axes = plt.subplots(3 + effort, 1, figsize=(10, 7 + 2 * effort), sharex=True)
     axes[0].plot(t, result.e[:, j], lw=0.8)
     axes[0].set_ylabel(f"e{j + 1} (rad)")
     axes[1].plot(t, result.tau[:, j], lw=0.8, color="tab:purple")
     axes[1].set_ylabel(f"τ{j + 1} (N·m)")
-    axes[2].plot(t, 100 * result.alpha, lw=0.8, color="tab:green")
-    axes[2].set_ylabel("effort α (%)")
-    axes[2].set_ylim(-2, 102)
-    axes[3].plot(t, result.lam, lw=0.8, color="tab:red")
-    axes[3].set_ylabel("λ")
-    axes[3].set_ylim(0, 15.5)
-    axes[3].set_xlabel("time (s)")
+    if effort:
+        axes[2].plot(t, 100 * result.alpha, lw=0.8, color="tab:green")
+        axes[2].set_ylabel("effort α (%)")
+        axes[2].set_ylim(-2, 102)
+    axes[-1].plot(t, result.lam, lw=0.8, color="tab:red")
+    axes[-1].set_ylabel("λ")
+    axes[-1].set_ylim(0, 15.5)
+    axes[-1].set_xlabel("time (s)")
     full = result.flags != 0
     for ax in axes:
         _shade(ax, t, full, "tab:orange", "full assistance (calibration or fault)")
         ax.grid(alpha=0.3)
-    axes[3].legend(loc="lower right", fontsize=8)
-    fig.suptitle(f"{result.scenario.name}: joint {j + 1} error and torque, sEMG effort, λ")
+    axes[-1].legend(loc="lower right", fontsize=8)
+    what = "sEMG effort, λ" if effort else "λ (no sEMG)"
+    fig.suptitle(f"{result.scenario.name}: joint {j + 1} error and torque, {what}")
     fig.tight_layout()
-    return _save(fig, path)
+    return _save(fig, path, result.marks)
 
 
 def plot_result(result, out_dir) -> list:
@@ -264,6 +301,7 @@ def plot_result(result, out_dir) -> list:
         trace = result.effort_trace()
         if trace is not None:
             p = d / f"{name}_effort.png"
-            plot_effort(trace, p, title=f"{name}: adaptive sEMG effort", unit="mV")
+            fig = plot_effort(trace, title=f"{name}: adaptive sEMG effort", unit="mV")
+            _save(fig, p, result.marks)
             paths.append(p)
     return paths

@@ -120,11 +120,23 @@ def metadata(path: str | Path) -> dict:
     return {}
 
 
-def to_result(rec: Recorded):
+def to_result(rec: Recorded, whole: bool = False):
     """The tracking part of the session (enable and run) as a :class:`aanexo.sim.Result`, so it
-    gets the simulation's metrics and figures."""
-    fs = float(rec.meta.get("emg_fs", "0") or 0)
-    return tracking_result(rec.scenario, rec.ticks, rec.emg, rec.emg_times, fs)
+    gets the simulation's metrics and figures; ``whole``: every tick, the stop's too (the
+    report's figures)."""
+    return tracking_result(rec.scenario, rec.ticks, rec.emg, rec.emg_times, emg_fs(rec), whole)
+
+
+def emg_fs(rec: Recorded) -> float:
+    """The session's sEMG rate (Hz); 0 for a session without sEMG."""
+    return float(rec.meta.get("emg_fs", "0") or 0)
+
+
+def stop_began(ticks: dict[str, np.ndarray]) -> float | None:
+    """When the session's stop began (the first tick of the stop), or None for a log without one
+    (a log cut short before it)."""
+    stopping = ticks["state"] >= STOPPING
+    return float(ticks["t"][np.argmax(stopping)]) if stopping.any() else None
 
 
 def tracking_result(
@@ -133,15 +145,18 @@ def tracking_result(
     emg: np.ndarray | None = None,
     emg_times: np.ndarray | None = None,
     emg_fs: float = 0.0,
+    whole: bool = False,
 ):
     """The tracking part (enable and run) of the runtime's per-tick columns — a session's log,
     or :func:`aanexo.runtime.lockstep.lockstep`'s — as a :class:`aanexo.sim.Result`, with the
     simulation's metrics. ``emg`` (samples, one column a channel) at ``emg_times``: what of it
-    falls within the tracking becomes the Result's sEMG (none by default)."""
+    falls within the tracking becomes the Result's sEMG (none by default). ``whole``: every
+    tick instead, the stop's too, with the stop's start marked for the figures
+    (``Result.marks``)."""
     from aanexo.sim import Result
 
     n = sum(1 for k in ticks if k.startswith("q_d") and k[3:].isdigit())
-    run = ticks["state"] < STOPPING
+    run = np.ones(len(ticks["t"]), bool) if whole else ticks["state"] < STOPPING
 
     def col(name: str) -> np.ndarray:
         return np.column_stack([ticks[f"{name}{j + 1}"] for j in range(n)])
@@ -176,7 +191,7 @@ def tracking_result(
     }  # no tau_human: a session does not measure the human's torque; the observer estimates it
     if "tau_ext1" in ticks:
         log["tau_ext"] = col("tau_ext")[run]
-    return Result.from_log(
+    r = Result.from_log(
         scenario,
         log,
         emg_fs=emg_fs,
@@ -185,13 +200,31 @@ def tracking_result(
         aan_joint=scenario.lead_joint(n),
         adapted_joints=adapted,
     )
+    stop = stop_began(ticks)
+    if whole and stop is not None:
+        r.marks["stop began"] = stop
+    return r
+
+
+def period_s(rec: Recorded) -> float:
+    """The session's tick (s), from its rate."""
+    return 1.0 / float(rec.meta.get("rate_hz", "250"))
+
+
+def duration_s(rec: Recorded) -> float:
+    """How long the session lasted, the stop included: from its first tick to one tick after its
+    last, as its summary says it."""
+    t = rec.ticks["t"]
+    return float(t[-1] - t[0] + period_s(rec))
 
 
 def timing(rec: Recorded) -> dict:
+    """The loop's timing: percentiles, ticks, missed deadlines (the one count the report's text
+    and its figure give), late replies."""
     from aanexo.runtime.summary import percentiles
 
     tk = rec.ticks
-    nominal = 1e6 / float(rec.meta.get("rate_hz", "250"))
+    nominal = 1e6 * period_s(rec)
     out = {
         "period_us": percentiles(np.abs(tk["period_us"][1:] - nominal)),
         "wake_us": percentiles(tk["wake_us"]),
@@ -206,18 +239,26 @@ def timing(rec: Recorded) -> dict:
     return out
 
 
-def _figures(rec: Recorded, result, fig_dir: Path) -> list[Path]:
-    from aanexo.plots import plt, save_figure
+def _figures(rec: Recorded, whole, tm: dict, fig_dir: Path) -> list[Path]:
+    """The figures of the whole session, the stop included and its start marked: the
+    simulation's (``whole``: :func:`to_result` of every tick), the observer's τ_ext, the
+    timing (``tm``: :func:`timing`), and the supervisor's state with the sEMG quality flags
+    (left out of a session without sEMG)."""
+    from aanexo.plots import mark, plot_tau_ext, plt, save_figure
 
     fig_dir.mkdir(parents=True, exist_ok=True)
-    paths = list(result.plot(fig_dir))
+    paths = list(whole.plot(fig_dir))
     tk = rec.ticks
+    if whole.tau_ext is not None:
+        p = fig_dir / "tau_ext.png"
+        plot_tau_ext(whole, p)
+        paths.append(p)
     fig, ax = plt.subplots(1, 2, figsize=(10, 3.4))
-    nominal = 1e6 / float(rec.meta.get("rate_hz", "250"))
+    nominal = 1e6 * period_s(rec)
     ax[0].hist(tk["period_us"][1:] - nominal, bins=80, color="C0", log=True)
     ax[0].set_xlabel("period minus nominal (µs)")
     ax[0].set_ylabel("ticks")
-    ax[0].set_title(f"period jitter, {int(tk['miss'].sum())} missed deadlines")
+    ax[0].set_title(f"period jitter, {tm['misses']} missed deadlines")
     ax[1].hist(tk["compute_us"], bins=80, color="C1", log=True)
     ax[1].set_xlabel("loop time per tick (µs)")
     ax[1].set_title("the loop's own time")
@@ -225,20 +266,24 @@ def _figures(rec: Recorded, result, fig_dir: Path) -> list[Path]:
     p = fig_dir / "timing.png"
     save_figure(fig, p)
     paths.append(p)
-    fig, ax = plt.subplots(2, 1, figsize=(10, 4), sharex=True)
+    emg = emg_fs(rec) > 0
+    fig, axes = plt.subplots(1 + emg, 1, figsize=(10, 2.2 + 1.8 * emg), sharex=True, squeeze=False)
     t = tk["t"]
-    q = tk["emg_quality"].astype(int)
-    for k, (name, bit) in enumerate(QUALITY_BITS.items()):
-        on = (q & bit) != 0
-        ax[0].fill_between(t, k, k + 0.8, where=on, step="post", color=f"C{k}", label=name)
-    ax[0].set_yticks(np.arange(len(QUALITY_BITS)) + 0.4, list(QUALITY_BITS))
-    ax[0].set_title("sEMG quality flags (full assistance while any is set)")
-    ax[1].step(t, tk["state"], where="post", color="k")
-    ax[1].set_yticks(list(STATES.values()), list(STATES))
-    ax[1].set_xlabel("session time (s)")
-    ax[1].set_title("supervisor state")
+    if emg:
+        q = tk["emg_quality"].astype(int)
+        for k, (name, bit) in enumerate(QUALITY_BITS.items()):
+            on = (q & bit) != 0
+            axes[0, 0].fill_between(t, k, k + 0.8, where=on, step="post", color=f"C{k}", label=name)
+        axes[0, 0].set_yticks(np.arange(len(QUALITY_BITS)) + 0.4, list(QUALITY_BITS))
+        axes[0, 0].set_title("sEMG quality flags (full assistance while any is set)")
+    ax = axes[-1, 0]
+    ax.step(t, tk["state"], where="post", color="k")
+    ax.set_yticks(list(STATES.values()), list(STATES))
+    ax.set_xlabel("session time (s)")
+    ax.set_title("supervisor state")
     fig.tight_layout()
-    p = fig_dir / "quality_and_state.png"
+    mark(fig, whole.marks)
+    p = fig_dir / ("quality_and_state.png" if emg else "state.png")
     save_figure(fig, p)
     paths.append(p)
     return paths
@@ -250,12 +295,15 @@ def report(path: str | Path, out: str | Path) -> Path:
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
     result = to_result(rec)
+    whole = to_result(rec, whole=True)
     tm = timing(rec)
-    figs = _figures(rec, result, out / "figures")
+    figs = _figures(rec, whole, tm, out / "figures")
     m = dict(result.metrics)
-    m["wall_time_s"] = float(rec.ticks["t"][-1])
+    duration = duration_s(rec)
+    m["wall_time_s"] = duration
     metrics = {
         "session": {
+            "duration_s": duration,
             "metrics": m,
             "timing": tm,
             "events": rec.events,
@@ -265,6 +313,7 @@ def report(path: str | Path, out: str | Path) -> Path:
     }
     (out / "metrics.json").write_text(json.dumps(metrics, indent=2, default=float))
     j = result.aan_joint
+    stop = whole.marks.get("stop began")
     lines = [
         f"# Session {rec.meta.get('scenario', '')} — {rec.meta.get('started', '')}",
         "",
@@ -272,6 +321,10 @@ def report(path: str | Path, out: str | Path) -> Path:
         f"), aanexo {rec.meta.get('aanexo', '?')}, rig `{rec.meta.get('rig', '')}`, "
         f"{rec.meta.get('motors', '')} motors at {rec.meta.get('rate_hz', '?')} Hz, sEMG "
         f"`{rec.meta.get('emg', '')}`.",
+        "",
+        *models_lines(rec.meta),
+        f"{duration:.2f} s: tracking (the lead-in and the run) {m['sim_time_s']:.2f} s, "
+        + ("no stop in the log." if stop is None else f"the stop began at {stop:.2f} s."),
         "",
         "## Tracking (the lead-in and the run)",
         "",
@@ -320,6 +373,20 @@ def report(path: str | Path, out: str | Path) -> Path:
         lines += [f"![{p.stem}](figures/{p.name})", ""]
     (out / "report.md").write_text("\n".join(lines))
     return out / "report.md"
+
+
+def models_lines(meta: dict) -> list[str]:
+    """The controller's model and (simulated motors) the plant, as the log's metadata names them
+    (nothing for a log from before they were recorded)."""
+    named = [
+        f"{label}: {meta[key]}"
+        for key, label in (
+            ("model", "controller's model"),
+            ("plant", "plant (the simulated motors')"),
+        )
+        if meta.get(key)
+    ]
+    return ["; ".join(named) + ".", ""] if named else []
 
 
 def tables(rec: Recorded) -> dict[str, dict[str, np.ndarray | list]]:
