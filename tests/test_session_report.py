@@ -153,3 +153,18 @@ def test_a_session_on_real_motors_names_no_simulated_plant():
     s = Session(prepare(sc, Rig.load("paper-x8")), motors="can", log=None, status=None)
     meta = s._meta()
     assert meta["model"] == "paper ('paper', 4 joints)" and "plant" not in meta
+
+
+def test_the_aan_figure_has_no_effort_panel_without_semg():
+    from aanexo.runtime.review import tracking_result
+
+    sc = aanexo.Scenario.load("paper-aan-s2").with_overrides(
+        {"controller.theta": 2.0, "scenario.duration": 2.0}
+    )
+    r = tracking_result(sc, lockstep(prepare(sc, Rig.load("paper-x8"))), whole=True)
+    assert [ax.get_ylabel() for ax in plots.plot_aan(r).axes][2] == "effort α (%)"
+    r.alpha[:] = np.nan  # a session without sEMG: no effort
+    labels = [ax.get_ylabel() for ax in plots.plot_aan(r).axes]
+    plt.close("all")
+    assert labels == ["e4 (rad)", "τ4 (N·m)", "λ"]
+    assert r.marks == {"stop began": pytest.approx(2.0)}
