@@ -12,7 +12,7 @@ import numpy as np
 import pytest
 from scipy.integrate import solve_ivp
 
-from aanexo import _core, assemble, sim
+from aanexo import _core, assemble, laws, sim
 from aanexo.scenario import MULTI_JOINT_SCENARIOS, PAPER_SCENARIOS, Scenario, ScenarioError
 from aanexo.trajectory import Trajectory
 
@@ -518,10 +518,16 @@ def test_reproduce_writes_the_report_metrics_and_figures(tmp_path):
     assert path == tmp_path / "report.md"
     text = path.read_text()
     m = json.loads((tmp_path / "metrics.json").read_text())
-    assert set(m) == {"scenarios", "runtime", "multi_joint", "robustness"}
+    assert set(m) == {"scenarios", "runtime", "multi_joint", "robustness", "baselines"}
     assert set(m["scenarios"]) == set(PAPER_SCENARIOS)
     assert set(m["multi_joint"]) == set(MULTI_JOINT_SCENARIOS)
     assert len(m["runtime"]) == 2 * len(PAPER_SCENARIOS) and m["robustness"]["runs"] == 3
+    # Every subject with every built-in law; the paper's law is the paper's own run.
+    assert set(m["baselines"]) == {f"paper-aan-s{k}" for k in range(1, 5)}
+    for name, by_law in m["baselines"].items():
+        assert list(by_law) == list(laws.BUILT_IN)
+        assert by_law["aan-fuzzy-smc"]["error_rms"] == m["scenarios"][name]["error_rms"]
+        assert by_law["smc"]["sim_time_s"] == m["scenarios"][name]["sim_time_s"]
     for section in (
         "## The paper's numbers beside ours",
         "## Runs",
@@ -529,6 +535,7 @@ def test_reproduce_writes_the_report_metrics_and_figures(tmp_path):
         "## On the real-time runtime",
         "## Beyond the paper: the shoulder and the elbow",
         "## Robustness: 3 random plants",
+        "## The paper's law beside the field's baselines",
         "## Figures",
     ):
         assert section in text, section

@@ -5,6 +5,8 @@
 - :func:`heavier_plant_check`: ``paper-smc`` with the other reading of "20 % uncertainty";
 - :func:`runtime_check`: every paper scenario through the real-time runtime's tick;
 - :func:`robustness_check`: ``paper-smc`` over random plants, with exact pass-rate intervals;
+- :func:`baselines_check`: the four subjects with every built-in law (the paper's and the
+  field's baselines), on the same plant and the same sEMG;
 - :func:`run`: all of them, as :class:`Experiments`, and :meth:`Experiments.metrics` the
   ``metrics.json`` that holds every number of the report.
 """
@@ -18,7 +20,7 @@ from typing import Any
 
 import numpy as np
 
-from aanexo import assemble, sim
+from aanexo import assemble, laws, sim
 from aanexo.scenario import MULTI_JOINT_SCENARIOS, PAPER_SCENARIOS, Scenario
 
 SUBJECTS = {1: "paper-aan-s1", 2: "paper-aan-s2", 3: "paper-aan-s3", 4: "paper-aan-s4"}
@@ -195,6 +197,110 @@ def robustness_check(out: Path, runs: int = ROBUSTNESS_RUNS, progress: bool = Tr
 
 
 @dataclass
+class BaselineRun:
+    """One subject with one law (offline, 1 kHz): its :meth:`~aanexo.sim.Result.compute_metrics`
+    and what the section adds from the same arrays — the largest torque and error on any joint,
+    the robot's torque impulse ∫|τ| dt over the joints (N·m·s) and the share of the ticks with
+    every joint inside the model's position limits."""
+
+    scenario: str
+    law: str
+    metrics: dict[str, Any]
+    peak_torque: float
+    max_error: float
+    impulse: float
+    within_limits_fraction: float
+    #: The elbow's error over the run, every ``BASELINE_STRIDE``-th tick, for the figure.
+    t: np.ndarray = field(repr=False)
+    e4: np.ndarray = field(repr=False)
+
+    def summary(self) -> dict[str, Any]:
+        """Its numbers for ``metrics.json``."""
+        return {
+            **self.metrics,
+            "peak_torque": self.peak_torque,
+            "max_error": self.max_error,
+            "exo_impulse": self.impulse,
+            "within_limits_fraction": self.within_limits_fraction,
+        }
+
+
+@dataclass
+class Baselines:
+    """:func:`baselines_check`: the runs by scenario, then by law (the engine's table's order),
+    and the duration each ran (the scenario's own unless shortened)."""
+
+    runs: dict[str, dict[str, BaselineRun]]
+    duration_s: float
+    #: Whether the runs were cut short of the scenarios' own duration.
+    shortened: bool = False
+    #: The sEMG calibration (s): full assistance, and the sEMG laws' fallback, until then.
+    calibration_s: float = 0.0
+
+    def reads_the_semg(self, law: str) -> bool:
+        """Whether ``law``'s tracking differs from subject to subject (the subjects differ only
+        in the sEMG): measured, not assumed — the elbow's error and the torque's numbers."""
+        rows = [by_law[law] for by_law in self.runs.values()]
+
+        def key(r: BaselineRun) -> tuple:
+            return (r.peak_torque, r.max_error, r.impulse, tuple(r.metrics["error_rms"]))
+
+        return any(key(r) != key(rows[0]) or not np.array_equal(r.e4, rows[0].e4) for r in rows[1:])
+
+
+BASELINE_STRIDE = 10  # ticks: the figure's elbow error at 100 Hz
+
+
+def baseline_run(name: str, law: str, r: sim.Result) -> BaselineRun:
+    """A finished run of ``name`` with ``law`` as the section keeps it."""
+    from aanexo.runtime.subject import effective_limits
+
+    lims = effective_limits(assemble.controller_model(r.scenario), None)
+    lo, hi = np.array([x[0] for x in lims]), np.array([x[1] for x in lims])
+    inside = np.all((r.q >= lo) & (r.q <= hi), axis=1)
+    dt = float(r.t[1] - r.t[0])
+    return BaselineRun(
+        scenario=name,
+        law=law,
+        metrics=r.metrics,
+        peak_torque=float(np.abs(r.tau).max()),
+        max_error=float(np.abs(r.e).max()),
+        impulse=float(np.abs(r.tau).sum() * dt),
+        within_limits_fraction=float(inside.mean()),
+        t=r.t[::BASELINE_STRIDE].copy(),
+        e4=r.e[::BASELINE_STRIDE, 3].copy(),
+    )
+
+
+def baselines_check(
+    paper: dict[str, sim.Result],
+    names: tuple[str, ...] | None = None,
+    duration: float | None = None,
+    progress: bool = True,
+) -> Baselines:
+    """Each subject's scenario (``names``, by default the four) with every built-in law
+    (``laws.BUILT_IN``, the engine's table) at its defaults: the same plant, disturbance and
+    sEMG, only ``controller.law`` changed. The paper's own law is the paper's run
+    (``paper[name]``) when it ran for the whole scenario; ``duration`` shortens every run."""
+    runs: dict[str, dict[str, BaselineRun]] = {}
+    ran = 0.0
+    for name in tuple(SUBJECTS.values()) if names is None else names:
+        runs[name] = {}
+        for law in laws.BUILT_IN:
+            over: dict[str, Any] = {"controller.law": law}
+            if duration is not None:
+                over["scenario.duration"] = duration
+            r = paper.get(name) if law == laws.DEFAULT_LAW and duration is None else None
+            if r is None:
+                bar = sim.progress_bar(f"{name} {law:<17}") if progress else None
+                r = sim.simulate(Scenario.load(name).with_overrides(over), progress=bar)
+            runs[name][law] = baseline_run(name, law, r)
+            ran = float(r.metrics["sim_time_s"])
+    calib = float(Scenario.load(next(iter(runs))).raw["emg"]["calibration_s"]) if runs else 0.0
+    return Baselines(runs=runs, duration_s=ran, shortened=duration is not None, calibration_s=calib)
+
+
+@dataclass
 class Experiments:
     """Everything ``aanexo reproduce`` ran; the parts left out are ``None`` or empty."""
 
@@ -203,11 +309,13 @@ class Experiments:
     runtime: RuntimeCheck | None = None
     multi_joint: dict[str, sim.Result] = field(default_factory=dict)
     robustness: Robustness | None = None
+    baselines: Baselines | None = None
 
     def metrics(self) -> dict[str, Any]:
         """``metrics.json``: every scenario's metrics, the runtime's runs, the multi-joint
-        scenarios' metrics and the robustness study's summary (each criterion with its
-        Clopper–Pearson interval beside the study's Wilson ``ci95``)."""
+        scenarios' metrics, the robustness study's summary (each criterion with its
+        Clopper–Pearson interval beside the study's Wilson ``ci95``) and every subject's run
+        with every law."""
         rb = None
         if self.robustness is not None:
             rb = dict(self.robustness.summary)
@@ -224,6 +332,14 @@ class Experiments:
             ),
             "multi_joint": {name: r.metrics for name, r in self.multi_joint.items()},
             "robustness": rb,
+            "baselines": (
+                {
+                    name: {law: r.summary() for law, r in by_law.items()}
+                    for name, by_law in self.baselines.runs.items()
+                }
+                if self.baselines
+                else None
+            ),
         }
 
 
@@ -238,4 +354,5 @@ def run(out: Path, progress: bool = True, robustness_runs: int = ROBUSTNESS_RUNS
     robust = None
     if robustness_runs:
         robust = robustness_check(out / "robustness", robustness_runs, progress)
-    return Experiments(paper, heavy, runtime, multi, robust)
+    baselines = baselines_check(paper, progress=progress)
+    return Experiments(paper, heavy, runtime, multi, robust, baselines)

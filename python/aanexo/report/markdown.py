@@ -8,10 +8,12 @@ import math
 
 import numpy as np
 
-from aanexo import sim
+from aanexo import laws, sim
 from aanexo.report.experiments import (
     RUNTIME_THETA,
     SUBJECTS,
+    BaselineRun,
+    Baselines,
     Experiments,
     HeavierPlant,
     Robustness,
@@ -73,6 +75,7 @@ def report(exp: Experiments, figs: Figures, wall: float) -> str:
         *(runtime_lines(exp.runtime, exp.paper, figs.runtime) if exp.runtime else []),
         *(multi_joint_lines(exp.multi_joint, figs.multi_joint) if exp.multi_joint else []),
         *(robustness_lines(exp.robustness) if exp.robustness else []),
+        *(baseline_lines(exp.baselines, figs.baselines) if exp.baselines else []),
         *figure_lines(figs.paper),
     ]
     return "\n".join(lines)
@@ -403,6 +406,95 @@ def robustness_lines(rb: Robustness) -> list[str]:
         "",
     ]
     return lines
+
+
+def baseline_lines(bl: Baselines, fig: str | None) -> list[str]:
+    """Every built-in law on the four subjects: one row a law and subject (one row a law when
+    its runs are the same for every subject), and what the numbers say."""
+    names = list(bl.runs)
+    law_names = list(next(iter(bl.runs.values())))
+    subject = {name: str(k) for k, name in SUBJECTS.items()}
+    n = len(names)
+    how = (
+        f"cut to {bl.duration_s:g} s each (to keep `reproduce` short)"
+        if bl.shortened
+        else f"the whole {bl.duration_s:g} s each"
+    )
+    lines = [
+        "## The paper's law beside the field's baselines",
+        "",
+        f"Each subject's scenario ({', '.join(f'`{x}`' for x in names)}) with every built-in "
+        "law of the engine's table at its defaults (`docs/controllers.md`), offline at 1 kHz, "
+        f"{how}: the same plant, the same 0.5 N·m disturbance and the same synthetic sEMG — only "
+        "`controller.law` changes. No person is in the loop (the paper's scenarios have none), "
+        "so this compares tracking and the robot's effort, not assistance *as needed*: with "
+        "nobody doing part of the task, a law that assists less has no one to leave the work "
+        "to. Robot's work: the positive work of its torque, ∫ abs(τ) dt: its torque impulse, "
+        "both summed over the joints; chattering₄: the elbow's torque RMS above 10 Hz; inside "
+        "the joint limits: the share of the run with every joint within the model's range.",
+        "",
+        "| law | subject | e₄ RMS (rad) | max abs(e), any joint (rad) | peak abs(τ) (N·m) "
+        "| robot's work (J) | ∫ abs(τ) dt (N·m·s) | chattering₄ (N·m) | abs(e₄) ≤ 0.05 "
+        "| inside the joint limits |",
+        "| --- | --- | --- | --- | --- | --- | --- | --- | --- | --- |",
+    ]
+    same = []
+    for law in law_names:
+        reads = bl.reads_the_semg(law)
+        if not reads and n > 1:
+            same.append(law)
+        for name in names if reads or n == 1 else names[:1]:
+            r = bl.runs[name][law]
+            m = r.metrics
+            who = subject.get(name, name) if reads or n == 1 else "all (the same run)"
+            lines.append(
+                f"| `{law}` | {who} | {m['error_rms'][J]:.3g} | {r.max_error:.3g} | "
+                f"{r.peak_torque:.2f} | {sum(m['exo_positive_work']):.3g} | {r.impulse:.3g} | "
+                f"{m['chattering_index'][J]:.2g} | {100 * m['in_band_fraction']:.1f} % | "
+                f"{100 * r.within_limits_fraction:.1f} % |"
+            )
+    lines.append("")
+    if same:
+        reading = [law for law in law_names if law not in same]
+        lines.append(
+            f"- Only {' and '.join(f'`{x}`' for x in reading) or 'no law'} "
+            f"{'reads' if len(reading) == 1 else 'read'} the sEMG (after the "
+            f"{bl.calibration_s:g} s calibration): every other law's runs are identical for "
+            f"the {n} subjects (one row each)."
+        )
+
+    # The ranking by the elbow's RMS error, on the first subject, among the laws whose runs
+    # kept inside the joint limits on every subject.
+    def left(law: str) -> list[BaselineRun]:
+        return [bl.runs[x][law] for x in names if bl.runs[x][law].within_limits_fraction < 1.0]
+
+    first = bl.runs[names[0]]
+    ranked = sorted(
+        (law for law in law_names if not left(law)),
+        key=lambda law: first[law].metrics["error_rms"][J],
+    )
+    if ranked:
+        paper = laws.DEFAULT_LAW
+        where = f"; the paper's `{paper}` is {ranked.index(paper) + 1}." if paper in ranked else "."
+        lines.append(
+            f"- By the elbow's RMS error on `{names[0]}`, lowest first: "
+            + ", ".join(f"`{law}` {first[law].metrics['error_rms'][J]:.2g}" for law in ranked)
+            + f" rad{where}"
+        )
+    for law in law_names:
+        out = left(law)
+        if not out:
+            continue
+        worst = max(out, key=lambda r: r.max_error)
+        lines.append(
+            f"- `{law}` leaves the joint range on {len(out)} of {n} subjects (up to "
+            f"{100 * (1 - min(r.within_limits_fraction for r in out)):.0f} % of a run outside "
+            f"it, its error up to {worst.max_error:.3g} rad): nothing in a simulation stops it; "
+            "on the motors the supervisor does (`docs/controllers.md` §5)."
+        )
+    if fig:
+        lines += ["", f"![The paper's law beside the baselines]({fig})"]
+    return lines + [""]
 
 
 def figure_lines(paper: dict[str, str]) -> list[str]:
