@@ -67,6 +67,33 @@ def test_a_heavy_arm_pushed_down_near_rest_is_not_thrown_up_when_let_go(scenario
     )
 
 
+@pytest.mark.parametrize("push", ["push:4:5@8.0+3.0", "push:4:3@8.5+2.0", "push:4:-3@8.0+3.0"])
+def test_a_forearm_held_up_or_down_for_seconds_during_the_stop_is_not_dropped_at_the_let_go(push):
+    """Finding (drop; H61). The paper's session with the forearm 1 kg heavier at the wrist, its
+    end at 6 s a controlled stop; a person holds the forearm up 5 N*m for 3 s (or 3 N*m for 4 s),
+    or presses it down, and lets go. A push longer than 1.2 s used to be learned as the arm's
+    load whichever way: held up, the support learned to press the forearm down, and at the
+    let-go it fell at 124 deg/s. A lift is now never learned; a press is unlearned at its
+    let-go."""
+    c = _lockstep("paper-smc", ["arm:1.0", push], duration=6.0)
+    at, _, length = push.partition("@")[2].partition("+")
+    end = float(at) + float(length)
+    t, q4, qd4 = c["t"], np.rad2deg(c["q4"]), np.rad2deg(c["qd4"])
+    lift = float(push.split(":")[2].split("@")[0]) > 0
+    # A lifted forearm let go must not fall at all (from the let-go itself); a pressed one is
+    # judged as the random attacks are (a quarter second to brake after the push).
+    after = t > end + (0.0 if lift else 0.25)
+    assert c["state"][-1] == 3 and CATEGORY[int(c["cause"][-1])] == 1
+    if not lift and not after.any():
+        # Pressed down to rest, the stop ended there under the press: let go at rest.
+        assert abs(q4[-1]) < 5.0, f"{push}: the motors let go at {q4[-1]:.1f} deg"
+        return
+    fastest = np.abs(qd4[after]).max()
+    assert fastest < 30.0, (
+        f"{push}: after the let-go at up to {fastest:.0f} deg/s (lowest {q4[after].min():.1f} deg)"
+    )
+
+
 @pytest.mark.parametrize(
     "scenario", ["shoulder-elbow-s2", "shoulder-elbow-s3", "shoulder-elbow-s4"]
 )

@@ -357,8 +357,9 @@ class Controller:
 
 class _PersonSettings(TypedDict):
     """The simulated person by name (``aanexo.assemble.person``): per joint lists, joints
-    0-based; ``muscles`` (joint, flexor) pairs; ``arm`` the controller's model with their arm;
-    ``carrier`` the sEMG noise's band-pass, second-order sections."""
+    0-based; ``muscles`` (joint, flexor) pairs; ``robot`` the controller's model and ``arm`` the
+    same with their arm; ``dt`` how often they decide; ``carrier`` the sEMG noise's band-pass,
+    second-order sections."""
 
     kind: str
     capability: list[float]
@@ -380,7 +381,9 @@ class _PersonSettings(TypedDict):
     emg_mv: float
     emg_floor_mv: float
     seed: int
+    robot: Model
     arm: Model
+    dt: float
     carrier: list[list[float]]
 
 @final
@@ -527,9 +530,11 @@ class SimMotors:
         q0: ArrayLike,
         *,
         human: Sequence[_HumanSettings] = ...,
+        person: _PersonSettings | None = None,
     ) -> Self: ...
     def set_human_effort(self, alpha: Sequence[float]) -> None: ...
     def drive_human(self, rt: Runtime) -> None: ...
+    def person_emg(self, samples: int) -> _F64: ...
     def human_torque(self) -> _F64: ...
     def handle(self, t: float, id: int, bus: int, data: bytes) -> tuple[int, int, bytes] | None: ...
     def advance(self, t: float) -> None: ...

@@ -220,9 +220,9 @@ def person(
     sc: Scenario, model: Model, dt: float, emg_fs: float, muscles: list[str]
 ) -> dict[str, Any] | None:
     """``[person]`` as ``_core.Simulation`` takes it (None without one): per-joint settings as
-    arrays of the model's joints, their arm on the controller's model, and ``muscles`` (the
-    sEMG channels their muscles give, by name in ``data/subjects.toml``) as joint and role
-    with the carrier's band-pass at ``emg_fs``."""
+    arrays of the model's joints, their arm on the controller's model, deciding every ``dt``
+    s, and ``muscles`` (the sEMG channels their muscles give, by name in
+    ``data/subjects.toml``) as joint and role with the carrier's band-pass at ``emg_fs``."""
     p = sc.raw.get("person")
     if p is None:
         return None
@@ -248,7 +248,9 @@ def person(
         else:
             out[key] = sc.vector("person", key, n).tolist()
     out["seed"] = int(p["seed"]) & (2**64 - 1)
+    out["robot"] = model
     out["arm"] = with_limbs(sc, model, ("person",))
+    out["dt"] = float(dt)
     table = muscle_table()
     profile = subject_profiles()[1]
     wired = []

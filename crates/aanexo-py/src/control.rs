@@ -6,7 +6,6 @@ use aanexo_core::control::trajectory::Fourier;
 use aanexo_core::control::{
     AanUnit, BuiltIn, Combine, Controller, EffortStage, LawParams, Trajectory,
 };
-use aanexo_core::model::Model;
 use aanexo_core::sim::{
     ClosedLoop, Disturbance, HumanTorque, Muscle, Person, PersonConfig, PersonKind, Plant,
 };
@@ -375,9 +374,9 @@ impl From<HumanArgs> for HumanTorque {
 }
 
 /// The simulated person by name, the fields of [`PersonConfig`] (`kind` one of passive,
-/// tracking, slacking; `muscles` `(joint 0-based, flexor)` pairs), `arm` the controller's model
-/// with the person's arm on it, and `carrier` the sEMG noise's band-pass as second-order
-/// sections at the sEMG rate.
+/// tracking, slacking; `muscles` `(joint 0-based, flexor)` pairs), `robot` the controller's model
+/// and `arm` the same with the person's arm on it, `dt` how often they decide (the control
+/// tick), and `carrier` the sEMG noise's band-pass as second-order sections at the sEMG rate.
 #[derive(FromPyObject)]
 #[pyo3(from_item_all)]
 pub(crate) struct PersonArgs {
@@ -401,13 +400,15 @@ pub(crate) struct PersonArgs {
     emg_mv: f64,
     emg_floor_mv: f64,
     seed: u64,
+    robot: Py<PyModel>,
     arm: Py<PyModel>,
+    dt: f64,
     carrier: Vec<[f64; 6]>,
 }
 
 impl PersonArgs {
-    /// The person deciding every `dt` s, their arm what `arm` has beyond `bare`.
-    pub(crate) fn build(self, py: Python<'_>, bare: &Model, dt: f64) -> PyResult<Person> {
+    /// The person, their arm what `arm` has beyond `robot`.
+    pub(crate) fn build(self, py: Python<'_>) -> PyResult<Person> {
         let cfg = PersonConfig {
             kind: PersonKind::parse(&self.kind).map_err(PyValueError::new_err)?,
             capability: self.capability,
@@ -435,7 +436,8 @@ impl PersonArgs {
             seed: self.seed,
         };
         let arm = self.arm.borrow(py).model.clone();
-        Person::new(cfg, arm, bare.clone(), dt, &self.carrier).map_err(PyValueError::new_err)
+        let robot = self.robot.borrow(py).model.clone();
+        Person::new(cfg, arm, robot, self.dt, &self.carrier).map_err(PyValueError::new_err)
     }
 }
 
@@ -489,7 +491,7 @@ impl PySimulation {
         .map_err(PyValueError::new_err)?;
         let inner = match person {
             Some(p) => {
-                let person = p.build(py, controller.inner.model(), dt)?;
+                let person = p.build(py)?;
                 inner.with_person(person).map_err(PyValueError::new_err)?
             }
             None => inner,

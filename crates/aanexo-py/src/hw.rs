@@ -6,7 +6,7 @@
 //! settings and the schedule are each a mapping whose keys are the Rust fields' names (a key
 //! missing or of the wrong type is a `TypeError`/`KeyError` naming it).
 
-use super::control::{sample_rows, HumanArgs};
+use super::control::{sample_rows, HumanArgs, PersonArgs};
 use super::law::Law;
 use super::vector;
 use super::{DisturbanceArgs, PyController, PyModel};
@@ -517,24 +517,32 @@ pub struct PySimMotors {
 
 #[pymethods]
 impl PySimMotors {
-    /// Motors on `plant` at rest at `q0`; `disturbances` and `human` by name, as
-    /// `Simulation`'s (the human torques follow [`PySimMotors::set_human_effort`]).
+    /// Motors on `plant` at rest at `q0`; `disturbances`, `human` and `person` by name, as
+    /// `Simulation`'s (the human torques follow [`PySimMotors::set_human_effort`], the person
+    /// decides at [`PySimMotors::drive_human`]).
     #[new]
-    #[pyo3(signature = (plant, disturbances, motors, q0, *, human = Vec::new()))]
+    #[pyo3(signature = (plant, disturbances, motors, q0, *, human = Vec::new(), person = None))]
     fn new(
+        py: Python<'_>,
         plant: PyRef<'_, PyModel>,
         disturbances: Vec<DisturbanceArgs>,
         motors: Vec<MotorArgs>,
         q0: &Bound<'_, PyAny>,
         human: Vec<HumanArgs>,
+        person: Option<PersonArgs>,
     ) -> PyResult<Self> {
         let q0 = vector(q0, "q0", plant.model.dof())?;
         let disturbances = disturbances.into_iter().map(Into::into).collect();
         let human = human.into_iter().map(Into::into).collect();
         let plant =
             Plant::new(plant.model.clone(), disturbances, human).map_err(PyValueError::new_err)?;
-        let inner = SimMotors::new(plant, motor_configs(motors), q0.slice())
+        let mut inner = SimMotors::new(plant, motor_configs(motors), q0.slice())
             .map_err(PyValueError::new_err)?;
+        if let Some(p) = person {
+            inner = inner
+                .with_person(p.build(py)?)
+                .map_err(PyValueError::new_err)?;
+        }
         Ok(PySimMotors { inner })
     }
 
@@ -555,6 +563,19 @@ impl PySimMotors {
     /// the effort `rt`'s controller estimated at its last tick.
     fn drive_human(&mut self, rt: &PyRuntime) {
         self.inner.follow_efforts(rt.inner.controller());
+        self.inner.follow_person(rt.inner.controller());
+    }
+
+    /// The simulated person's muscles' next `samples` sEMG samples, `(samples, muscles)` (no
+    /// columns without a person).
+    fn person_emg<'py>(&mut self, py: Python<'py>, samples: usize) -> Bound<'py, PyArray2<f64>> {
+        let width = self.inner.person().map_or(0, |p| p.muscles());
+        let mut out = Vec::with_capacity(samples * width);
+        self.inner.person_emg(samples, &mut out);
+        let rows = if width == 0 { 0 } else { samples };
+        Array2::from_shape_vec((rows, width), out)
+            .expect("samples × muscles")
+            .into_pyarray(py)
     }
 
     /// The human torque now, per joint (N·m).

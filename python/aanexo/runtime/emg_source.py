@@ -6,7 +6,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from aanexo.scenario import Scenario, ScenarioError
+from aanexo.scenario import PERSON_EMG, Scenario, ScenarioError
 
 
 class EmgSource:
@@ -80,6 +80,33 @@ class Live(EmgSource):
         self.inlet.close()
 
 
+class FromPerson(EmgSource):
+    """The simulated person's muscles on the simulated motors (``emg.source = "person"``):
+    sample ``i`` at ``i / fs`` s, fired by the person's last decision. The motors are attached
+    when they exist (:meth:`attach`), with the lock their server holds while it handles frames."""
+
+    def __init__(self, fs: float, channels: int):
+        self.fs = float(fs)
+        self.channels = channels
+        self.name = "person"
+        self.pos = 0
+        self.sim = None
+        self.lock = None
+
+    def attach(self, sim, lock) -> None:
+        self.sim, self.lock = sim, lock
+
+    def take(self, t: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        upto = int(np.floor(t * self.fs + 1e-9)) + 1
+        if self.sim is None or upto <= self.pos:
+            return _EMPTY, _EMPTY, _EMPTY
+        with self.lock:
+            x = self.sim.person_emg(upto - self.pos)
+        k0, self.pos = self.pos, upto
+        x = x[:, 0] if self.channels == 1 else x
+        return np.ascontiguousarray(x), np.arange(k0, upto) / self.fs, _EMPTY
+
+
 def open_source(spec: str | None, sc: Scenario, built, duration: float, channel=None) -> EmgSource:
     """``none``, ``synthetic:N``, ``file:PATH``, ``lsl:NAME`` (``lsl:type=EMG``,
     ``lsl:source_id=ID``), or None for the scenario's own ``[emg]``."""
@@ -104,6 +131,8 @@ def open_source(spec: str | None, sc: Scenario, built, duration: float, channel=
     if spec is None:
         if not sc.has_emg:
             return EmgSource()
+        if sc.raw["emg"]["source"] == PERSON_EMG:
+            return FromPerson(built.emg_fs, built.controller.channels)
         return Played(built.emg, built.emg_fs, sc.raw["emg"]["source"])
     if spec == "none":
         return EmgSource()

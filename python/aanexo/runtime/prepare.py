@@ -114,6 +114,7 @@ class Prepared:
             [m.as_config() for m in motors],
             q0,
             human=b.human,
+            person=None if b.person is None else {**b.person, "dt": 1.0 / self.rate},
         )
         for f in faults:
             f.apply(sim, len(motors))

@@ -28,7 +28,7 @@ from aanexo import __version__, _core
 from aanexo.runtime import signals
 from aanexo.runtime.bus import Frames, MotorServer, open_bus, virtual_pair
 from aanexo.runtime.console import Console
-from aanexo.runtime.emg_source import EmgSource, open_source
+from aanexo.runtime.emg_source import EmgSource, FromPerson, open_source
 from aanexo.runtime.errors import SessionError
 from aanexo.runtime.faults import Fault
 from aanexo.runtime.log import SessionLog
@@ -69,6 +69,10 @@ class Session:
         self.faults = faults or []
         if self.faults and motors != "sim":
             raise ScenarioError("--fault: only with --motors sim")
+        if prep.built.person is not None and motors != "sim":
+            raise ScenarioError(
+                f"{prep.scenario.source}: [person]: a simulated person needs --motors sim"
+            )
         self.emg: EmgSource = open_source(
             emg, prep.scenario, prep.built, prep.duration + 60.0, emg_channel
         )
@@ -150,6 +154,8 @@ class Session:
             on_event=lambda text: self.event(self.session_time(), "motors", text),
         ).start()
         self.sim = sim
+        if isinstance(self.emg, FromPerson):
+            self.emg.attach(sim, self.server.lock)
         return frames
 
     def _probe_and_confirm(self, frames: Frames) -> None:

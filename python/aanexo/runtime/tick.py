@@ -33,7 +33,7 @@ class Tick:
         self.ie = [col[f"q{j + 1}"] for j in range(n)], [col[f"q_d{j + 1}"] for j in range(n)]
         self.it = [col[f"tau{j + 1}"] for j in range(n)]
         self.max_err, self.max_tau = np.zeros(n), np.zeros(n)
-        self.humans = bool(p.built.human)
+        self.humans = bool(p.built.human) or p.built.person is not None
         self.exception_at = min((f.at for f in s.faults if f.kind == "exception"), default=math.inf)
         self.miss = 0
         self.last_status = -1.0

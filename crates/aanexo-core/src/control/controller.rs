@@ -235,6 +235,11 @@ impl<L: ControlLaw> Controller<L> {
         &mut self.law
     }
 
+    /// The time of the last tick (NaN before the first).
+    pub fn last_time(&self) -> f64 {
+        self.last_t
+    }
+
     /// The controller's model.
     pub fn model(&self) -> &Model {
         &self.model

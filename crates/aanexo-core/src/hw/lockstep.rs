@@ -24,7 +24,8 @@ pub fn arm<L: ControlLaw>(rt: &mut Runtime<L>, sim: &mut SimMotors) -> Vec<Strin
 /// tick's requests reach the motors `latency` s after the tick; their replies are read at the
 /// next tick (a reply later than a whole tick is read at the tick after). `emg` is the sEMG at
 /// `emg_fs` (row-major, the controller's channels a sample), handed over as it would have
-/// arrived. Returns the log rows, one after another.
+/// arrived; with a simulated person whose muscles give the sEMG (and no `emg`), theirs, recorded
+/// tick by tick after they decide. Returns the log rows, one after another.
 pub fn run<L: ControlLaw>(
     rt: &mut Runtime<L>,
     sim: &mut SimMotors,
@@ -40,9 +41,19 @@ pub fn run<L: ControlLaw>(
     let mut inbox: Vec<(f64, Frame)> = Vec::new();
     let mut rx: Vec<Frame> = Vec::new();
     let mut emg_pos = 0;
+    let muscles = sim.person().map_or(0, |p| p.muscles());
+    let own = emg.is_empty() && muscles > 0 && width_emg == muscles;
+    let mut recorded: Vec<f64> = Vec::new();
     arm(rt, sim);
     for k in 0..max_ticks {
         let t = k as f64 * dt;
+        // The person decides toward the reference of the last tick; their muscles fire.
+        sim.follow_person(rt.controller());
+        if own {
+            let upto = (t * emg_fs + 1e-9).floor() as usize + 1;
+            sim.person_emg(upto.saturating_sub(recorded.len() / muscles), &mut recorded);
+        }
+        let emg = if own { &recorded[..] } else { emg };
         rx.clear();
         inbox.retain(|(arrival, f)| {
             if *arrival <= t {

@@ -928,6 +928,78 @@ mod tests {
         a
     }
 
+    /// An attack whose pushes last longer than a push is yielded to ([`YIELD_MAX_S`]): the
+    /// person holds the limb up, or presses it down, for 1.3–4 s during the stop, then lets go.
+    /// Within what the device can hold, one push a joint at a time, either way: on the elbow
+    /// (the arm's extra weight is what its motor holds at any pose), on the shoulder only when
+    /// the arm is no heavier than the model (pushed up or back, a heavier whole arm is more than
+    /// its motor holds: it falls back at the let-go to where it can be held, whatever the stop
+    /// does — docs/safety.md, H61).
+    fn long_push_attack(rng: &mut crate::dynamics::tests::Rng) -> Attack {
+        let mut a = random_attack(rng);
+        a.pushes.clear();
+        let shoulder_ok = a.extra_kg <= 0.0;
+        let both = shoulder_ok && rng.uniform(0.0, 1.0) < 0.3;
+        let joints: &[usize] = if both {
+            &[3, 2]
+        } else if !shoulder_ok || rng.uniform(0.0, 1.0) < 0.8 {
+            &[3]
+        } else {
+            &[2]
+        };
+        for &j in joints {
+            let up = rng.uniform(0.0, 1.0) < 0.5;
+            let size = if up { 1.0 } else { -1.0 } * rng.uniform(1.5, 5.0);
+            let t0 = a.stop_at + rng.uniform(0.0, 6.0);
+            a = a.push(j, size, t0, rng.uniform(1.3, 4.0));
+        }
+        a
+    }
+
+    #[test]
+    fn no_stop_drops_the_arm_when_a_long_push_lets_go() {
+        // A push held past YIELD_MAX_S used to be learned as the arm's load whichever way it
+        // pushed: a person holding the forearm up for three seconds during the stop taught the
+        // support to press down, and at their let-go the forearm fell (124 °/s on the
+        // simulated motors; 8 of these 120 attacks beyond 45 °/s, up to 73 °/s). Now a lift is
+        // yielded to however long it lasts and never learned; a press is learned as the arm's
+        // weight and unlearned at once at its let-go. The rule of the random attacks (no cut,
+        // no let-go away from rest, slew limit, at rest in the end, 30 °/s outside the pushes
+        // and their quarter second), over 120 long pushes: none beyond 45 °/s, at most a tenth
+        // beyond 30 °/s.
+        let mut rng = crate::dynamics::tests::Rng(0x1046_f00d);
+        let n = 120;
+        let (mut bad, mut fast) = (Vec::new(), Vec::new());
+        for k in 0..n {
+            let a = long_push_attack(&mut rng);
+            let s = attack(&a);
+            let v = s.violations();
+            let line = format!(
+                "case {k}: {:.2} kg {:?} stop {:.2} pushes {:?}: {}",
+                a.extra_kg,
+                a.motion,
+                a.stop_at,
+                a.pushes
+                    .iter()
+                    .map(|p| (p.joint, p.torque, p.t0, p.duration))
+                    .collect::<Vec<_>>(),
+                v.join("; ")
+            );
+            if s.fastest_dps > 30.0 && s.fastest_dps <= 45.0 && v.len() == 1 {
+                fast.push(line);
+            } else if !v.is_empty() {
+                bad.push(line);
+            }
+        }
+        assert!(bad.is_empty(), "{} of {n}:\n{}", bad.len(), bad.join("\n"));
+        assert!(
+            fast.len() <= n / 10,
+            "{} of {n}:\n{}",
+            fast.len(),
+            fast.join("\n")
+        );
+    }
+
     #[test]
     fn no_stop_drops_or_throws_the_arm_over_300_random_attacks() {
         // The property test's rule over a wider attack: pushes on any joint (the shoulder's

@@ -16,7 +16,7 @@ use super::rmd::{self, Feedback, Reply, Status1};
 use super::{Frame, MotorConfig};
 use crate::control::{ControlLaw, Controller};
 use crate::sim::integrate::Rk4;
-use crate::sim::Plant;
+use crate::sim::{Person, Plant};
 
 /// Faults of one simulated motor, each from a time on (`f64::INFINITY`: never).
 #[derive(Clone, Copy, Debug, PartialEq)]
@@ -103,6 +103,10 @@ pub struct SimMotors {
     human_units: Option<Vec<Option<usize>>>,
     /// The person's pushes ([`SimMotors::push`]).
     pushes: Vec<Push>,
+    /// The simulated person in the exoskeleton ([`SimMotors::with_person`]) and their torque,
+    /// held between their decisions.
+    person: Option<Person>,
+    person_tau: Vec<f64>,
 }
 
 const H_MAX: f64 = 5e-4;
@@ -126,6 +130,8 @@ impl SimMotors {
             human_alpha: vec![0.0; plant.human.len()],
             human_units: None,
             pushes: Vec::new(),
+            person: None,
+            person_tau: vec![0.0; n],
             plant,
             rk: Rk4::new(n),
             q: q0.to_vec(),
@@ -174,15 +180,61 @@ impl SimMotors {
         Plant::human_efforts(units, ctrl.effort(), &mut self.human_alpha);
     }
 
+    /// The simulated person in the exoskeleton (docs/persons.md): they decide once a control
+    /// tick ([`SimMotors::follow_person`]) and their muscles give the sEMG
+    /// ([`SimMotors::person_emg`]).
+    pub fn with_person(mut self, person: Person) -> Result<SimMotors, String> {
+        if person.torque().len() != self.q.len() {
+            return Err(format!(
+                "person: {} joints, the motors move {}",
+                person.torque().len(),
+                self.q.len()
+            ));
+        }
+        self.person = Some(person);
+        Ok(self)
+    }
+
+    pub fn person(&self) -> Option<&Person> {
+        self.person.as_ref()
+    }
+
+    /// The person decides their torque for the next tick toward the reference `ctrl` follows
+    /// now, from the arm's true state.
+    pub fn follow_person<L: ControlLaw>(&mut self, ctrl: &Controller<L>) {
+        let Some(p) = self.person.as_mut() else {
+            return;
+        };
+        let out = &ctrl.out;
+        if out.q_des.len() != self.q.len() {
+            return;
+        }
+        let trial_tick = p.trial_tick(ctrl.trajectory(), ctrl.last_time());
+        let reference = [&out.q_des[..], &out.qd_des[..], &out.qdd_des[..]];
+        let tau = p.step(&self.q, &self.qd, reference, trial_tick);
+        self.person_tau.copy_from_slice(tau);
+    }
+
+    /// Append `samples` sEMG samples of the person's muscles (row-major, the muscles a
+    /// sample) for their last decision; nothing without a person.
+    pub fn person_emg(&mut self, samples: usize, out: &mut Vec<f64>) {
+        if let Some(p) = self.person.as_mut() {
+            p.emg(samples, out);
+        }
+    }
+
     /// How many human torques the plant has.
     pub fn human_count(&self) -> usize {
         self.human_alpha.len()
     }
 
-    /// The human torque now, per joint.
+    /// The human torque now, per joint: `[human]`'s and the simulated person's.
     pub fn human_torque(&self, out: &mut [f64]) {
         out.fill(0.0);
         self.plant.add_human(&self.human_alpha, out);
+        for (o, p) in out.iter_mut().zip(&self.person_tau) {
+            *o += p;
+        }
     }
 
     /// The person pushes: `push.torque` on `push.joint` over its time (added to the other
@@ -250,6 +302,9 @@ impl SimMotors {
         }
         for p in &self.pushes {
             self.tau[p.joint] += p.at(self.t);
+        }
+        for (t, p) in self.tau.iter_mut().zip(&self.person_tau) {
+            *t += p;
         }
     }
 

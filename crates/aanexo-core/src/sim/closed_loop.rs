@@ -168,6 +168,13 @@ impl<L: ControlLaw> ClosedLoop<L> {
                 person.torque().len()
             ));
         }
+        if (person.dt() - self.dt).abs() > 1e-9 * self.dt {
+            return Err(format!(
+                "person: decides every {} s, the loop ticks every {} s",
+                person.dt(),
+                self.dt
+            ));
+        }
         if person.muscles() > 0 {
             if !self.emg.is_empty() {
                 return Err("person: the person's muscles give the sEMG; no recording too".into());
@@ -208,10 +215,7 @@ impl<L: ControlLaw> ClosedLoop<L> {
         let traj = self.controller.trajectory();
         let [q_ref, qd_ref, qdd_ref] = &mut self.reference;
         traj.sample(t, q_ref, qd_ref, qdd_ref);
-        let (trial, into) = traj.trial_at(t);
-        let trial_tick = (into >= 0.0 && !traj.trials().is_empty())
-            .then(|| (into / self.dt).round() as usize)
-            .filter(|_| trial < traj.trials().len());
+        let trial_tick = p.trial_tick(traj, t);
         p.step(&self.q, &self.qd, [q_ref, qd_ref, qdd_ref], trial_tick);
         if let Some(have) = self.emg.len().checked_div(p.muscles()) {
             let upto = (t * self.emg_fs + 1e-9).floor() as usize + 1;

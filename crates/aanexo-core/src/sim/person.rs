@@ -235,6 +235,19 @@ impl Person {
         })
     }
 
+    /// The tick of the trial `trajectory` is in at `t` (None before the first trial or after
+    /// the last), for a slacking person's memory.
+    pub fn trial_tick(&self, trajectory: &crate::control::Trajectory, t: f64) -> Option<usize> {
+        let (trial, into) = trajectory.trial_at(t);
+        let inside = into >= 0.0 && trial < trajectory.trials().len();
+        inside.then(|| (into / self.dt).round() as usize)
+    }
+
+    /// How often the person decides, s.
+    pub fn dt(&self) -> f64 {
+        self.dt
+    }
+
     pub fn config(&self) -> &PersonConfig {
         &self.cfg
     }

@@ -15,8 +15,11 @@
 //!   *yields*: `L` stops learning (a push is no load), and the reference follows the limb the way
 //!   it is pushed at up to [`YIELD_SPEED_FACTOR`] × the lowering speed, never pulling it back:
 //!   once the limb no longer outruns it, the reference is at the limb. When the push falls below
-//!   [`PUSH_OFF_SHARE`], the lowering goes on from where the limb is. A push longer than
-//!   [`YIELD_MAX_S`] is a load: learned and held.
+//!   [`PUSH_OFF_SHARE`], the lowering goes on from where the limb is. A push the way gravity
+//!   pulls longer than [`YIELD_MAX_S`] is the arm's weight (its person relaxed): learned and
+//!   held, and unlearned at once if it lets go; a push that lifts the limb, or on a joint
+//!   gravity hardly loads, is yielded to however long it lasts and never learned (carried by
+//!   the support, it would drop the limb at the let-go).
 //! - **The reference** starts at the joint, at its velocity, decelerates at [`STOP_DECEL`] to
 //!   rest, then moves to the rest pose no faster than the lowering speed, within the joint's
 //!   range.
@@ -47,7 +50,8 @@ pub const PUSH_FILTER_S: f64 = 0.08;
 /// A "push" beyond this share of the limit is no person's (a transient of the observer): not
 /// yielded to.
 pub const PUSH_MAX_SHARE: f64 = 1.5;
-/// A push lasting longer than this (s) is a load: it is learned and held.
+/// A yield lasts at most this (s): then it goes on from where the limb is (and yields again
+/// while the person still pushes); a push the way gravity pulls this long is the arm's weight.
 pub const YIELD_MAX_S: f64 = 1.2;
 /// While yielding, the reference follows the limb at up to this many times the lowering speed.
 pub const YIELD_SPEED_FACTOR: f64 = 1.5;
@@ -194,6 +198,17 @@ impl Gains {
     }
 }
 
+/// Where the model's gravity on a joint is below this share of its limit, its sign says
+/// nothing of which way the limb hangs (a joint at its hanging pose, or one gravity does not
+/// load).
+const GRAVITY_SIGN_SHARE: f64 = 0.02;
+
+/// Whether a torque `p` beyond the support could be the arm's weight: it pulls the limb the way
+/// gravity does (against the model's `g`, the torque that holds the limb up).
+fn is_weight(p: f64, x: &JointIn) -> bool {
+    p * x.g < 0.0 && x.g.abs() > GRAVITY_SIGN_SHARE * x.limit
+}
+
 /// One joint of the controlled stop: its reference, the arm's load and whether it yields.
 #[derive(Clone, Copy, Debug, Default)]
 pub struct JointStop {
@@ -204,9 +219,12 @@ pub struct JointStop {
     pub support: f64,
     /// Yielding to a push since this time (NaN: not yielding).
     yield_t0: f64,
-    /// A push outlasted [`YIELD_MAX_S`]: it is learned as a load, not yielded to again until
-    /// the support carries it.
+    /// A push the way gravity pulls outlasted [`YIELD_MAX_S`]: it is learned as the arm's
+    /// weight, not yielded to again until the support carries it…
     absorbing: bool,
+    /// …and, if it was a person pressing, unlearned at once when they let go (a push the other
+    /// way: the support lifting the limb).
+    pressed: bool,
     /// The person's torque beyond the support, filtered ([`PUSH_FILTER_S`]).
     push: f64,
     /// The largest `|push|` of the present yield.
@@ -245,6 +263,7 @@ impl JointStop {
             load,
             yield_t0: f64::NAN,
             absorbing: false,
+            pressed: false,
             push_peak: 0.0,
             memory: if unsettled {
                 FAST_LOAD_TAU_S
@@ -285,14 +304,21 @@ impl JointStop {
         if self.yielding() {
             self.push_peak = self.push_peak.max(p.abs());
             over |= p.abs() < PUSH_OFF_PEAK * self.push_peak || p * self.push < 0.0;
+            // Only a push the way gravity pulls is ever a load (the arm grew heavier, its person
+            // relaxed: more support). A push that lifts the limb, or one on a joint gravity
+            // hardly loads, is the person's however long it lasts: learned, it would take the
+            // support away, and the limb would fall the moment they let go (held up for 3 s,
+            // the forearm fell at 124 °/s). Its yield ends after the same time, from where the
+            // limb is, the support as it was, and begins again while the person pushes.
             let too_long = t - self.yield_t0 > YIELD_MAX_S;
             if over || too_long {
+                let weight = too_long && !over && is_weight(p, x);
                 self.yield_t0 = f64::NAN;
-                self.absorbing = too_long;
-                if too_long {
-                    // No push lasts this long: what the spring held it with is a load, carried
-                    // by the support from now on (so nothing falls away when the reference moves
-                    // to the limb).
+                self.absorbing = weight;
+                self.pressed |= weight;
+                if weight {
+                    // What the spring held it with is a load, carried by the support from now
+                    // on (so nothing falls away when the reference moves to the limb).
                     self.load.learn(x.g, -x.tau_ext, 1.0);
                 }
                 self.restart(x);
@@ -300,6 +326,14 @@ impl JointStop {
             }
         } else if over {
             self.absorbing = false;
+        } else if self.pressed && !is_weight(p, x) && p.abs() > PUSH_ON_SHARE * x.limit {
+            // The weight learned was a person pressing the limb, and they let go: the support
+            // now lifts it. What the arm needs is what the observer reads now, learned at once
+            // rather than forgotten over the load's memory while the limb is thrown up.
+            self.load.learn(x.g, -x.tau_ext, 1.0);
+            self.pressed = false;
+            self.absorbing = false;
+            self.restart(x);
         } else if p.abs() > PUSH_ON_SHARE * x.limit
             && p.abs() < PUSH_MAX_SHARE * x.limit
             && !self.absorbing
@@ -511,28 +545,58 @@ mod tests {
         assert!(s.r < q && !out.arrived);
     }
 
-    #[test]
-    fn a_push_longer_than_a_push_is_a_load() {
-        let mut s = JointStop::begin(&joint(1.0, 0.0, 0.0), settled());
-        let mut t = 0.0;
-        let (mut began, mut ended) = (None, None);
-        while t < 3.0 {
-            let out = s.step(t, 0.004, &joint(1.0, 0.0, -3.0), &K, true);
+    /// Hold the joint still under `tau_ext` for `secs` s from `t`: when its yields began and
+    /// ended.
+    fn press(s: &mut JointStop, t: &mut f64, secs: f64, tau_ext: f64) -> (Vec<f64>, Vec<f64>) {
+        let (mut began, mut ended) = (Vec::new(), Vec::new());
+        let end = *t + secs;
+        while *t < end {
+            let out = s.step(*t, 0.004, &joint(1.0, 0.0, tau_ext), &K, true);
             match out.yield_change {
-                Some(true) => began = began.or(Some(t)),
-                Some(false) => ended = ended.or(Some(t)),
+                Some(true) => began.push(*t),
+                Some(false) => ended.push(*t),
                 None => {}
             }
-            t += 0.004;
+            *t += 0.004;
         }
-        let (began, ended) = (began.expect("yields"), ended.expect("the yield ends"));
+        (began, ended)
+    }
+
+    #[test]
+    fn a_long_lift_is_never_learned_and_a_long_press_is_unlearned_at_the_let_go() {
+        // Lifted 3 N·m for 3 s (with gravity's g > 0 here, τ_ext > 0 lifts): yielded to in
+        // turns of YIELD_MAX_S, never learned — learned, the support would be 3 N·m short at
+        // the let-go and the limb would fall.
+        let mut s = JointStop::begin(&joint(1.0, 0.0, 0.0), settled());
+        let before = s.support;
+        let mut t = 0.0;
+        let (began, ended) = press(&mut s, &mut t, 3.0, 3.0);
+        assert!(began.len() >= 2 && !ended.is_empty(), "{began:?} {ended:?}");
         assert!(
-            (ended - began - YIELD_MAX_S).abs() < 0.01,
-            "{began} {ended}"
+            (ended[0] - began[0] - YIELD_MAX_S).abs() < 0.01,
+            "{began:?} {ended:?}"
         );
-        // Learned: the support now carries the 3 N·m, and it does not yield to it again.
+        assert!(
+            began[1] - ended[0] < 0.05,
+            "yields again at once: {began:?} {ended:?}"
+        );
+        assert!(
+            (s.support - before).abs() < 0.3,
+            "{} from {before}",
+            s.support
+        );
+        // Pressed down as long: the arm's weight as far as the stop can tell — learned…
+        let mut s = JointStop::begin(&joint(1.0, 0.0, 0.0), settled());
+        let mut t = 0.0;
+        let (began, ended) = press(&mut s, &mut t, 3.0, -3.0);
+        assert_eq!((began.len(), ended.len()), (1, 1), "{began:?} {ended:?}");
         assert!((s.support - 3.0).abs() < 0.2, "{}", s.support);
         assert!(!s.yielding());
+        // …and when the person lets go (the observer reads nothing external: the model explains
+        // the limb), the support would lift it by the 3 N·m it learned: unlearned at once, not
+        // thrown up over the load's memory.
+        press(&mut s, &mut t, 0.2, 0.0);
+        assert!(s.support.abs() < 0.3, "{}", s.support);
     }
 
     #[test]
