@@ -130,3 +130,80 @@ def test_bench_and_table_axes_are_checked():
     bad = BENCH.replace('{ label = "passive", "person.kind" = "passive" },', "0.5,")
     with pytest.raises(StudyError, match="all tables or none"):
         parse(bad)
+
+
+# --- the person on the simulated motors -------------------------------------------------------
+
+MOTORS = {
+    "controller.law": "pd-gravity",
+    "controller.rate_hz": 250.0,
+    "controller.kd": [4, 4, 4, 2],
+}
+
+
+def on_the_motors(duration: float = 7.6, **person):
+    """The bench's base scenario through the runtime's tick on the simulated motors (lock-step,
+    the rig paper-x8 at 250 Hz), one trial: the log's columns and the prepared runtime."""
+    from aanexo.runtime.lockstep import lockstep
+    from aanexo.runtime.prepare import prepare
+    from aanexo.runtime.rig import Rig
+
+    # One trial, the session as long: at the stop the target is at rest, and stays there.
+    sets = {**MOTORS, "trajectory.repeats": 1, "scenario.duration": duration}
+    sets.update({f"person.{k}": v for k, v in person.items()})
+    p = prepare(
+        Scenario.load("aan-bench").with_overrides(sets), Rig.load("paper-x8"), duration=duration
+    )
+    return lockstep(p), p
+
+
+def test_on_the_simulated_motors_the_person_does_their_part_and_their_muscles_give_the_semg():
+    from aanexo.runtime.exits import STATES
+
+    (weak, pw), (strong, ps) = on_the_motors(capability=0.25), on_the_motors(capability=1.0)
+    for log, p in ((weak, pw), (strong, ps)):
+        assert p.runtime.cause[2] == 1 and log["state"][-1] == STATES["off"]
+    run = [log["state"] <= STATES["run"] for log in (weak, strong)]
+    # The observer reads what the controller's model does not explain: the person's torque and
+    # their arm's weight. A strong person carries their arm (nearly nothing left); a weak one
+    # leaves most of it to the robot.
+    ext = [
+        np.sqrt(np.mean(log["tau_ext4"][r] ** 2))
+        for log, r in zip((weak, strong), run, strict=True)
+    ]
+    assert ext[1] < 0.4 and ext[0] > ext[1] + 0.5, ext
+    # The robot does more for the weak one.
+    tau = [
+        np.sqrt(np.mean(log["tau4"][r] ** 2)) for log, r in zip((weak, strong), run, strict=True)
+    ]
+    assert tau[0] > tau[1] + 0.3, tau
+    # The laws see the person's muscles: the weak person works nearer their maximum.
+    alpha = [
+        np.nanmean(log["alpha_j4"][r & (log["t"] > 5.0)])
+        for log, r in zip((weak, strong), run, strict=True)
+    ]
+    assert alpha[0] > alpha[1] + 0.05, alpha
+
+
+def test_a_session_with_a_simulated_person_runs_in_real_time_and_needs_simulated_motors(
+    tmp_path, capsys
+):
+    from aanexo.cli import main
+    from aanexo.runtime.log import read_log
+
+    path = tmp_path / "person.mcap"
+    args = ["run", "aan-bench", "--rig", "paper-x8", "--yes", "--no-rt", "--duration", "2"]
+    args += [f"--set={k}={v}" for k, v in MOTORS.items()] + ["--set", "person.capability=0.5"]
+    args += ["--rig-set", "safety.watchdog_ms=100", "--rig-set", "safety.comm_loss_ms=200"]
+    assert main(args + ["--motors", "sim", "--log", str(path)]) == 0, capsys.readouterr().err
+    log = read_log(path)
+    assert log["complete"]
+    rows = log["topics"]["/tick"]
+    assert max(abs(r["tau_ext4"]) for r in rows) > 0.5  # the person's torque, observed
+    capsys.readouterr()
+    assert main(args + ["--motors", "can"]) == 2
+    err = capsys.readouterr().err
+    errors = [line for line in err.splitlines() if line.startswith("aanexo: error:")]
+    assert len(errors) == 1 and errors[0].endswith(
+        "[person]: a simulated person needs --motors sim"
+    )
