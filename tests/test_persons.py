@@ -207,3 +207,38 @@ def test_a_session_with_a_simulated_person_runs_in_real_time_and_needs_simulated
     assert len(errors) == 1 and errors[0].endswith(
         "[person]: a simulated person needs --motors sim"
     )
+
+
+def per_trial(law: str, kind: str, trials: int = 6) -> tuple[list[float], list[float]]:
+    """The elbow's error RMS and the law's learnt torque RMS, per trial of the bench's movement
+    (7.6 s), with a person of ``kind`` (tracking: capability 1)."""
+    sets = {
+        "controller.law": law,
+        "person.kind": kind,
+        "person.capability": 1.0,
+        "trajectory.repeats": trials,
+        "scenario.duration": 7.6 * trials,
+    }
+    r = sim.simulate(Scenario.load("aan-bench").with_overrides(sets))
+    err, learnt = [], []
+    for k in range(trials):
+        m = (r.t >= 7.6 * k) & (r.t < 7.6 * (k + 1))
+        err.append(float(np.sqrt(np.mean((r.q[m, ELBOW] - r.q_d[m, ELBOW]) ** 2))))
+        if "learnt" in r.signals:
+            learnt.append(float(np.sqrt(np.mean(r.signals["learnt"][m] ** 2))))
+    return err, learnt
+
+
+@pytest.mark.parametrize("law", ["emken-2007", "wolbrecht-2008"])
+def test_the_learning_laws_learn_the_passive_person_and_leave_the_capable_one_alone(law):
+    # A passive person: the error falls over the repeats (the law learns the arm's weight).
+    err, learnt = per_trial(law, "passive")
+    assert err[-1] < 0.6 * err[0], err
+    # A capable person who tracks: the law learns little of what it learns for a passive one.
+    _, learnt_capable = per_trial(law, "tracking")
+    assert max(learnt_capable) < 0.15 * learnt[-1], (learnt_capable, learnt)
+
+
+def test_without_adaptation_the_passive_person_s_error_does_not_fall():
+    err, _ = per_trial("pd-gravity", "passive")
+    assert abs(err[-1] - err[0]) < 0.05 * err[0], err
