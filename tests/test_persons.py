@@ -3,6 +3,8 @@ the work, their muscles give the sEMG the laws see, and the bench ranks the laws
 
 from __future__ import annotations
 
+from pathlib import Path
+
 import numpy as np
 import pytest
 
@@ -242,3 +244,22 @@ def test_the_learning_laws_learn_the_passive_person_and_leave_the_capable_one_al
 def test_without_adaptation_the_passive_person_s_error_does_not_fall():
     err, _ = per_trial("pd-gravity", "passive")
     assert abs(err[-1] - err[0]) < 0.05 * err[0], err
+
+
+def test_a_law_written_in_python_joins_the_bench_with_one_value(tmp_path):
+    import json
+    import shutil
+
+    shutil.copy(Path(__file__).resolve().parents[1] / "examples/impedance_law.py", tmp_path)
+    text = BENCH.replace(
+        'values = ["pd-gravity", "banala-2009"]',
+        'values = ["pd-gravity", "python:impedance_law.py:Impedance"]',
+    )
+    s = parse(text, str(tmp_path / "bench.toml"), tmp_path)
+    run_study(s, tmp_path / "out", workers=1)
+    report(tmp_path / "out")
+    bench = json.loads((tmp_path / "out" / "summary.json").read_text())["bench"]
+    laws = bench["tasks"]["all"]["laws"]
+    ours = laws["python:impedance_law.py:Impedance"]
+    assert ours["persons"]["weak"]["runs"] == 1 and np.isfinite(ours["slope"])
+    assert "python:impedance_law.py:Impedance" in (tmp_path / "out" / "report.md").read_text()
