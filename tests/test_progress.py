@@ -432,3 +432,33 @@ def test_started_reads_what_aanexo_run_writes():
     assert metrics.parse_started("2025-01-06T09:00:00+0000", "x") == want
     assert metrics.parse_started("2025-01-06T10:00:00+01:00", "x") == want
     assert metrics.parse_started("2025-01-06", "x").date() == want.date()
+
+
+# --- a virtual patient ([person]) ------------------------------------------------------------
+
+
+@pytest.fixture(scope="module")
+def patients(tmp_path_factory):
+    d = tmp_path_factory.mktemp("patients")
+    level = "person.capability"
+    virtual.subject(d / "P01", "P01", virtual.IMPROVING_CAPABILITIES, seed=0, level=level)
+    virtual.subject(d / "P02", "P02", [0.3] * 6, seed=100, level=level)
+    return {k: report([d / k], tmp_path_factory.mktemp(f"report_{k}")) for k in ("P01", "P02")}
+
+
+def test_a_virtual_patient_who_grows_stronger_needs_less_help_and_one_who_does_not_the_same(
+    patients,
+):
+    # P01's capability rises 0.15 → 0.65 (of 6 N·m at the elbow, their forearm on the robot):
+    # the robot's share of the work falls and the person's own torque (the observer's, on a
+    # model that knows their arm) rises, beyond the session-to-session noise.
+    share, person = patients["P01"].trends[SHARE], patients["P01"].trends[PERSON]
+    assert share.trend_beyond_noise and share.slope_ci[1] < 0
+    assert share.change_since_first < -15.0
+    assert person.trend_beyond_noise and person.slope_ci[0] > 0
+    assert person.latest > 1.5 * person.first
+    # P02 stays at 0.3: neither changes beyond the noise.
+    for key in (SHARE, PERSON):
+        t = patients["P02"].trends[key]
+        assert not t.first_beyond_noise and not t.previous_beyond_noise, key
+        assert abs(t.change_since_first) < (1.0 if key == SHARE else 0.05), key

@@ -36,7 +36,7 @@ PAPER_SCENARIOS = ("paper-smc", "paper-aan-s1", "paper-aan-s2", "paper-aan-s3", 
 #: The paper's future work: the shoulder and the elbow adapted, four muscles (docs/guide.md).
 MULTI_JOINT_SCENARIOS = tuple(f"shoulder-elbow-s{k}" for k in range(1, 5))
 #: A person's own torque that sessions can raise (``aanexo subject simulate``, docs/progress.md).
-VIRTUAL_SCENARIOS = ("virtual-subject",)
+VIRTUAL_SCENARIOS = ("virtual-subject", "virtual-person")
 #: The base of the aan-bench study: a law and a simulated person (docs/persons.md).
 BENCH_SCENARIOS = ("aan-bench",)
 BUNDLED_SCENARIOS = PAPER_SCENARIOS + MULTI_JOINT_SCENARIOS + VIRTUAL_SCENARIOS + BENCH_SCENARIOS

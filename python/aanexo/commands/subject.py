@@ -24,7 +24,9 @@ scenario (the paper's elbow exercise with the person's own elbow torque, human.g
 effort) through the runtime on the rig's simulated motors in lock-step, one session a gain,
 --every days apart, each recorded as `aanexo run --subject` records it (a second or two each).
 A person who gets stronger: rising gains (the default); one who does not: one gain repeated
-(each session's sEMG is drawn with its own seed)."""
+(each session's sEMG is drawn with its own seed). With --capabilities, a virtual patient
+instead (the virtual-person scenario: a simulated person who tracks the exercise, their
+forearm on the robot, docs/persons.md), one session a capability."""
 
 
 def report(args: argparse.Namespace) -> int:
@@ -61,16 +63,20 @@ def _said(key: str, line: str) -> bool:
 def simulate(args: argparse.Namespace) -> int:
     from aanexo.progress import virtual
 
+    if args.capabilities is not None:
+        option, text, level = "--capabilities", args.capabilities, "person.capability"
+    else:
+        option, text, level = "--gains", args.gains, "human.gain"
     try:
-        gains = [float(x) for x in args.gains.split(",") if x.strip()]
+        gains = [float(x) for x in text.split(",") if x.strip()]
     except ValueError:
-        raise UsageError(
-            f"--gains: expected numbers separated by commas, got {args.gains!r}"
-        ) from None
+        raise UsageError(f"{option}: expected numbers separated by commas, got {text!r}") from None
     if not gains:
-        raise UsageError("--gains: expected at least one gain")
-    if any(g < 0 for g in gains):
-        raise UsageError(f"--gains: a gain is N·m at full effort, >= 0, got {args.gains!r}")
+        raise UsageError(f"{option}: expected at least one value")
+    if level == "human.gain" and any(g < 0 for g in gains):
+        raise UsageError(f"--gains: a gain is N·m at full effort, >= 0, got {text!r}")
+    if level == "person.capability" and any(not 0 <= g <= 1 for g in gains):
+        raise UsageError(f"--capabilities: each in 0..1 (0 paralysed, 1 healthy), got {text!r}")
     try:
         start = datetime.fromisoformat(args.start)
     except ValueError:
@@ -91,6 +97,7 @@ def simulate(args: argparse.Namespace) -> int:
         every_days=args.every,
         progress=say,
         overrides=overrides(args.set),
+        level=level,
     )
     print(f"wrote {len(paths)} session logs of subject {args.id} in {args.out}/")
     return 0
@@ -130,6 +137,12 @@ def register(sub) -> None:
         default="0.2,0.45,0.7,0.95,1.2,1.45",
         metavar="G1,G2,...",
         help="human.gain of each session, N·m at full effort (default: 0.2,0.45,...,1.45)",
+    )
+    v.add_argument(
+        "--capabilities",
+        metavar="C1,C2,...",
+        help="instead: a simulated person (the virtual-person scenario, docs/persons.md) of "
+        "each capability 0..1, e.g. 0.15,0.25,...,0.65",
     )
     v.add_argument("--seed", type=int, default=0, help="session k's sEMG seed is SEED + k")
     v.add_argument("--start", default="2025-01-06T09:00", help="the first session's date")

@@ -32,6 +32,12 @@ from aanexo.scenario import Scenario, to_toml
 SCENARIO = "virtual-subject"
 #: A person who gets stronger: ``human.gain`` (N·m at 100 % effort) session by session.
 IMPROVING_GAINS = (0.2, 0.45, 0.7, 0.95, 1.2, 1.45)
+#: What a session's level sets, and the bundled scenario it is set in: the person's own torque
+#: ``human.gain`` × effort (``virtual-subject``), or a simulated person's ``person.capability``
+#: (``virtual-person``: a virtual patient who tracks the exercise, docs/persons.md).
+LEVELS = {"human.gain": "virtual-subject", "person.capability": "virtual-person"}
+#: A virtual patient who gets stronger: ``person.capability`` session by session.
+IMPROVING_CAPABILITIES = (0.15, 0.25, 0.35, 0.45, 0.55, 0.65)
 #: ``started`` as ``aanexo run`` writes it.
 TIME_FORMAT = "%Y-%m-%dT%H:%M:%S%z"
 
@@ -42,29 +48,42 @@ def session(
     started: datetime,
     gain: float,
     seed: int = 0,
-    scenario: str | Scenario = SCENARIO,
+    scenario: str | Scenario | None = None,
     rig: str = "paper-x8",
     overrides: dict | None = None,
     faults: Sequence[str] = (),
+    level: str = "human.gain",
 ) -> Path:
     """One session of the virtual subject ``subject_id`` on ``started``, the person's torque
-    ``gain`` × effort on the elbow, the synthetic sEMG drawn with ``seed``, written to ``path``
-    (which must not exist). ``overrides``: more scenario keys by dotted path; ``faults``: motor
-    faults injected as ``aanexo run --fault`` takes them (``silent:4@20``: a session that stops
-    before its end)."""
+    ``gain`` × effort on the elbow (or, with ``level = "person.capability"``, a simulated
+    person of capability ``gain``), the synthetic sEMG (and the person's motor noise) drawn
+    with ``seed``, written to ``path`` (which must not exist). ``overrides``: more scenario keys
+    by dotted path; ``faults``: motor faults injected as ``aanexo run --fault`` takes them
+    (``silent:4@20``: a session that stops before its end)."""
     from aanexo.runtime.faults import Fault
     from aanexo.runtime.lockstep import lockstep
     from aanexo.runtime.prepare import prepare
     from aanexo.runtime.rig import Rig
     from aanexo.runtime.subject import Subject
 
+    if level not in LEVELS:
+        raise SessionError(f"level: expected one of {', '.join(LEVELS)}, got {level!r}")
+    scenario = LEVELS[level] if scenario is None else scenario
     base = scenario if isinstance(scenario, Scenario) else Scenario.load(scenario)
-    sc = base.with_overrides(
-        {"human.gain": float(gain), "emg.seed": int(seed), **(overrides or {})}
-    )
+    seeds = {"emg.seed": int(seed)}
+    if level == "person.capability":
+        seeds["person.seed"] = int(seed)
+    extra = {}
+    if level == "person.capability":
+        # The controller knows the person's arm, as after identifying the arm with the person
+        # in it (docs/identification.md): the observer's torque is then the person's own, not
+        # their arm's weight. The plant is the robot (with the scenario's uncertainty) carrying
+        # the arm.
+        extra = {"model.controller": _with_arm_model(base, path), "model.plant": "paper"}
+    sc = base.with_overrides({level: float(gain), **seeds, **extra, **(overrides or {})})
     r = Rig.load(rig)
     subject = Subject.from_text(
-        f'[subject]\nid = "{subject_id}"\ndescription = "virtual: human.gain = {gain:g}, '
+        f'[subject]\nid = "{subject_id}"\ndescription = "virtual: {level} = {gain:g}, '
         f'emg.seed = {seed}"\n',
         source=f"{subject_id}.toml",
     )
@@ -94,7 +113,7 @@ def session(
         "started": started.strftime(TIME_FORMAT),
         "rest_pose_deg": " ".join(f"{np.rad2deg(x):.2f}" for x in prep.runtime.rest_pose),
         "torque_limits_nm": " ".join(f"{x:g}" for x in prep.runtime.torque_limits),
-        "virtual": f"lock-step; human.gain = {gain:g}; emg.seed = {seed}",
+        "virtual": f"lock-step; {level} = {gain:g}; emg.seed = {seed}",
         **subject.meta(),
     }
     attachments = {
@@ -137,6 +156,21 @@ def session(
     return Path(path)
 
 
+def _with_arm_model(sc: Scenario, path: str | Path) -> str:
+    """The paper's model with the scenario's ``[person] limbs`` on it (what identifying the arm
+    with the person in it gives), written beside the session log ``path`` (``.NAME-model.toml``,
+    read when the session is prepared and attached to its log)."""
+    from aanexo.model import load_model
+
+    m = load_model("paper")
+    for limb in sc.raw.get("person", {}).get("limbs", []):
+        com = [float(c) for c in limb.get("com", [0.0, 0.0, 0.0])]
+        m = m.with_point_mass(int(limb["link"]) - 1, float(limb["mass"]), com)
+    out = Path(path).with_name(f".{Path(path).stem}-model.toml")
+    out.write_text(m.to_toml_string(), encoding="utf-8")
+    return str(out)
+
+
 def subject(
     out: str | Path,
     subject_id: str = "V01",
@@ -147,9 +181,9 @@ def subject(
     progress=None,
     **kwargs,
 ) -> list[Path]:
-    """One session a gain, ``every_days`` apart from ``start`` (default 2025-01-06 09:00 UTC),
-    session ``k``'s sEMG drawn with ``seed + k``: ``OUT/SUBJECT-sK.mcap``. ``progress(line)``
-    hears of each session written."""
+    """One session a gain (a level of ``kwargs["level"]``, :func:`session`), ``every_days``
+    apart from ``start`` (default 2025-01-06 09:00 UTC), session ``k``'s sEMG drawn with
+    ``seed + k``: ``OUT/SUBJECT-sK.mcap``. ``progress(line)`` hears of each session written."""
 
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
@@ -160,6 +194,7 @@ def subject(
         when = t0 + timedelta(days=every_days * k)
         session(p, subject_id, when, g, seed + k, **kwargs)
         if progress is not None:
-            progress(f"wrote {p} ({when:%Y-%m-%d}, human.gain = {g:g}, emg.seed = {seed + k})")
+            level = kwargs.get("level", "human.gain")
+            progress(f"wrote {p} ({when:%Y-%m-%d}, {level} = {g:g}, emg.seed = {seed + k})")
         paths.append(p)
     return paths
