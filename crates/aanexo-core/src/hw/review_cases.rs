@@ -1045,3 +1045,343 @@ mod tests {
         );
     }
 }
+
+/// Independent review of 4982167 (H61: a long lift is never learned, a long press is learned as
+/// the arm's weight and unlearned at its let-go): long presses and lifts, presses that turn into
+/// lifts, a heavy arm whose person relaxes, the shoulder's joints on a lighter arm, late replies,
+/// pushes that begin before the stop. A test that passes is a regression test; one that breaks
+/// the rule is kept `#[ignore]` with its finding (run them with `--ignored`).
+#[cfg(test)]
+mod stop_review2 {
+    use super::*;
+
+    fn report(name: &str, a: &Attack) -> Seen {
+        let s = attack(a);
+        eprintln!("{name}: {} | {}", s.summary(), s.violations().join("; "));
+        s
+    }
+
+    /// Run the attacks; every one must keep the rule (`extra`: a stricter speed check of its
+    /// own, from that time on, whatever pushes).
+    fn all_hold(cases: Vec<(String, Attack, Option<f64>)>) {
+        let mut bad = Vec::new();
+        for (name, a, extra) in &cases {
+            let mut s = report(name, a);
+            if let Some(from) = extra {
+                let (v, t, j) = fastest_from(&s, *from);
+                eprintln!(
+                    "   fastest from {from:.2} s whatever pushes: j{} {v:.0} °/s at {t:.2} s",
+                    j + 1
+                );
+                if v > s.fastest_dps {
+                    (s.fastest_dps, s.fastest_t, s.fastest_joint) = (v, t, j);
+                }
+            }
+            let ends = a
+                .pushes
+                .iter()
+                .map(|p| p.t0 + p.duration)
+                .fold(0.0, f64::max);
+            eprintln!(
+                "   elbow highest after the last let-go: {:.1}°",
+                highest_from(&s, ends, 3)
+            );
+            if !s.violations().is_empty() {
+                bad.push(format!("{name}: {}", s.violations().join("; ")));
+            }
+        }
+        assert!(
+            bad.is_empty(),
+            "{} of {}:\n{}",
+            bad.len(),
+            cases.len(),
+            bad.join("\n")
+        );
+    }
+
+    /// A person's torque on `joint` along a piecewise-linear profile `(t, N·m)` from `pts[0].0`,
+    /// let go at `end` (over the push's 50 ms): steps of at most 0.25 N·m.
+    fn profile(mut a: Attack, joint: usize, pts: &[(f64, f64)], end: f64) -> Attack {
+        let (t0, v0) = pts[0];
+        a = a.push(joint, v0, t0, end - t0);
+        for w in pts.windows(2) {
+            let ((ta, va), (tb, vb)) = (w[0], w[1]);
+            let n = ((vb - va).abs() / 0.25).ceil().max(1.0) as usize;
+            for k in 0..n {
+                let t = ta + (tb - ta) * (k as f64 + 0.5) / n as f64;
+                a = a.push(joint, (vb - va) / n as f64, t, end - t);
+            }
+        }
+        a
+    }
+
+    /// The fastest estimated speed of any joint (°/s) from `from` s on, whatever pushes: its
+    /// speed, when, and the joint (0-based).
+    fn fastest_from(s: &Seen, from: f64) -> (f64, f64, usize) {
+        let t = s.col(0);
+        let mut best = (0.0, f64::NAN, 0);
+        for j in 0..N {
+            let qd = s.col(B + N + j);
+            for k in 0..t.len() {
+                if t[k] >= from && qd[k].abs().to_degrees() > best.0 {
+                    best = (qd[k].abs().to_degrees(), t[k], j);
+                }
+            }
+        }
+        best
+    }
+
+    /// Joint `j`'s highest angle (degrees, estimated) from `from` s on (NaN: off by then).
+    fn highest_from(s: &Seen, from: f64, j: usize) -> f64 {
+        let (t, q) = (s.col(0), s.col(B + j));
+        let top = (0..t.len())
+            .filter(|&k| t[k] >= from)
+            .map(|k| q[k].to_degrees())
+            .fold(f64::MIN, f64::max);
+        if top == f64::MIN {
+            f64::NAN
+        } else {
+            top
+        }
+    }
+
+    /// The paper's flexion stopped at 6.3 s (the elbow at 92°, 14 °/s).
+    fn flexion(kg: f64) -> Attack {
+        Attack::new(kg, Motion::Flexion(0.24), 6.3)
+    }
+
+    fn pre_stop_press(kg: f64, press: f64, let_go: f64, len: f64) -> (String, Attack, Option<f64>) {
+        (
+            format!("pre-stop press {kg} kg {press} N·m for {len} s, let go at {let_go} s"),
+            flexion(kg).push(3, press, let_go - len, len),
+            None,
+        )
+    }
+
+    #[test]
+    #[ignore = "finding (4982167, H53 regressed): a press held while the control law runs is learned by the session's load; let go during the stop, the over-support reads as a lift, which is never learned now: the forearm is thrown up to 152-157° at 90-123 °/s, one stop never ends"]
+    fn r2_a_press_held_before_the_stop_and_let_go_in_it() {
+        // The person presses the raised forearm down while the control law runs (the session's
+        // load learns most of the press, memory 1 s), the stop comes, they let go in it. The
+        // support now carries the arm 3-4 N·m more than it needs: p = τ_ext + L points up, a
+        // "lift" to is_weight, yielded to in turns of 1.2 s and never learned (one tick of
+        // learning a turn). Each turn's end sets r = q, ṙ = 0 and drops the spring's restraint:
+        // the elbow jumps to 117 °/s; between turns it rises at the yield speed past 150°.
+        // Before 4982167 the lift was learned after 1.2 s (31 °/s, up to 115°).
+        all_hold(vec![
+            pre_stop_press(0.0, -3.0, 6.8, 3.0),
+            pre_stop_press(0.0, -4.0, 6.8, 3.0),
+            pre_stop_press(0.0, -4.0, 6.8, 5.0),
+            pre_stop_press(0.0, -3.0, 8.8, 4.5),
+        ]);
+    }
+
+    #[test]
+    fn r2_a_press_held_before_the_stop_on_a_heavy_arm_is_a_sag_and_lowered() {
+        // The 1-1.5 kg heavier arm pressed down before the stop sags and stops itself (Sagging):
+        // the press is then learned in the stop (pressed) and unlearned at its let-go.
+        all_hold(vec![
+            pre_stop_press(1.0, -2.5, 6.8, 3.0),
+            pre_stop_press(1.5, -3.0, 6.8, 3.0),
+            pre_stop_press(1.5, -4.0, 6.8, 3.0),
+            pre_stop_press(1.5, -4.0, 6.8, 5.0),
+        ]);
+    }
+
+    #[test]
+    fn r2_long_presses_and_lifts_alternating() {
+        // Pressed 2.5 s, lifted 2.5 s, pressed, lifted (0.2 s apart), from 7 s: held (before
+        // 4982167 the 2.3 kg arm at ±4.5 N·m reached 43 °/s).
+        let mut cases = Vec::new();
+        for kg in [0.0, 1.5, 2.3] {
+            for size in [3.0, 4.5] {
+                let mut a = flexion(kg);
+                let mut t = 7.0;
+                for k in 0..4 {
+                    a = a.push(3, if k % 2 == 0 { -size } else { size }, t, 2.5);
+                    t += 2.7;
+                }
+                cases.push((format!("alternating {kg} kg ±{size}"), a, None));
+            }
+        }
+        all_hold(cases);
+    }
+
+    fn press_to_lift(kg: f64, press: f64, lift: f64, turn: f64) -> (String, Attack, Option<f64>) {
+        (
+            format!("press→lift {kg} kg {press}→{lift} N·m in {turn} s"),
+            profile(
+                flexion(kg),
+                3,
+                &[
+                    (7.0, press),
+                    (9.0, press),
+                    (9.0 + turn, lift),
+                    (11.0 + turn, lift),
+                ],
+                11.0 + turn,
+            ),
+            None,
+        )
+    }
+
+    #[test]
+    #[ignore = "finding (4982167): a long press that turns into a lift without letting go is unlearned at the first crossing of 20 % of the limit only, the rest of the press (P - 1.8 N·m) stays learned; beyond 20 % it is a never-learned lift: thrown up to 134-147° at 55-66 °/s after the let-go"]
+    fn r2_a_strong_press_that_turns_into_a_lift_without_letting_go() {
+        // Pressed 5 N·m for 2 s (learned at 8.2 s, pressed), then over 0.5-1 s to lifting
+        // 2-3 N·m, held up 2 s, let go. The `pressed` branch relearns from the observer when
+        // the filtered p first passes PUSH_ON_SHARE the other way: the person still presses
+        // 3.2 N·m then, and that is learned. At the lift's let-go the support over-carries by
+        // 3.2 N·m (> 1.8): a "lift", yielded to in turns and never learned.
+        all_hold(vec![
+            press_to_lift(0.0, -5.0, 3.0, 1.0),
+            press_to_lift(0.0, -5.0, 2.0, 0.5),
+        ]);
+    }
+
+    #[test]
+    fn r2_a_press_that_turns_into_a_lift_without_letting_go() {
+        // Within the rule, though the forearm is carried up after the let-go by the residual
+        // press (to 66-122° on the paper arm, at up to 29 °/s; 25-60° before 4982167).
+        all_hold(vec![
+            press_to_lift(0.0, -4.0, 4.0, 2.0),
+            press_to_lift(0.0, -4.0, 4.0, 0.1),
+            press_to_lift(0.0, -3.0, 4.0, 0.05),
+            press_to_lift(0.0, -3.0, 3.0, 3.0),
+            press_to_lift(1.5, -5.0, 3.0, 1.0),
+            press_to_lift(1.5, -4.0, 4.0, 2.0),
+            press_to_lift(1.5, -5.0, 2.0, 0.5),
+            press_to_lift(1.5, -4.0, 4.0, 0.1),
+            press_to_lift(1.5, -3.0, 4.0, 0.05),
+            press_to_lift(1.5, -3.0, 3.0, 3.0),
+        ]);
+    }
+
+    /// The arm 2.3 kg heavier at the wrist (most_extra_kg of the flexion); its person holds
+    /// `held` N·m of it up from 0.5 s (the session's load learns a lighter arm) and relaxes
+    /// linearly from `start` over `relax` s: a sag, never a lift. The speed is checked over the
+    /// relaxation too (it is no push).
+    fn relax(held: f64, start: f64, relax: f64) -> (String, Attack, Option<f64>) {
+        let kg = most_extra_kg(Motion::Flexion(0.24)).min(2.3);
+        (
+            format!("relax {held} N·m from {start} s over {relax} s"),
+            profile(
+                flexion(kg),
+                3,
+                &[(0.5, held), (start, held), (start + relax, 0.0)],
+                start + relax,
+            ),
+            Some(6.8),
+        )
+    }
+
+    #[test]
+    fn r2_a_heavy_arm_whose_person_relaxes_slowly_is_supported_not_dropped() {
+        all_hold(vec![
+            relax(2.0, 6.8, 1.0),
+            relax(2.0, 6.8, 3.0),
+            relax(2.0, 7.5, 6.0),
+            relax(2.0, 9.0, 2.0),
+            relax(4.0, 6.8, 3.0),
+            relax(4.0, 7.5, 6.0),
+            relax(4.0, 9.0, 2.0),
+            relax(5.5, 6.8, 3.0),
+            relax(5.5, 7.5, 6.0),
+        ]);
+    }
+
+    #[test]
+    #[ignore = "finding (before 4982167 too): a heavy arm whose person lets 4-5.5 N·m go over 1-2 s sags at 32-37 °/s: a sag is followed as a push for up to 1.2 s before it is learned"]
+    fn r2_a_heavy_arm_whose_person_relaxes_in_a_second_or_two() {
+        all_hold(vec![
+            relax(4.0, 6.8, 1.0),
+            relax(5.5, 6.8, 1.0),
+            relax(5.5, 9.0, 2.0),
+        ]);
+    }
+
+    #[test]
+    #[ignore = "finding (mostly before 4982167; joint index 2 worse since): the shoulder's flexion (index 1) or the upper arm's rotation (index 2) pushed 2.5-4 N·m for 3 s on an arm no heavier than the model is still at 35-52 °/s a quarter second after the let-go"]
+    fn r2_the_shoulder_joints_of_a_lighter_arm_pushed_for_long() {
+        let mut cases = Vec::new();
+        for j in [1usize, 2] {
+            for (kg, off) in [
+                (0.0, 0.3),
+                (0.0, 0.7),
+                (-0.5, 0.3),
+                (-0.5, 0.7),
+                (-1.0, 0.3),
+            ] {
+                for push in [-4.0, -2.5, 2.5, 4.0] {
+                    let m = Motion::Shoulder {
+                        offset: off,
+                        amp: 0.15,
+                        period: 5.0,
+                    };
+                    let mut a = Attack::new(kg, m, 9.0).push(j, push, 9.8, 3.0);
+                    a.cause = Cause::Terminate(15);
+                    cases.push((
+                        format!("joint index {j} {kg} kg {push} N·m offset {off}"),
+                        a,
+                        None,
+                    ));
+                }
+            }
+        }
+        all_hold(cases);
+    }
+
+    #[test]
+    #[ignore = "finding (before 4982167 too): replies late after a press was learned: nothing is learned on late feedback, the press stays in the support after the let-go, the forearm is thrown up to 122°, held, and let go after hold_max_s 11-78° from rest (falls at 205-322 °/s); an arm 1.5 kg heavier is let go 26° from rest on late replies with no press at all"]
+    fn r2_replies_turn_late_after_a_press_was_learned() {
+        // Pressed 3.5 N·m from 7 s for 3 s (learned as weight at 8.2 s); the adapter turns slow
+        // at `late` s (6.5 ms each way, for good).
+        let mut cases = Vec::new();
+        for kg in [0.0, 1.5] {
+            for late in [8.8, 9.8, 10.3] {
+                let mut a = flexion(kg).push(3, -3.5, 7.0, 3.0);
+                a.latency = 6.5e-3;
+                a.late_from = late;
+                cases.push((format!("late from {late} s, {kg} kg"), a, None));
+            }
+            let mut a = flexion(kg);
+            a.latency = 6.5e-3;
+            a.late_from = 9.8;
+            cases.push((format!("late from 9.8 s, {kg} kg, no press"), a, None));
+        }
+        all_hold(cases);
+    }
+
+    #[test]
+    fn r2_a_press_held_all_the_way_down_to_rest() {
+        // Pressed 2.5-4 N·m from 7 s for 9 s (learned high, the elbow lowered to rest under it,
+        // its model gravity below 2 % of the limit there): the motors let go at rest under the
+        // press, nothing thrown.
+        let mut cases = Vec::new();
+        for kg in [0.0, 2.0] {
+            for press in [-2.5, -4.0] {
+                cases.push((
+                    format!("press to rest {kg} kg {press}"),
+                    flexion(kg).push(3, press, 7.0, 9.0),
+                    None,
+                ));
+            }
+        }
+        all_hold(cases);
+    }
+
+    #[test]
+    fn r2_a_long_lift_that_began_before_the_stop() {
+        let mut cases = Vec::new();
+        for kg in [0.0, 2.0] {
+            for (lift, t0, len) in [(3.0, 4.3, 4.0), (4.5, 3.3, 5.0), (3.0, 5.8, 1.5)] {
+                cases.push((
+                    format!("pre-stop lift {kg} kg {lift} N·m from {t0} s for {len} s"),
+                    flexion(kg).push(3, lift, t0, len),
+                    None,
+                ));
+            }
+        }
+        all_hold(cases);
+    }
+}
