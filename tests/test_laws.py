@@ -309,12 +309,16 @@ def test_the_rate_check_follows_the_law():
         paper(**{"controller.kd": [float(x) for x in fix.strip("[]").split(",")]}), rig()
     )
     assert again.unstable is None and all(c.ok for c in again.checks)
-    # Stable but ringing is a warning (the default kd on the elbow at 250 Hz), not a refusal.
+    # Stable but ringing is refused too (the default kd on the elbow at 250 Hz): it chatters on
+    # the arm, and in lock-step the elbow met its soft limit within a second.
     default = prepare(paper(), rig())
-    assert default.unstable is None
-    rings = [w for w in default.warnings if "the sampled PD loop has damping ratio" in w]
-    assert len(rings) == 1 and rings[0].startswith("joint 4: ") and "kd = " in rings[0]
-    assert prepare(paper(**{"controller.kd": [4.0, 4.0, 4.0, 2.0]}), rig()).warnings == []
+    refused = default.unstable
+    assert refused is not None and refused.startswith("controller.kd = 4 is refused at 250 Hz: ")
+    assert "joint 4: " in refused and "the sampled PD loop has damping ratio" in refused
+    fix = [float(x) for x in refused.split("--set controller.kd=")[1].strip("[]").split(",")]
+    assert fix[:3] == [4.0, 4.0, 4.0] and fix[3] < 4.0
+    again = prepare(paper(**{"controller.kd": fix}), rig())
+    assert again.unstable is None and again.warnings == []
     # A sliding mode: the boundary layer, as before.
     smc = prepare(Scenario.load("paper-smc"), rig())
     assert smc.analysis == "sliding-mode" and "controller.theta = 0.5" in smc.unstable

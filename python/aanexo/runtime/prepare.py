@@ -58,8 +58,10 @@ class Prepared:
     @property
     def unstable(self) -> str | None:
         """One line naming the setting, the rate and the value that passes, when the rate check
-        refuses the law at this rate (None if not): a sliding mode unstable or under-damped, a
-        PD loop unstable (a PD loop that only rings is a warning)."""
+        refuses the law at this rate (None if not): a sliding mode or a PD loop unstable or
+        under-damped (one that rings chatters on the person's arm: on the paper's elbow at
+        250 Hz the default ``kd = 4`` rings, and in lock-step the elbow met its soft limit
+        within a second)."""
         if self.analysis == "pd":
             return self._pd_refused()
         bad = [c for c in self.checks if not c.ok]
@@ -84,9 +86,9 @@ class Prepared:
         return f"controller.theta = {theta} is refused at {self.rate:g} Hz: {what}; {fix}"
 
     def _pd_refused(self) -> str | None:
-        if all(c.stable for c in self.checks):
+        if all(c.ok for c in self.checks):
             return None
-        bad = [c for c in self.checks if not c.stable]
+        bad = [c for c in self.checks if not c.ok]
         what = "; ".join(c.describe(self.rate, hint=False) for c in bad)
         given = self.scenario.raw["controller"]["kd"]
         kd = f"[{', '.join(f'{x:g}' for x in given)}]" if isinstance(given, list) else f"{given:g}"

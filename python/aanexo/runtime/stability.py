@@ -21,10 +21,10 @@ and is damped 0.26 at θ = 2; see ``docs/runtime.md`` for what that does to the 
 PD with gravity compensation is linear everywhere: ``M_jj ë = −k_p e − k_d ė`` per joint (the
 model exact, the joints decoupled), the same discrete loop with ``c0 = k_p / M_jj`` and
 ``c1 = k_d / M_jj``, at the joint's lightest and heaviest ``M_jj`` along the trajectory. An
-unstable loop is refused; one that rings (damping under 0.2) is a warning. On the paper's elbow at
-250 Hz, ``k_p = 60`` with the default ``k_d = 4`` rings (damping 0.14: in lock-step its torque
-chatters and the elbow reaches its soft limit), ``k_d = 2`` is damped 0.25, ``k_d = 8`` is
-unstable.
+unstable loop is refused, and so is one that rings (damping under 0.2), as a sliding mode's is.
+On the paper's elbow at 250 Hz, ``k_p = 60`` with the default ``k_d = 4`` rings (damping 0.14:
+in lock-step its torque chatters and the elbow reaches its soft limit), ``k_d = 2`` is damped
+0.25, ``k_d = 8`` is unstable.
 """
 
 from __future__ import annotations
