@@ -10,7 +10,7 @@ from aanexo.commands._common import save_run
 from aanexo.study import load, report, run_study
 from aanexo.study.execute import progress_line
 from aanexo.study.report import preload
-from aanexo.study.spec import StudyError
+from aanexo.study.spec import BUNDLED_STUDIES, StudyError
 
 HELP = """Run every run of a study file or bundled study (docs/study.md) and write
 DIR/runs/*.parquet (one row per run: parameters, metrics, pass/fail, wall time),
@@ -61,7 +61,7 @@ def register(sub) -> None:
     p.add_argument(
         "study",
         metavar="STUDY",
-        help="a study file (.toml) or a bundled study: paper-smc-robustness, theta-sweep, cohort",
+        help=f"a study file (.toml) or a bundled study: {', '.join(BUNDLED_STUDIES)}",
     )
     p.add_argument("--out", required=True, metavar="DIR", help="folder for the results")
     p.add_argument("--workers", type=int, metavar="N", help="local processes (default: all cores)")
