@@ -58,7 +58,7 @@ pub use stop_law::STOP_DECEL;
 
 use crate::model::Limits;
 use slew::SlewLimit;
-use stop_law::{Gains, JointIn, JointStop, Load};
+use stop_law::{Gains, JointIn, JointStop, Load, RunLoad};
 
 /// The rest pose is reached within this, degrees.
 pub const REST_TOLERANCE_DEG: f64 = 2.0;
@@ -384,7 +384,7 @@ pub struct Supervisor {
     repeat_stop: bool,
     torque_sent: bool,
     stop: Stop,
-    loads: Vec<Load>,
+    loads: Vec<RunLoad>,
     slew: SlewLimit,
     /// The joints the limit shield bounded at the last command (bit `j`).
     shield_bits: u32,
@@ -439,7 +439,7 @@ impl Supervisor {
             }
         }
         let slew = SlewLimit::new(slew)?;
-        let loads = tau_limit.iter().map(|&l| Load::new(l)).collect();
+        let loads = tau_limit.iter().map(|&l| RunLoad::new(l)).collect();
         let bounds = Bounds {
             watchdog_s: cfg.watchdog_s,
             stall_s: cfg.comm_loss_ms as f64 * 1e-3 - period,
@@ -521,7 +521,7 @@ impl Supervisor {
     pub fn load(&self, j: usize) -> Load {
         match self.mode {
             Mode::Stopping(_) => self.stop.joints[j].load,
-            _ => self.loads[j],
+            _ => self.loads[j].load,
         }
     }
 
@@ -789,11 +789,11 @@ impl Supervisor {
         self.now = o.t;
         match self.mode {
             Mode::Enable | Mode::Run => {
-                let a = dt / (stop_law::RUN_LOAD_TAU_S + dt);
                 for j in 0..out.len() {
                     let lim = self.bounds.tau_limit[j];
                     out[j] = o.tau[j].clamp(-lim, lim);
-                    self.loads[j].learn(o.gravity[j], -o.tau_ext[j].clamp(-lim, lim), a);
+                    let ext = o.tau_ext[j].clamp(-lim, lim);
+                    self.loads[j].learn(o.t, dt, o.gravity[j], ext, lim);
                 }
             }
             Mode::Stopping(phase) => self.stop_torque(o, phase, dt, out),
@@ -825,7 +825,7 @@ impl Supervisor {
             let x = shield::JointNow {
                 q: o.q[j],
                 qd: o.qd[j],
-                hold: g + self.loads[j].at(g),
+                hold: g + self.loads[j].load.at(g),
                 m_jj: o.inertia[j],
                 tau_limit: self.bounds.tau_limit[j],
             };
@@ -889,7 +889,7 @@ impl Supervisor {
         for j in 0..n {
             let x = self.joint_in(o, j);
             if begin {
-                self.stop.joints[j] = JointStop::begin(&x, self.loads[j]);
+                self.stop.joints[j] = JointStop::begin_from(&x, &self.loads[j]);
             } else if restart {
                 self.stop.joints[j].restart(&x);
             }

@@ -206,7 +206,68 @@ const GRAVITY_SIGN_SHARE: f64 = 0.02;
 /// Whether a torque `p` beyond the support could be the arm's weight: it pulls the limb the way
 /// gravity does (against the model's `g`, the torque that holds the limb up).
 fn is_weight(p: f64, x: &JointIn) -> bool {
-    p * x.g < 0.0 && x.g.abs() > GRAVITY_SIGN_SHARE * x.limit
+    weighs(p, x.g, x.limit)
+}
+
+fn weighs(p: f64, g: f64, limit: f64) -> bool {
+    p * g < 0.0 && g.abs() > GRAVITY_SIGN_SHARE * limit
+}
+
+/// The arm's load as the session learns it while the control law runs ([`RUN_LOAD_TAU_S`]):
+/// what the stop starts from. A push (the observer's torque beyond the load by
+/// [`PUSH_ON_SHARE`] of the limit, filtered as in the stop) is not learned: a press the person
+/// makes while the law runs would otherwise be carried by the stop's support and throw the limb
+/// up when they let go during the stop. One the way gravity pulls that outlasts
+/// [`YIELD_MAX_S`] is the arm's weight (its person relaxed): learned, and marked `pressed` so
+/// that it is unlearned at once if it lets go (here, or in the stop); a lift is never learned.
+#[derive(Clone, Copy, Debug)]
+pub struct RunLoad {
+    pub load: Load,
+    push: f64,
+    push_t0: f64,
+    pub pressed: bool,
+}
+
+impl RunLoad {
+    pub fn new(limit: f64) -> RunLoad {
+        RunLoad {
+            load: Load::new(limit),
+            push: 0.0,
+            push_t0: f64::NAN,
+            pressed: false,
+        }
+    }
+
+    /// One tick of `dt` at `t`: the observer's `tau_ext` at gravity `g`, the joint's torque
+    /// `limit`.
+    pub fn learn(&mut self, t: f64, dt: f64, g: f64, tau_ext: f64, limit: f64) {
+        if !(g.is_finite() && tau_ext.is_finite()) {
+            return;
+        }
+        let now = tau_ext + self.load.at(g);
+        self.push += dt / (PUSH_FILTER_S + dt) * (now - self.push);
+        let p = self.push;
+        let settled = self.load.weight() >= 0.5;
+        if !(settled && p.abs() > PUSH_ON_SHARE * limit) {
+            self.push_t0 = f64::NAN;
+            self.load.learn(g, -tau_ext, dt / (RUN_LOAD_TAU_S + dt));
+            return;
+        }
+        if self.pressed && !weighs(p, g, limit) {
+            // The press learned as weight let go: what the arm needs is what the observer reads.
+            self.load.learn(g, -tau_ext, 1.0);
+            self.pressed = false;
+            self.push_t0 = f64::NAN;
+            return;
+        }
+        if self.push_t0.is_nan() {
+            self.push_t0 = t;
+        } else if t - self.push_t0 > YIELD_MAX_S && weighs(p, g, limit) {
+            self.load.learn(g, -tau_ext, 1.0);
+            self.pressed = true;
+            self.push_t0 = f64::NAN;
+        }
+    }
 }
 
 /// One joint of the controlled stop: its reference, the arm's load and whether it yields.
@@ -250,6 +311,13 @@ impl JointStop {
     /// velocity. With less than half a memory's worth of data (a stop in the first second), the
     /// load is what the arm needs now, from the observer — once the observer has run for
     /// [`OBSERVER_SETTLED`] of a memory (its first ticks are its own start, not the arm's).
+    /// Begin from the session's load ([`RunLoad`]): a press it learned as weight stays marked.
+    pub fn begin_from(x: &JointIn, run: &RunLoad) -> JointStop {
+        let mut s = JointStop::begin(x, run.load);
+        s.pressed = run.pressed;
+        s
+    }
+
     pub fn begin(x: &JointIn, mut load: Load) -> JointStop {
         let unsettled = load.weight() < 0.5;
         if (OBSERVER_SETTLED..0.5).contains(&load.weight()) {
@@ -330,8 +398,9 @@ impl JointStop {
             // The weight learned was a person pressing the limb, and they let go: the support
             // now lifts it. What the arm needs is what the observer reads now, learned at once
             // rather than forgotten over the load's memory while the limb is thrown up.
+            // (Still marked: a press that turns into a lift without letting go crosses here
+            // while part of it is still on, and is unlearned again as it goes.)
             self.load.learn(x.g, -x.tau_ext, 1.0);
-            self.pressed = false;
             self.absorbing = false;
             self.restart(x);
         } else if p.abs() > PUSH_ON_SHARE * x.limit
