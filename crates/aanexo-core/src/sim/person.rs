@@ -5,10 +5,12 @@
 //! motors' is:
 //! - `Passive`: no voluntary torque (their arm's weight is the plant's);
 //! - `Tracking`: their own controller toward the same target — their arm's inverse dynamics
-//!   along the target (an internal model: the feed-forward) and a PD on the state they perceived `delay_s` ago (predicted to now
-//!   by its velocity: a forward model), times `1 + noise·ξ` (signal-dependent motor noise, ξ a
-//!   low-passed unit Gaussian), saturated at `capability × max_torque`;
-//! - `Slacking`: Emken's learner — the feed-forward is not their arm's gravity but a torque
+//!   along the target (an internal model: the feed-forward), their muscles' own impedance
+//!   toward it (`stiffness`, `damping`: no delay, the equilibrium-point view of a muscle) and a
+//!   voluntary PD (`kp`, `kd`) on the state they perceived `delay_s` ago, times `1 + noise·ξ`
+//!   (signal-dependent motor noise, ξ a low-passed unit Gaussian), saturated at
+//!   `capability × max_torque`;
+//! - `Slacking`: Emken's learner — the feed-forward is not their arm's dynamics but a torque
 //!   learnt trial to trial, `u_{i+1}(k) = f·u_i(k) + g·e_i(k)` (`forgetting` f < 1, `learning` g),
 //!   starting from their arm's gravity: where the robot keeps the error small, the person does
 //!   less and less.
