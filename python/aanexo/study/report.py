@@ -248,6 +248,7 @@ def figures(study: Study, runs: dict, env, fig_dir: Path) -> dict[str, str]:
     """Draw the envelopes and the distributions into ``fig_dir``. Where processes fork, the
     envelopes (the larger figure: half a second) are drawn in a child process while this one
     draws the distributions."""
+    import gc
     import multiprocessing
 
     preload()  # matplotlib, loaded once before the fork
@@ -266,6 +267,10 @@ def figures(study: Study, runs: dict, env, fig_dir: Path) -> dict[str, str]:
     path = {name: fig_dir / f"{name}.png" for name in draw}
     child = None
     if len(draw) == 2 and "fork" in multiprocessing.get_all_start_methods():
+        # Garbage collected here, not in the child: an object whose destructor is a foreign
+        # library's (a Lab Streaming Layer inlet left unreachable) crashed a forked child that
+        # collected it without the library's threads.
+        gc.collect()
         ctx = multiprocessing.get_context("fork")
         child = ctx.Process(target=draw["envelope"], args=(path["envelope"],))
         child.start()
