@@ -371,7 +371,7 @@ impl JointStop {
         let mut over = p.abs() < PUSH_OFF_SHARE * x.limit;
         if self.yielding() {
             self.push_peak = self.push_peak.max(p.abs());
-            over |= p.abs() < PUSH_OFF_PEAK * self.push_peak || p * self.push < 0.0;
+            over |= p.abs() < PUSH_OFF_PEAK * self.push_peak;
             // Only a push the way gravity pulls is ever a load (the arm grew heavier, its person
             // relaxed: more support). A push that lifts the limb, or one on a joint gravity
             // hardly loads, is the person's however long it lasts: learned, it would take the
